@@ -1,0 +1,372 @@
+//! Safety logic that sits between a runtime and the hand: joint limits
+//! (device factory limits intersected with the body's URDF/YAML limits),
+//! per-step velocity limiting, rejection of non-finite / wrong-length input,
+//! and the decoding of device error bits. Pure logic, no I/O; the
+//! [`crate::backend::HandBackend`] applies it.
+
+use thiserror::Error;
+
+use crate::od::{Handedness, JointId, JOINT_COUNT};
+
+/// Largest effort (current) limit the hand accepts, A.
+pub const MAX_EFFORT_LIMIT_A: f64 = 3.5;
+/// Vendor default effort limit, A.
+pub const DEFAULT_EFFORT_LIMIT_A: f64 = 1.5;
+/// Milliamps per amp (EffortLimit is stored in mA).
+pub const MILLIAMPS_PER_AMP: f64 = 1000.0;
+
+/// Clamp an effort limit into `[0, MAX_EFFORT_LIMIT_A]` A; NaN becomes the default.
+pub fn clamp_effort_limit_a(a: f64) -> f64 {
+    if a.is_nan() { DEFAULT_EFFORT_LIMIT_A } else { a.clamp(0.0, MAX_EFFORT_LIMIT_A) }
+}
+
+/// One joint's position range, rad.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimit {
+    pub lower_rad: f64,
+    pub upper_rad: f64,
+}
+
+impl JointLimit {
+    pub fn clamp(&self, q_rad: f64) -> f64 {
+        q_rad.clamp(self.lower_rad, self.upper_rad)
+    }
+    pub fn contains(&self, q_rad: f64) -> bool {
+        q_rad >= self.lower_rad && q_rad <= self.upper_rad
+    }
+}
+
+/// Joint limits of a body as given by its URDF/YAML: names and `[lower, upper]` rad.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct BodyLimits {
+    pub joints: Vec<(String, [f64; 2])>,
+}
+
+impl BodyLimits {
+    pub fn new(joints: impl IntoIterator<Item = (String, [f64; 2])>) -> Self {
+        BodyLimits { joints: joints.into_iter().collect() }
+    }
+}
+
+/// Limits of the right Wuji hand from the vendor URDF (wuji-hand-description
+/// v2026.04.27, `embodiments/models/wuji/wuji.urdf`), rad, flat joint order.
+pub const WUJI_RIGHT_URDF_LIMITS_RAD: [(&str, f64, f64); JOINT_COUNT] = [
+    ("right_finger1_joint1", 0.0475, 1.6033),
+    ("right_finger1_joint2", -0.1387, 0.9324),
+    ("right_finger1_joint3", -0.4642, 1.5623),
+    ("right_finger1_joint4", -0.4699, 1.5568),
+    ("right_finger2_joint1", -0.1585, 1.5604),
+    ("right_finger2_joint2", -0.37, 0.37),
+    ("right_finger2_joint3", -0.4777, 1.5485),
+    ("right_finger2_joint4", -0.4683, 1.5753),
+    ("right_finger3_joint1", -0.1644, 1.5516),
+    ("right_finger3_joint2", -0.37, 0.37),
+    ("right_finger3_joint3", -0.4739, 1.5512),
+    ("right_finger3_joint4", -0.4684, 1.5745),
+    ("right_finger4_joint1", -0.1554, 1.5585),
+    ("right_finger4_joint2", -0.37, 0.37),
+    ("right_finger4_joint3", -0.4765, 1.5487),
+    ("right_finger4_joint4", -0.4777, 1.5634),
+    ("right_finger5_joint1", -0.1626, 1.5585),
+    ("right_finger5_joint2", -0.37, 0.37),
+    ("right_finger5_joint3", -0.4768, 1.549),
+    ("right_finger5_joint4", -0.4683, 1.5735),
+];
+
+/// [`WUJI_RIGHT_URDF_LIMITS_RAD`] as [`BodyLimits`].
+pub fn wuji_right_urdf_limits() -> BodyLimits {
+    BodyLimits::new(WUJI_RIGHT_URDF_LIMITS_RAD.iter().map(|(n, l, u)| (n.to_string(), [*l, *u])))
+}
+
+/// Errors of building the safety limits.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LimitsError {
+    #[error("body limits lack joint {0}")]
+    MissingJoint(String),
+    #[error("body limits name joint {0} twice")]
+    DuplicateJoint(String),
+    #[error("body limits name unknown joint {0} (expected {1}_finger{{1..5}}_joint{{1..4}})")]
+    UnknownJoint(String, &'static str),
+    #[error("joint {joint}: limit [{lower_rad}, {upper_rad}] rad is not a finite, ordered range")]
+    InvalidRange { joint: String, lower_rad: f64, upper_rad: f64 },
+    #[error("joint {joint}: device range [{dev_lower_rad:.4}, {dev_upper_rad:.4}] and body range [{body_lower_rad:.4}, {body_upper_rad:.4}] rad do not overlap")]
+    EmptyIntersection { joint: String, dev_lower_rad: f64, dev_upper_rad: f64, body_lower_rad: f64, body_upper_rad: f64 },
+}
+
+/// Intersect the device factory limits with the body limits. Every one of the
+/// 20 joints must appear in `body` exactly once under its URDF name for `side`.
+pub fn intersect_limits(
+    factory: &[JointLimit; JOINT_COUNT],
+    body: &BodyLimits,
+    side: Handedness,
+) -> Result<[JointLimit; JOINT_COUNT], LimitsError> {
+    let names: Vec<String> = JointId::all().map(|j| j.urdf_name(side)).collect();
+    let mut body_by_joint: [Option<[f64; 2]>; JOINT_COUNT] = [None; JOINT_COUNT];
+    for (name, range) in &body.joints {
+        let Some(i) = names.iter().position(|n| n == name) else {
+            return Err(LimitsError::UnknownJoint(name.clone(), side.prefix()));
+        };
+        if body_by_joint[i].is_some() {
+            return Err(LimitsError::DuplicateJoint(name.clone()));
+        }
+        let [lo, hi] = *range;
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(LimitsError::InvalidRange { joint: name.clone(), lower_rad: lo, upper_rad: hi });
+        }
+        body_by_joint[i] = Some(*range);
+    }
+    let mut out = [JointLimit { lower_rad: 0.0, upper_rad: 0.0 }; JOINT_COUNT];
+    for i in 0..JOINT_COUNT {
+        let Some([blo, bhi]) = body_by_joint[i] else { return Err(LimitsError::MissingJoint(names[i].clone())) };
+        let f = factory[i];
+        if !(f.lower_rad.is_finite() && f.upper_rad.is_finite() && f.lower_rad <= f.upper_rad) {
+            return Err(LimitsError::InvalidRange { joint: names[i].clone(), lower_rad: f.lower_rad, upper_rad: f.upper_rad });
+        }
+        let lo = blo.max(f.lower_rad);
+        let hi = bhi.min(f.upper_rad);
+        if lo > hi {
+            return Err(LimitsError::EmptyIntersection {
+                joint: names[i].clone(),
+                dev_lower_rad: f.lower_rad,
+                dev_upper_rad: f.upper_rad,
+                body_lower_rad: blo,
+                body_upper_rad: bhi,
+            });
+        }
+        out[i] = JointLimit { lower_rad: lo, upper_rad: hi };
+    }
+    Ok(out)
+}
+
+/// Why a command was not applied and the last safe target held instead.
+#[derive(Clone, Debug, PartialEq)]
+pub enum HoldReason {
+    /// The command had the wrong number of joints.
+    WrongLength { expected: usize, got: usize },
+    /// A joint target was NaN or infinite.
+    NonFinite { joint: usize },
+    /// The loop missed its deadline: the command came `late_by_us` after the
+    /// watchdog period; the stale command was dropped and the position held.
+    MissedDeadline { late_by_us: u64 },
+    /// The runtime asked to hold.
+    Requested,
+}
+
+/// Why the hand was stopped (disabled) and will refuse further commands.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StopReason {
+    /// A joint reported a critical error bit.
+    CriticalError { joint: usize, code: u32, names: Vec<&'static str> },
+    /// The device stopped answering (probe failed) or the transport reported a disconnect.
+    Disconnected { detail: String },
+    /// `stop()` was called.
+    Stopped,
+}
+
+/// What `HandBackend::command` did with one command.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SafetyOutcome {
+    /// A target was sent. `clamped_joints` / `rate_limited_joints` are bit masks
+    /// over the flat joint index (bit i = joint i) of joints whose target was
+    /// moved into the limits / shortened by the velocity limit.
+    /// `warning_joints`: joints with non-critical error bits set.
+    Applied { clamped_joints: u32, rate_limited_joints: u32, warning_joints: u32 },
+    /// The last safe target was re-sent; the command was not applied.
+    Held(HoldReason),
+    /// The hand is disabled; nothing was sent.
+    Stopped(StopReason),
+}
+
+/// Limits plus velocity limiting plus the last safe target.
+#[derive(Clone, Debug)]
+pub struct SafetyFilter {
+    limits: [JointLimit; JOINT_COUNT],
+    max_velocity_rad_s: f64,
+    nominal_dt_s: f64,
+    last_safe_rad: [f64; JOINT_COUNT],
+}
+
+/// Result of filtering one command.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Filtered {
+    Target { q_rad: [f64; JOINT_COUNT], clamped_joints: u32, rate_limited_joints: u32 },
+    Hold(HoldReason),
+}
+
+impl SafetyFilter {
+    /// `start_rad` is clamped into the limits and becomes the first safe target.
+    /// `max_velocity_rad_s` (> 0) times the step's dt (at most `nominal_dt_s`)
+    /// bounds each step.
+    pub fn new(limits: [JointLimit; JOINT_COUNT], max_velocity_rad_s: f64, nominal_dt_s: f64, start_rad: &[f64; JOINT_COUNT]) -> Self {
+        let mut last = [0.0; JOINT_COUNT];
+        for i in 0..JOINT_COUNT {
+            let s = if start_rad[i].is_finite() { start_rad[i] } else { limits[i].lower_rad };
+            last[i] = limits[i].clamp(s);
+        }
+        SafetyFilter { limits, max_velocity_rad_s: max_velocity_rad_s.max(0.0), nominal_dt_s: nominal_dt_s.max(0.0), last_safe_rad: last }
+    }
+
+    pub fn limits(&self) -> &[JointLimit; JOINT_COUNT] {
+        &self.limits
+    }
+    pub fn last_safe_rad(&self) -> &[f64; JOINT_COUNT] {
+        &self.last_safe_rad
+    }
+    /// Largest per-step change of any joint, rad.
+    pub fn max_step_rad(&self) -> f64 {
+        self.max_velocity_rad_s * self.nominal_dt_s
+    }
+
+    /// Filter a command issued `dt_s` after the previous one. The step is
+    /// limited to `max_velocity_rad_s * min(dt_s, nominal_dt_s)`.
+    pub fn filter(&mut self, q_rad: &[f64], dt_s: f64) -> Filtered {
+        if q_rad.len() != JOINT_COUNT {
+            return Filtered::Hold(HoldReason::WrongLength { expected: JOINT_COUNT, got: q_rad.len() });
+        }
+        if let Some(joint) = q_rad.iter().position(|v| !v.is_finite()) {
+            return Filtered::Hold(HoldReason::NonFinite { joint });
+        }
+        let dt = if dt_s.is_finite() { dt_s.clamp(0.0, self.nominal_dt_s) } else { self.nominal_dt_s };
+        let max_step = self.max_velocity_rad_s * dt;
+        let mut out = [0.0; JOINT_COUNT];
+        let (mut clamped, mut limited) = (0u32, 0u32);
+        for i in 0..JOINT_COUNT {
+            let lim = self.limits[i];
+            let c = lim.clamp(q_rad[i]);
+            if c != q_rad[i] {
+                clamped |= 1 << i;
+            }
+            let prev = self.last_safe_rad[i];
+            let step = (c - prev).clamp(-max_step, max_step);
+            if step != c - prev {
+                limited |= 1 << i;
+            }
+            // prev is inside the limits and the step moves toward c (inside too),
+            // but clamp again so rounding can never leave the range.
+            out[i] = lim.clamp(prev + step);
+        }
+        self.last_safe_rad = out;
+        Filtered::Target { q_rad: out, clamped_joints: clamped, rate_limited_joints: limited }
+    }
+}
+
+/// How the backend reacts to an error bit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Severity {
+    /// Disable the hand.
+    Critical,
+    /// Report and continue.
+    Warning,
+}
+
+/// One documented error bit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ErrorBit {
+    pub bit: u8,
+    pub name: &'static str,
+    pub severity: Severity,
+}
+
+const fn eb(bit: u8, name: &'static str, severity: Severity) -> ErrorBit {
+    ErrorBit { bit, name, severity }
+}
+
+/// The per-joint error bits (ErrorCode 0x3F.0 and TPDO 0x02), from the vendor's error table.
+pub const ERROR_BITS: &[ErrorBit] = &[
+    eb(0, "ADC failure", Severity::Critical),
+    eb(1, "driver communication fault", Severity::Warning),
+    eb(2, "driver fault", Severity::Warning),
+    eb(3, "encoder1 communication fault", Severity::Critical),
+    eb(4, "encoder1 noise", Severity::Warning),
+    eb(5, "bus overvoltage", Severity::Warning),
+    eb(6, "bus undervoltage", Severity::Warning),
+    eb(7, "transmission slip", Severity::Critical),
+    eb(8, "phase overcurrent", Severity::Warning),
+    eb(13, "overtemperature", Severity::Warning),
+    eb(14, "board info invalid", Severity::Critical),
+    eb(16, "encoder2 communication fault", Severity::Warning),
+    eb(17, "encoder2 noise", Severity::Warning),
+    eb(18, "flash erase failed", Severity::Warning),
+    eb(19, "flash verify failed", Severity::Warning),
+    eb(20, "flash write failed", Severity::Warning),
+    eb(21, "user config verify failed", Severity::Warning),
+    eb(22, "flash write count limit", Severity::Warning),
+];
+
+/// Name of an undocumented bit.
+pub const UNKNOWN_ERROR_BIT: &str = "undocumented error bit";
+
+/// Decode an error code into its bits (undocumented bits are warnings).
+pub fn decode_error_code(code: u32) -> Vec<ErrorBit> {
+    (0..32u8)
+        .filter(|b| code & (1 << b) != 0)
+        .map(|b| ERROR_BITS.iter().copied().find(|e| e.bit == b).unwrap_or(eb(b, UNKNOWN_ERROR_BIT, Severity::Warning)))
+        .collect()
+}
+
+/// Bit mask of the critical error bits.
+pub fn critical_mask() -> u32 {
+    ERROR_BITS.iter().filter(|e| e.severity == Severity::Critical).fold(0, |m, e| m | 1 << e.bit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wide() -> [JointLimit; JOINT_COUNT] {
+        [JointLimit { lower_rad: -2.0, upper_rad: 2.0 }; JOINT_COUNT]
+    }
+
+    #[test]
+    fn critical_bits_are_the_documented_four() {
+        assert_eq!(critical_mask(), 1 | 1 << 3 | 1 << 7 | 1 << 14);
+        let d = decode_error_code(1 << 13 | 1 << 30);
+        assert_eq!(d[0].name, "overtemperature");
+        assert_eq!(d[1].name, UNKNOWN_ERROR_BIT);
+        assert!(d.iter().all(|e| e.severity == Severity::Warning));
+    }
+
+    #[test]
+    fn intersection_and_errors() {
+        let lim = intersect_limits(&wide(), &wuji_right_urdf_limits(), Handedness::Right).unwrap();
+        assert_eq!(lim[0], JointLimit { lower_rad: 0.0475, upper_rad: 1.6033 });
+        let mut narrow = wide();
+        narrow[1] = JointLimit { lower_rad: 0.0, upper_rad: 0.5 };
+        let lim = intersect_limits(&narrow, &wuji_right_urdf_limits(), Handedness::Right).unwrap();
+        assert_eq!(lim[1], JointLimit { lower_rad: 0.0, upper_rad: 0.5 });
+        let mut body = wuji_right_urdf_limits();
+        body.joints.pop();
+        assert_eq!(
+            intersect_limits(&wide(), &body, Handedness::Right),
+            Err(LimitsError::MissingJoint("right_finger5_joint4".into()))
+        );
+        assert!(matches!(
+            intersect_limits(&wide(), &wuji_right_urdf_limits(), Handedness::Left),
+            Err(LimitsError::UnknownJoint(..))
+        ));
+        let mut far = wide();
+        far[2] = JointLimit { lower_rad: 1.9, upper_rad: 2.0 };
+        assert!(matches!(intersect_limits(&far, &wuji_right_urdf_limits(), Handedness::Right), Err(LimitsError::EmptyIntersection { .. })));
+    }
+
+    #[test]
+    fn filter_clamps_rate_limits_and_holds() {
+        let mut f = SafetyFilter::new(wide(), 1.0, 0.01, &[0.0; JOINT_COUNT]);
+        let Filtered::Target { q_rad, clamped_joints, rate_limited_joints } = f.filter(&[5.0; JOINT_COUNT], 0.01) else {
+            panic!()
+        };
+        assert!((q_rad[0] - 0.01).abs() < 1e-12);
+        assert_eq!(clamped_joints, (1 << JOINT_COUNT) - 1);
+        assert_eq!(rate_limited_joints, (1 << JOINT_COUNT) - 1);
+        // dt larger than nominal does not allow a larger step.
+        let Filtered::Target { q_rad, .. } = f.filter(&[5.0; JOINT_COUNT], 1.0) else { panic!() };
+        assert!((q_rad[0] - 0.02).abs() < 1e-12);
+        assert_eq!(f.filter(&[0.0; 3], 0.01), Filtered::Hold(HoldReason::WrongLength { expected: 20, got: 3 }));
+        let mut bad = [0.0; JOINT_COUNT];
+        bad[7] = f64::NAN;
+        assert_eq!(f.filter(&bad, 0.01), Filtered::Hold(HoldReason::NonFinite { joint: 7 }));
+        assert!((f.last_safe_rad()[0] - 0.02).abs() < 1e-12);
+        assert_eq!(clamp_effort_limit_a(9.0), MAX_EFFORT_LIMIT_A);
+        assert_eq!(clamp_effort_limit_a(f64::NAN), DEFAULT_EFFORT_LIMIT_A);
+    }
+}
