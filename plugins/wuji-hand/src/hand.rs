@@ -326,7 +326,13 @@ impl<T: Transport> Hand<T> {
             if now >= deadline {
                 break;
             }
-            if self.link.poll(deadline - now)?.is_none() {
+            let got = self.link.poll(deadline - now)?;
+            if let Some(msgs) = &got {
+                for m in msgs {
+                    self.link.stash(*m);
+                }
+            }
+            if got.is_none() {
                 // timed out
                 if let Some((at, p)) = self.link.take_latest_pdo() {
                     self.latest_feedback = Feedback::from_pdo(at, &p).or(self.latest_feedback.take());

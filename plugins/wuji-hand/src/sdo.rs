@@ -2,7 +2,7 @@
 //! read-back, timeouts, and demultiplexing of PDO feedback that arrives while
 //! an SDO exchange is in flight.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
@@ -89,7 +89,14 @@ pub struct Link<T: Transport> {
     latest_pdo: Option<(Instant, DevicePdo)>,
     stats: LinkStats,
     last_decode_error: Option<CodecError>,
+    /// SDO answers that arrived while nobody waited for them (e.g. the
+    /// backend's non-blocking probe), kept for [`Link::drain_sdo`].
+    stash: VecDeque<SdoMessage>,
 }
+
+/// Most SDO answers kept for [`Link::drain_sdo`]; older ones are dropped and
+/// counted as unsolicited.
+pub const MAX_STASHED_SDO: usize = 256;
 
 #[derive(Clone, Copy, PartialEq)]
 enum WriteState {
@@ -102,7 +109,7 @@ enum WriteState {
 
 impl<T: Transport> Link<T> {
     pub fn new(transport: T, config: SdoConfig) -> Self {
-        Link { transport, config, latest_pdo: None, stats: LinkStats::default(), last_decode_error: None }
+        Link { transport, config, latest_pdo: None, stats: LinkStats::default(), last_decode_error: None, stash: VecDeque::new() }
     }
 
     pub fn config(&self) -> SdoConfig {
@@ -160,14 +167,29 @@ impl<T: Transport> Link<T> {
         }
     }
 
-    /// Receive everything already waiting, without blocking.
-    pub fn drain(&mut self) -> Result<(), TransportError> {
-        while let Some(m) = self.poll(Duration::ZERO)? {
-            if !m.is_empty() {
-                self.stats.unsolicited_sdo += m.len() as u64;
-            }
+    /// Keep an SDO answer nobody is waiting for, for [`Link::drain_sdo`].
+    pub fn stash(&mut self, m: SdoMessage) {
+        self.stash.push_back(m);
+        if self.stash.len() > MAX_STASHED_SDO {
+            self.stash.pop_front();
+            self.stats.unsolicited_sdo += 1;
         }
-        Ok(())
+    }
+
+    /// Receive everything already waiting, without blocking, and return the
+    /// SDO messages among it (PDO feedback is stored as usual).
+    pub fn drain_sdo(&mut self) -> Result<Vec<SdoMessage>, TransportError> {
+        let mut out: Vec<SdoMessage> = self.stash.drain(..).collect();
+        while let Some(m) = self.poll(Duration::ZERO)? {
+            out.extend(m);
+        }
+        Ok(out)
+    }
+
+    /// Send SDO requests without waiting for the answers (collect them with
+    /// [`Link::drain_sdo`]).
+    pub fn send_sdo_nowait(&mut self, msgs: &[SdoMessage]) -> Result<(), TransportError> {
+        self.send_sdo(msgs)
     }
 
     fn send_sdo(&mut self, msgs: &[SdoMessage]) -> Result<(), TransportError> {
@@ -225,12 +247,12 @@ impl<T: Transport> Link<T> {
                                     results[i] = Some(value);
                                 }
                             }
-                            None => self.stats.unsolicited_sdo += 1,
+                            None => self.stash(m),
                         },
                         SdoMessage::ReadError { object, code } if slot.contains_key(&object) => {
                             return Err(SdoError::ReadRejected { object, code });
                         }
-                        _ => self.stats.unsolicited_sdo += 1,
+                        other => self.stash(other),
                     }
                 }
             }
@@ -293,7 +315,7 @@ impl<T: Transport> Link<T> {
                 let Some(msgs) = self.poll(tick_end - now)? else { break };
                 for m in msgs {
                     let Some(&i) = index.get(&m.object()) else {
-                        self.stats.unsolicited_sdo += 1;
+                        self.stash(m);
                         continue;
                     };
                     let (object, value) = writes[i];
