@@ -485,7 +485,7 @@ impl<T: Transport> HandBackend<T> {
             if let SafetyOutcome::Stopped(r) = &outcome {
                 return Err(BackendError::Stopped(r.clone()));
             }
-            let target_done = self.filter.last_safe_rad().iter().zip(&home).all(|(a, b)| (a - b).abs() < 1e-12);
+            let target_done = self.filter.last_safe_rad().iter().zip(&home).all(|(a, b)| (a - b).abs() < crate::safety::GRID_TOLERANCE_RAD);
             let mut max_error_rad = f64::INFINITY;
             if target_done {
                 let s = self.read_state()?;

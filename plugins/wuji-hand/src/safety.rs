@@ -6,7 +6,13 @@
 
 use thiserror::Error;
 
+use crate::codec::{rad_to_raw, raw_to_rad, RAW_COUNTS_PER_RAD};
 use crate::od::{Handedness, JointId, JOINT_COUNT};
+
+/// One device position LSB, rad (about 2.9e-9 rad).
+pub const DEVICE_LSB_RAD: f64 = 1.0 / RAW_COUNTS_PER_RAD;
+/// Differences below this are grid rounding, not rate limiting, rad.
+pub const GRID_TOLERANCE_RAD: f64 = 4.0 * DEVICE_LSB_RAD;
 
 /// Largest effort (current) limit the hand accepts, A.
 pub const MAX_EFFORT_LIMIT_A: f64 = 3.5;
@@ -177,6 +183,21 @@ pub enum SafetyOutcome {
     Stopped(StopReason),
 }
 
+/// Snap `q_rad` (already inside `lim`) onto the device's position grid
+/// (1 LSB = 2 pi / INT32_MAX rad) without leaving `lim`, so that the value the
+/// device decodes is exactly the one checked here. The sign flip of reversed
+/// joints negates the raw value exactly, so one grid serves all joints.
+pub fn snap_to_device_grid(q_rad: f64, lim: JointLimit) -> f64 {
+    let mut raw = rad_to_raw(q_rad, false);
+    if raw_to_rad(raw, false) > lim.upper_rad {
+        raw = raw.saturating_sub(1);
+    }
+    if raw_to_rad(raw, false) < lim.lower_rad {
+        raw = raw.saturating_add(1);
+    }
+    raw_to_rad(raw, false)
+}
+
 /// Limits plus velocity limiting plus the last safe target.
 #[derive(Clone, Debug)]
 pub struct SafetyFilter {
@@ -201,7 +222,7 @@ impl SafetyFilter {
         let mut last = [0.0; JOINT_COUNT];
         for i in 0..JOINT_COUNT {
             let s = if start_rad[i].is_finite() { start_rad[i] } else { limits[i].lower_rad };
-            last[i] = limits[i].clamp(s);
+            last[i] = snap_to_device_grid(limits[i].clamp(s), limits[i]);
         }
         SafetyFilter { limits, max_velocity_rad_s: max_velocity_rad_s.max(0.0), nominal_dt_s: nominal_dt_s.max(0.0), last_safe_rad: last }
     }
@@ -238,12 +259,12 @@ impl SafetyFilter {
             }
             let prev = self.last_safe_rad[i];
             let step = (c - prev).clamp(-max_step, max_step);
-            if step != c - prev {
+            if (step - (c - prev)).abs() > GRID_TOLERANCE_RAD {
                 limited |= 1 << i;
             }
             // prev is inside the limits and the step moves toward c (inside too),
             // but clamp again so rounding can never leave the range.
-            out[i] = lim.clamp(prev + step);
+            out[i] = snap_to_device_grid(lim.clamp(prev + step), lim);
         }
         self.last_safe_rad = out;
         Filtered::Target { q_rad: out, clamped_joints: clamped, rate_limited_joints: limited }
@@ -355,17 +376,17 @@ mod tests {
         let Filtered::Target { q_rad, clamped_joints, rate_limited_joints } = f.filter(&[5.0; JOINT_COUNT], 0.01) else {
             panic!()
         };
-        assert!((q_rad[0] - 0.01).abs() < 1e-12);
+        assert!((q_rad[0] - 0.01).abs() < 1e-8);
         assert_eq!(clamped_joints, (1 << JOINT_COUNT) - 1);
         assert_eq!(rate_limited_joints, (1 << JOINT_COUNT) - 1);
         // dt larger than nominal does not allow a larger step.
         let Filtered::Target { q_rad, .. } = f.filter(&[5.0; JOINT_COUNT], 1.0) else { panic!() };
-        assert!((q_rad[0] - 0.02).abs() < 1e-12);
+        assert!((q_rad[0] - 0.02).abs() < 1e-8);
         assert_eq!(f.filter(&[0.0; 3], 0.01), Filtered::Hold(HoldReason::WrongLength { expected: 20, got: 3 }));
         let mut bad = [0.0; JOINT_COUNT];
         bad[7] = f64::NAN;
         assert_eq!(f.filter(&bad, 0.01), Filtered::Hold(HoldReason::NonFinite { joint: 7 }));
-        assert!((f.last_safe_rad()[0] - 0.02).abs() < 1e-12);
+        assert!((f.last_safe_rad()[0] - 0.02).abs() < 1e-8);
         assert_eq!(clamp_effort_limit_a(9.0), MAX_EFFORT_LIMIT_A);
         assert_eq!(clamp_effort_limit_a(f64::NAN), DEFAULT_EFFORT_LIMIT_A);
     }

@@ -1,0 +1,352 @@
+//! The backend against FakeHand: init sequence, and every injected fault with
+//! the runtime's reaction (hold, disable, error reported).
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::*;
+use kite_wuji::backend::{BackendError, HandBackend};
+use kite_wuji::fake::{FakeConfig, FakeHand, Fault, SDO_ERR_GENERAL};
+use kite_wuji::hand::{HandConfig, HandError};
+use kite_wuji::od::{self, hand, joint, FirmwareVersion, JointId, JOINT_COUNT};
+use kite_wuji::safety::{wuji_right_urdf_limits, HoldReason, SafetyOutcome, StopReason};
+use kite_wuji::sdo::{SdoError, SdoOp};
+
+fn all_joint_values(fake: &FakeHand, o: od::JointObject) -> Vec<u64> {
+    JointId::all().map(|j| fake.object(o.at(j)).expect("object exists").raw).collect()
+}
+
+/// Command the current safe target until the outcome is `Stopped` or `limit` passes.
+fn run_until_stopped<T: kite_wuji::Transport>(b: &mut HandBackend<T>, limit: Duration) -> Option<StopReason> {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        let q = *b.last_target_rad();
+        if let SafetyOutcome::Stopped(r) = b.command(&q) {
+            return Some(r);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    None
+}
+
+#[test]
+fn init_sequence_configures_the_device_with_all_features() {
+    let (fake, b) = start();
+    let info = b.hand().info();
+    assert_eq!(info.hand_firmware.to_string(), "3.2.0-B");
+    assert_eq!(info.full_system_firmware, Some(FirmwareVersion::new(1, 2, 0, 0)));
+    let f = info.features;
+    assert!(f.firmware_filter && f.rpdo_directly_distribute && f.tpdo_proactively_report && f.exception_detect && f.effort_feedback);
+    assert_eq!(info.product_sn.as_deref(), Some("WUJIFAKE0001"));
+    assert_eq!(all_joint_values(&fake, joint::CONTROL_MODE), vec![od::CONTROL_MODE_REALTIME_FIRMWARE_FILTER as u64; JOINT_COUNT]);
+    assert_eq!(all_joint_values(&fake, joint::EFFORT_LIMIT_MA), vec![1500; JOINT_COUNT]);
+    assert_eq!(all_joint_values(&fake, joint::POSITION_FILTER_CUTOFF_HZ), vec![5.0f32.to_bits() as u64; JOINT_COUNT]);
+    assert_eq!(fake.object(hand::RPDO_ID.id).unwrap().raw, 1);
+    assert_eq!(fake.object(hand::TPDO_ID.id).unwrap().raw, 2);
+    assert_eq!(fake.object(hand::PDO_INTERVAL_US.id).unwrap().raw, 1000);
+    assert_eq!(fake.object(hand::PDO_ENABLED.id).unwrap().raw, 1);
+    assert_eq!(fake.object(hand::RPDO_DIRECTLY_DISTRIBUTE.id).unwrap().raw, 1);
+    assert_eq!(fake.object(hand::TPDO_PROACTIVELY_REPORT.id).unwrap().raw, 1);
+    assert_eq!(fake.enabled_joints(), [true; JOINT_COUNT]);
+    // Factory limits read back through the swapped sub-indices and sign flip.
+    for (got, want) in b.factory_limits().iter().zip(fake.factory_limits()) {
+        assert!((got.lower_rad - want.lower_rad).abs() < 1e-8 && (got.upper_rad - want.upper_rad).abs() < 1e-8);
+    }
+    // The fake's factory limits are wider than the URDF: the URDF wins.
+    for (l, (_, lo, hi)) in b.limits().iter().zip(kite_wuji::safety::WUJI_RIGHT_URDF_LIMITS_RAD) {
+        assert_eq!((l.lower_rad, l.upper_rad), (lo, hi));
+    }
+}
+
+#[test]
+fn legacy_firmware_uses_host_filter_mode_and_polls_error_codes() {
+    let (fake, mut b) = start_with(FakeConfig::legacy_firmware(), fast_config());
+    let f = b.hand().info().features;
+    assert_eq!(f, od::Features::default());
+    assert_eq!(b.hand().info().product_sn, None);
+    assert_eq!(all_joint_values(&fake, joint::CONTROL_MODE), vec![od::CONTROL_MODE_REALTIME_HOST_FILTER as u64; JOINT_COUNT]);
+    assert_eq!(fake.object(hand::PDO_INTERVAL_US.id).unwrap().raw, 2000);
+    assert_eq!(fake.object(hand::TPDO_ID.id).unwrap().raw, 1);
+    assert_eq!(fake.object(hand::TPDO_PROACTIVELY_REPORT.id).unwrap().raw, 0);
+    // No error codes in TPDO 0x01: the probe polls 0x3F over SDO and still catches a critical bit.
+    fake.set_error_code(2, 1 << 3);
+    let r = run_until_stopped(&mut b, Duration::from_secs(2)).expect("critical error detected via SDO");
+    assert!(matches!(r, StopReason::CriticalError { joint: 2, .. }), "{r:?}");
+    assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT]);
+}
+
+#[test]
+fn too_old_firmware_is_refused() {
+    let fake = FakeHand::new(FakeConfig { hand_firmware: FirmwareVersion::new(2, 9, 0, 0), ..FakeConfig::default() });
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert!(matches!(e, BackendError::Hand(HandError::FirmwareTooOld { .. })), "{e}");
+}
+
+#[test]
+fn effort_limit_is_clamped_to_3_5_a() {
+    let mut cfg = fast_config();
+    cfg.hand = HandConfig { effort_limit_a: 9.0, ..cfg.hand };
+    let (fake, b) = start_with(FakeConfig::default(), cfg);
+    assert_eq!(b.hand().info().effort_limit_a, 3.5);
+    assert_eq!(all_joint_values(&fake, joint::EFFORT_LIMIT_MA), vec![3500; JOINT_COUNT]);
+}
+
+#[test]
+fn narrower_factory_limits_win_over_the_urdf() {
+    let mut fc = FakeConfig::default();
+    fc.factory_limits[5].upper_rad = 0.1; // URDF says 0.37
+    let (_fake, b) = start_with(fc, fast_config());
+    assert!((b.limits()[5].upper_rad - 0.1).abs() < 1e-8);
+}
+
+#[test]
+fn no_answer_at_connect_is_a_timeout_naming_the_object() {
+    let fake = FakeHand::new(FakeConfig::default());
+    fake.inject(Fault::NoAnswer);
+    let t0 = Instant::now();
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(2));
+    match &e {
+        BackendError::Hand(HandError::Sdo(SdoError::Timeout { op: SdoOp::Read, object, .. })) => {
+            assert_eq!(*object, hand::FIRMWARE_VERSION.id)
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(e.to_string().contains("0x5201.1 (HandFirmwareVersion)"), "{e}");
+}
+
+#[test]
+fn no_answer_while_running_is_detected_by_the_probe_and_stops() {
+    let (fake, mut b) = start();
+    assert!(matches!(b.command(b.last_target_rad().clone().as_slice()), SafetyOutcome::Applied { .. }));
+    fake.inject(Fault::NoAnswer);
+    let r = run_until_stopped(&mut b, Duration::from_secs(2)).expect("silent device detected");
+    assert!(matches!(r, StopReason::Disconnected { ref detail } if detail.contains("InputVoltage")), "{r:?}");
+    let sent = fake.received_targets_rad().len();
+    assert!(matches!(b.command(&[0.0; JOINT_COUNT]), SafetyOutcome::Stopped(_)));
+    assert!(matches!(b.hold(), SafetyOutcome::Stopped(_)));
+    assert_eq!(fake.received_targets_rad().len(), sent, "nothing is sent after the stop");
+}
+
+#[test]
+fn disconnect_is_reported_and_fails_safe() {
+    let (fake, mut b) = start();
+    fake.inject(Fault::Disconnect);
+    let out = b.command(&[0.5; JOINT_COUNT]);
+    assert!(matches!(out, SafetyOutcome::Stopped(StopReason::Disconnected { .. })), "{out:?}");
+    assert!(matches!(b.read_state(), Err(BackendError::Stopped(StopReason::Disconnected { .. }))));
+    assert!(matches!(b.command(&[0.5; JOINT_COUNT]), SafetyOutcome::Stopped(_)));
+    // Status still answers from what is known, without touching the link.
+    let s = b.status().unwrap();
+    assert!(matches!(s.stopped, Some(StopReason::Disconnected { .. })));
+}
+
+#[test]
+fn corrupt_replies_at_connect_time_out_and_while_running_stop() {
+    let fake = FakeHand::new(FakeConfig::default());
+    fake.inject(Fault::CorruptReplies);
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert!(matches!(e, BackendError::Hand(HandError::Sdo(SdoError::Timeout { .. }))), "{e}");
+
+    let (fake, mut b) = start();
+    fake.inject(Fault::CorruptReplies);
+    let r = run_until_stopped(&mut b, Duration::from_secs(2)).expect("unreadable device detected");
+    assert!(matches!(r, StopReason::Disconnected { .. }));
+    assert!(b.hand().link_stats().malformed_frames > 0);
+}
+
+#[test]
+fn garbage_between_replies_is_dropped_and_counted() {
+    let fake = FakeHand::new(FakeConfig::default());
+    fake.inject(Fault::GarbageBeforeReplies);
+    let mut b = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).expect("robust to garbage");
+    assert!(b.hand().link_stats().malformed_frames > 0);
+    let q = *b.last_target_rad();
+    assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+    assert!(b.hand().link().last_decode_error().is_some());
+}
+
+#[test]
+fn write_failure_names_the_object() {
+    let fake = FakeHand::new(FakeConfig::default());
+    let target = joint::CONTROL_MODE.at(JointId { finger: 1, joint: 3 });
+    fake.inject(Fault::WriteFailure { object: target, code: SDO_ERR_GENERAL });
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert_eq!(e, BackendError::Hand(HandError::Sdo(SdoError::WriteRejected { object: target, code: SDO_ERR_GENERAL })));
+    assert!(e.to_string().contains("0x2B02.1 (ControlMode, finger(1).joint(3))"), "{e}");
+    assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT], "init failed before enabling");
+}
+
+#[test]
+fn ignored_write_fails_read_back_confirmation() {
+    let fake = FakeHand::new(FakeConfig::default());
+    fake.inject(Fault::IgnoreWrites { object: hand::PDO_INTERVAL_US.id });
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert_eq!(
+        e,
+        BackendError::Hand(HandError::Sdo(SdoError::ConfirmMismatch { object: hand::PDO_INTERVAL_US.id, written: 1000, read_back: 2000 }))
+    );
+}
+
+#[test]
+fn warning_error_bits_are_reported_and_the_hand_keeps_running() {
+    let (fake, mut b) = start();
+    fake.set_error_code(3, 1 << 13); // overtemperature
+    let mut warned = false;
+    for _ in 0..20 {
+        let q = *b.last_target_rad();
+        match b.command(&q) {
+            SafetyOutcome::Applied { warning_joints, .. } if warning_joints & (1 << 3) != 0 => {
+                warned = true;
+                break;
+            }
+            SafetyOutcome::Applied { .. } => {}
+            other => panic!("{other:?}"),
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(warned);
+    let s = b.status().unwrap();
+    assert!(s.enabled && s.stopped.is_none());
+    assert_eq!(s.joint_errors.len(), 1);
+    assert_eq!(s.joint_errors[0].urdf_name, "right_finger1_joint4");
+    assert_eq!(s.joint_errors[0].bits[0].name, "overtemperature");
+    assert_eq!(fake.enabled_joints(), [true; JOINT_COUNT]);
+}
+
+#[test]
+fn critical_error_bits_disable_the_hand() {
+    for (bit, name) in [(0, "ADC failure"), (3, "encoder1 communication fault"), (7, "transmission slip"), (14, "board info invalid")] {
+        let (fake, mut b) = start();
+        fake.set_error_code(10, 1 << bit | 1 << 13);
+        let r = run_until_stopped(&mut b, Duration::from_secs(2)).expect("critical error stops");
+        match r {
+            StopReason::CriticalError { joint, names, .. } => {
+                assert_eq!(joint, 10);
+                assert_eq!(names, vec![name]);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT], "bit {bit}: all joints disabled");
+        let sent = fake.received_targets_rad().len();
+        assert!(matches!(b.command(&[0.3; JOINT_COUNT]), SafetyOutcome::Stopped(StopReason::CriticalError { .. })));
+        assert_eq!(fake.received_targets_rad().len(), sent);
+    }
+}
+
+#[test]
+fn out_of_limit_targets_never_reach_the_device() {
+    let (fake, mut b) = start();
+    for k in 0..50 {
+        let v = if k % 2 == 0 { 10.0 } else { -10.0 };
+        let out = b.command(&[v; JOINT_COUNT]);
+        assert!(matches!(out, SafetyOutcome::Applied { clamped_joints, .. } if clamped_joints == (1 << JOINT_COUNT) - 1), "{out:?}");
+    }
+    assert_eq!(fake.stats().out_of_limit_targets, 0);
+    for t in fake.received_targets_rad() {
+        for (q, l) in t.iter().zip(b.limits()) {
+            assert!(*q >= l.lower_rad - 1e-8 && *q <= l.upper_rad + 1e-8);
+        }
+    }
+}
+
+#[test]
+fn measured_position_outside_limits_is_flagged() {
+    let (fake, mut b) = start();
+    fake.inject(Fault::PositionOffset { joint: 6, offset_rad: 3.0 });
+    let s = b.read_state().unwrap();
+    assert_ne!(s.outside_limits_joints & (1 << 6), 0);
+    // Targets stay inside the limits regardless of the bogus measurement.
+    let q = s.positions_rad;
+    assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+    let last = *fake.received_targets_rad().last().unwrap();
+    assert!(b.limits()[6].contains(last[6]));
+}
+
+#[test]
+fn bad_input_holds_the_last_safe_position() {
+    let (fake, mut b) = start();
+    let held = *b.last_target_rad();
+    let mut nan = held;
+    nan[9] = f64::NAN;
+    let mut inf = held;
+    inf[0] = f64::NEG_INFINITY;
+    for (input, want) in [
+        (nan.to_vec(), HoldReason::NonFinite { joint: 9 }),
+        (inf.to_vec(), HoldReason::NonFinite { joint: 0 }),
+        (vec![0.1; 7], HoldReason::WrongLength { expected: JOINT_COUNT, got: 7 }),
+        (vec![], HoldReason::WrongLength { expected: JOINT_COUNT, got: 0 }),
+    ] {
+        assert_eq!(b.command(&input), SafetyOutcome::Held(want));
+        assert_eq!(*fake.received_targets_rad().last().unwrap(), held);
+    }
+    assert_eq!(b.hold(), SafetyOutcome::Held(HoldReason::Requested));
+}
+
+#[test]
+fn watchdog_holds_when_the_loop_misses_its_deadline() {
+    let mut cfg = fast_config();
+    cfg.watchdog_timeout = Some(Duration::from_millis(20));
+    let (fake, mut b) = start_with(FakeConfig::default(), cfg);
+    let held = *b.last_target_rad();
+    std::thread::sleep(Duration::from_millis(40));
+    let out = b.command(&[1.0; JOINT_COUNT]);
+    assert!(matches!(out, SafetyOutcome::Held(HoldReason::MissedDeadline { late_by_us }) if late_by_us > 0), "{out:?}");
+    assert_eq!(*fake.received_targets_rad().last().unwrap(), held);
+    // Back on time: commands apply again (velocity-limited from the held position).
+    assert!(matches!(b.command(&[1.0; JOINT_COUNT]), SafetyOutcome::Applied { .. }));
+}
+
+#[test]
+fn stop_and_drop_disable_the_hand() {
+    let (fake, mut b) = start();
+    b.stop().unwrap();
+    assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT]);
+    assert_eq!(all_joint_values(&fake, joint::CONTROL_MODE), vec![od::CONTROL_MODE_DEFAULT as u64; JOINT_COUNT]);
+    assert_eq!(fake.object(hand::PDO_ENABLED.id).unwrap().raw, 0);
+    assert_eq!(b.command(&[0.0; JOINT_COUNT]), SafetyOutcome::Stopped(StopReason::Stopped));
+
+    let (fake, b) = start();
+    assert_eq!(fake.enabled_joints(), [true; JOINT_COUNT]);
+    drop(b);
+    assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT]);
+}
+
+#[test]
+fn joints_follow_targets_and_feedback_streams() {
+    let mut cfg = fast_config();
+    cfg.max_velocity_rad_s = 50.0;
+    let mut fc = FakeConfig::default();
+    for (i, (_, lo, hi)) in kite_wuji::safety::WUJI_RIGHT_URDF_LIMITS_RAD.iter().enumerate() {
+        fc.initial_positions_rad[i] = 0.5 * (lo + hi);
+    }
+    let (fake, mut b) = start_with(fc, cfg);
+    let before = b.hand().link_stats().pdo_frames_received;
+    let s0 = b.read_state().unwrap();
+    let r = b.home(Duration::from_secs(3)).unwrap();
+    assert!(r.reached, "{r:?}");
+    let s1 = b.read_state().unwrap();
+    let home = b.home_pose_rad();
+    let err0: f64 = s0.positions_rad.iter().zip(&home).map(|(a, b)| (a - b).abs()).sum();
+    let err1: f64 = s1.positions_rad.iter().zip(&home).map(|(a, b)| (a - b).abs()).sum();
+    assert!(err1 < err0 * 0.5, "moved toward home: {err0} -> {err1}");
+    assert!(s1.efforts.is_some() && s1.error_codes == Some([0; JOINT_COUNT]));
+    assert!(b.hand().link_stats().pdo_frames_received > before);
+    let truth = fake.positions_rad();
+    for (m, t) in s1.positions_rad.iter().zip(truth) {
+        assert!((m - t).abs() < 0.05);
+    }
+}
+
+#[test]
+fn status_reports_firmware_voltage_and_temperatures() {
+    let (_fake, mut b) = start();
+    let s = b.status().unwrap();
+    assert_eq!(s.input_voltage_v, Some(24.0));
+    assert_eq!(s.hand_temperature_c, Some(35.0));
+    assert_eq!(s.joint_temperatures_c, Some([35.0; JOINT_COUNT]));
+    assert!(s.joint_errors.is_empty());
+    assert_eq!(s.effort_limit_a, 1.5);
+    assert_eq!(s.info.joint_firmware[0].to_string(), "6.4.0-J");
+}
