@@ -1,0 +1,114 @@
+//! Property tests of the safety layer: whatever the decoder (policy) outputs —
+//! NaN, inf, huge values, jumps, wrong lengths — no target that reaches the
+//! device (as recorded by FakeHand) leaves the limits or moves a joint by more
+//! than the per-step velocity limit.
+
+mod common;
+
+use common::*;
+use kite_wuji::backend::HandBackend;
+use kite_wuji::fake::{FakeConfig, FakeHand};
+use kite_wuji::od::JOINT_COUNT;
+use kite_wuji::safety::{
+    wuji_right_urdf_limits, Filtered, JointLimit, SafetyFilter, SafetyOutcome, GRID_TOLERANCE_RAD,
+    WUJI_RIGHT_URDF_LIMITS_RAD,
+};
+use proptest::prelude::*;
+
+/// One decoder output.
+fn joint_value() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        6 => -3.0f64..3.0,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => prop_oneof![Just(1e300), Just(-1e300), Just(f64::MAX), Just(f64::MIN), Just(1e9)],
+        1 => any::<f64>(),
+    ]
+}
+
+fn command() -> impl Strategy<Value = Vec<f64>> {
+    prop_oneof![
+        8 => proptest::collection::vec(joint_value(), JOINT_COUNT),
+        // Mostly-finite jumps between extremes.
+        3 => proptest::collection::vec(prop_oneof![Just(-50.0), Just(50.0), -2.0f64..2.0], JOINT_COUNT),
+        1 => proptest::collection::vec(joint_value(), 0..40),
+    ]
+}
+
+fn factory_margins() -> impl Strategy<Value = Vec<(f64, f64)>> {
+    proptest::collection::vec((-0.05f64..0.3, -0.05f64..0.3), JOINT_COUNT)
+}
+
+fn check_targets(targets: &[[f64; JOINT_COUNT]], limits: &[JointLimit; JOINT_COUNT], max_step_rad: f64) -> Result<(), TestCaseError> {
+    for (k, t) in targets.iter().enumerate() {
+        for i in 0..JOINT_COUNT {
+            prop_assert!(t[i].is_finite(), "target {k} joint {i} not finite");
+            prop_assert!(limits[i].contains(t[i]), "target {k} joint {i} = {} outside [{}, {}]", t[i], limits[i].lower_rad, limits[i].upper_rad);
+        }
+        if k > 0 {
+            for i in 0..JOINT_COUNT {
+                let d = (t[i] - targets[k - 1][i]).abs();
+                prop_assert!(d <= max_step_rad + GRID_TOLERANCE_RAD, "target {k} joint {i} jumped {d} rad > {max_step_rad}");
+            }
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn device_never_receives_unsafe_targets(margins in factory_margins(), cmds in proptest::collection::vec(command(), 1..40)) {
+        let mut fc = FakeConfig::default();
+        for (i, (dlo, dhi)) in margins.iter().enumerate() {
+            let (_, lo, hi) = WUJI_RIGHT_URDF_LIMITS_RAD[i];
+            fc.factory_limits[i] = JointLimit { lower_rad: lo + dlo, upper_rad: hi - dhi };
+            fc.initial_positions_rad[i] = lo - 0.5; // start outside: the first target must still be inside
+        }
+        let cfg = fast_config();
+        let fake = FakeHand::new(fc.clone());
+        let mut b = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), cfg).unwrap();
+        for c in &cmds {
+            let out = b.command(c);
+            prop_assert!(!matches!(out, SafetyOutcome::Stopped(_)), "{out:?}");
+        }
+        let targets = fake.received_targets_rad();
+        prop_assert!(targets.len() >= cmds.len());
+        prop_assert_eq!(fake.stats().out_of_limit_targets, 0);
+        // Independent intersection of the configured limits (1e-8 covers the int32 round trip of the factory limits).
+        for (i, l) in b.limits().iter().enumerate() {
+            let (_, lo, hi) = WUJI_RIGHT_URDF_LIMITS_RAD[i];
+            prop_assert!((l.lower_rad - lo.max(fc.factory_limits[i].lower_rad)).abs() < 1e-8);
+            prop_assert!((l.upper_rad - hi.min(fc.factory_limits[i].upper_rad)).abs() < 1e-8);
+        }
+        check_targets(&targets, b.limits(), cfg.max_velocity_rad_s / cfg.rate_hz)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    /// The pure filter, with arbitrary dt (including NaN, negative and huge).
+    #[test]
+    fn filter_output_is_safe_for_any_input(
+        cmds in proptest::collection::vec((command(), prop_oneof![Just(f64::NAN), -1.0f64..1.0, Just(1e9)]), 1..60),
+        vmax in 0.1f64..20.0,
+    ) {
+        let mut lim = [JointLimit { lower_rad: 0.0, upper_rad: 0.0 }; JOINT_COUNT];
+        for (i, (_, lo, hi)) in WUJI_RIGHT_URDF_LIMITS_RAD.iter().enumerate() {
+            lim[i] = JointLimit { lower_rad: *lo, upper_rad: *hi };
+        }
+        let dt = 0.01;
+        let mut f = SafetyFilter::new(lim, vmax, dt, &[f64::NAN; JOINT_COUNT]);
+        let mut out = vec![*f.last_safe_rad()];
+        for (c, step_dt) in &cmds {
+            match f.filter(c, *step_dt) {
+                Filtered::Target { q_rad, .. } => out.push(q_rad),
+                Filtered::Hold(_) => out.push(*f.last_safe_rad()),
+            }
+        }
+        check_targets(&out, &lim, vmax * dt)?;
+    }
+}
