@@ -67,10 +67,15 @@ proptest! {
             fc.factory_limits[i] = JointLimit { lower_rad: lo + dlo, upper_rad: hi - dhi };
             fc.initial_positions_rad[i] = lo - 0.5; // start outside: the first target must still be inside
         }
-        let cfg = fast_config();
+        // 1 kHz nominal and a pause of at least one period before each command, so
+        // the velocity limit is exercised at its full per-step size.
+        let mut cfg = fast_config();
+        cfg.rate_hz = 1000.0;
+        let period = std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz);
         let fake = FakeHand::new(fc.clone());
         let mut b = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), cfg).unwrap();
         for c in &cmds {
+            std::thread::sleep(period);
             let out = b.command(c);
             prop_assert!(!matches!(out, SafetyOutcome::Stopped(_)), "{out:?}");
         }
