@@ -275,8 +275,8 @@ pub struct RawJointFeedback {
 pub enum DevicePdo {
     /// read_id 0x01: raw positions.
     Positions([i32; JOINT_COUNT]),
-    /// read_id 0x02: position, effort, error code per joint.
-    PositionEffortError([RawJointFeedback; JOINT_COUNT]),
+    /// read_id 0x02: position, effort, error code per joint (boxed: 240 bytes).
+    PositionEffortError(Box<[RawJointFeedback; JOINT_COUNT]>),
     /// read_id 0xD0: latency timestamps (raw u32 words, joint-major, then t5 and t_usb).
     LatencyTest(Vec<u32>),
 }
@@ -386,7 +386,7 @@ pub fn encode_device_pdo(pdo: &DevicePdo) -> Vec<u8> {
         }
         DevicePdo::PositionEffortError(joints) => {
             p.push(PdoReadId::PositionEffortError as u8);
-            for j in joints {
+            for j in joints.iter() {
                 p.extend_from_slice(&j.position_raw.to_le_bytes());
                 p.extend_from_slice(&j.effort.to_le_bytes());
                 p.extend_from_slice(&j.error_code.to_le_bytes());
@@ -510,7 +510,7 @@ pub fn decode_device_frame(bytes: &[u8]) -> Result<DeviceFrame, CodecError> {
                         f.effort = f32::from_le_bytes([b[4], b[5], b[6], b[7]]);
                         f.error_code = u32::from_le_bytes([b[8], b[9], b[10], b[11]]);
                     }
-                    Ok(DeviceFrame::Pdo(DevicePdo::PositionEffortError(j)))
+                    Ok(DeviceFrame::Pdo(DevicePdo::PositionEffortError(Box::new(j))))
                 }
                 pdo_id::LATENCY_TEST => {
                     let mut words = Vec::with_capacity(LATENCY_RESULT_LEN / 4);

@@ -353,7 +353,7 @@ impl FakeState {
                     };
                     f[i] = RawJointFeedback { position_raw: raw(j), effort: effort as f32, error_code: self.error_codes[i] };
                 }
-                Some(DevicePdo::PositionEffortError(f))
+                Some(DevicePdo::PositionEffortError(Box::new(f)))
             }
         }
     }

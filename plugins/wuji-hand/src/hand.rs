@@ -280,8 +280,14 @@ impl<T: Transport> Hand<T> {
 
     /// Enable all joints. Send a target at the current position first
     /// ([`Hand::send_targets_rad`]) so the joints do not jump.
+    /// If enabling cannot be confirmed, the joints are disabled again (best effort).
     pub fn enable(&mut self) -> Result<(), HandError> {
-        self.set_enabled(true)
+        let r = self.set_enabled(true);
+        if r.is_err() {
+            let _ = self.set_enabled(false);
+            self.enabled = false;
+        }
+        r
     }
 
     /// Disable all joints (confirmed by read-back).

@@ -55,7 +55,7 @@ pub struct JointId {
 impl JointId {
     /// Joint from a flat index 0..20 (finger-major). `None` when out of range.
     pub fn from_flat(i: usize) -> Option<JointId> {
-        (i < JOINT_COUNT).then(|| JointId {
+        (i < JOINT_COUNT).then_some(JointId {
             finger: (i / JOINTS_PER_FINGER) as u8,
             joint: (i % JOINTS_PER_FINGER) as u8,
         })

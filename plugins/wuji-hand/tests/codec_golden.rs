@@ -249,7 +249,7 @@ mod props {
 
         /// Position encoding round-trips within one LSB inside +-pi.
         #[test]
-        fn position_roundtrip(rad in -3.14f64..3.14, rev in any::<bool>()) {
+        fn position_roundtrip(rad in -std::f64::consts::PI..std::f64::consts::PI, rev in any::<bool>()) {
             let back = raw_to_rad(rad_to_raw(rad, rev), rev);
             prop_assert!((back - rad).abs() < 1e-8);
         }

@@ -350,3 +350,13 @@ fn status_reports_firmware_voltage_and_temperatures() {
     assert_eq!(s.effort_limit_a, 1.5);
     assert_eq!(s.info.joint_firmware[0].to_string(), "6.4.0-J");
 }
+
+#[test]
+fn failed_enable_leaves_the_hand_disabled() {
+    let fake = FakeHand::new(FakeConfig::default());
+    // Joint 12's control word ignores writes: the enable is never confirmed.
+    fake.inject(Fault::IgnoreWrites { object: joint::CONTROL_WORD.at(JointId { finger: 3, joint: 0 }) });
+    let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
+    assert!(matches!(e, BackendError::Hand(HandError::Sdo(SdoError::Timeout { .. } | SdoError::ConfirmMismatch { .. }))), "{e}");
+    assert_eq!(fake.enabled_joints(), [false; JOINT_COUNT]);
+}
