@@ -18,9 +18,15 @@ model:
   d_ff: 256
   encoder_layers: 2
   decoder_layers: 1
-  z_dim: 64
+  z_dim: 96
   queries: 4
   fourier_octaves: 6
+  readout_tokens: 4
+  anchors_per_query: 2
+  token_hidden: 16
+  correspondence_sigma_m: 0.02
+  geometry_tokens: 32
+  kinematic_step_iterations: 6
 train:
   steps: 4500
   batch_per_body: 64

@@ -11,8 +11,10 @@ model:
   d_ff: 32
   encoder_layers: 1
   decoder_layers: 1
-  z_dim: 16
+  z_dim: 32
   queries: 4
+  anchors_per_query: 1
+  kinematic_step_iterations: 2
 train:
   steps: 12
   batch_per_body: 8

@@ -267,7 +267,7 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         use crate::latent::train::{self, Start};
     let bodies: Vec<Embodiment> = family.iter().map(Embodiment::load).collect::<Result<_, _>>()?;
     let templates: Vec<Template> = bodies.iter().map(|b| Template::load_or_build(b, &default_cache_dir()).map(|t| t.0)).collect::<Result<_, _>>()?;
-    let data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, b.spec.tokens.count, recipe.seed)).collect();
+    let data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, &recipe.model, recipe.seed)).collect();
     let mut r = recipe.clone();
     r.train.steps = steps + 2;
     r.train.checkpoint_every = u64::MAX;
@@ -296,24 +296,19 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         .iter()
         .map(|e| {
             let b = crate::latent::data::Batch::from_examples(d, vec![e.clone()]);
-            let (c, p, _, _, _) = train::batch_tensors(&b, &dev);
+            let (c, p) = train::contact_tensors(&b, &dev);
             model.encode(c, p)
         })
         .collect();
     let us = one.install(|| {
         let mut best = f64::INFINITY;
-        let mut poses = Vec::new();
-        let mut tok = vec![0f32; d.tokens.len() * crate::geometry::tokens::TOKEN_FEATURES];
-        let mut qn = vec![0f32; d.dof()];
         for _ in 0..3 {
             let t = Instant::now();
             for (e, z) in examples.iter().zip(&zs) {
-                d.token_features(&e.q_init, &mut poses, &mut tok);
-                d.norm.normalise_into(&e.q_init, &mut qn);
-                let tt = burn::tensor::Tensor::<3>::from_data(burn::tensor::TensorData::new(tok.clone(), [1, d.tokens.len(), crate::geometry::tokens::TOKEN_FEATURES]), &dev);
-                let qt = burn::tensor::Tensor::<2>::from_data(burn::tensor::TensorData::new(qn.clone(), [1, d.dof()]), &dev);
-                let res = model.decode(last, z.clone(), tt, qt);
-                std::hint::black_box(res.into_data());
+                let inputs = d.decoder_inputs(&[&e.q_init]);
+                let res = model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev));
+                let pred = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
+                std::hint::black_box(d.coding.apply(&e.q_init, &pred));
             }
             best = best.min(t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64);
         }
@@ -328,4 +323,61 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         decode_one_us: us,
         decode_one_body: d.body.model.name.clone(),
     })
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PluginBenchReport {
+    pub body: String,
+    pub dof: usize,
+    pub calls: usize,
+    pub plugin_us: f64,
+    pub in_process_us: f64,
+}
+
+/// Pins the calling process to one CPU (every thread it makes, the plugin's included).
+fn pin_to_one_core() {
+    // SAFETY: a zeroed cpu_set_t with one bit set, for this process (pid 0).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(0, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+/// Decode latency through a plugin on one core, beside the in-process decoder
+/// rebuilt from the same plugin's payload (the same computation without the C ABI).
+pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBenchReport> {
+    use crate::plugin::bundle::{unseal, Bundle};
+    use crate::plugin::loader::Plugin;
+    use crate::plugin::runtime::RuntimeDecoder;
+    pin_to_one_core();
+    let b = Embodiment::load(body)?;
+    let p = Plugin::load(file)?;
+    p.expect_body(&b)?;
+    let bytes = std::fs::read(file)?;
+    let (_, payload) = unseal(file, &bytes)?;
+    let local = RuntimeDecoder::from_bundle(Bundle::from_bytes(payload)?)?;
+    let (template, _) = crate::geometry::Template::load_or_build(&b, &crate::geometry::default_cache_dir())?;
+    let sampler = crate::synth::Sampler::new(&b.model, &template);
+    let mut sc = crate::synth::Scratch::default();
+    let cases: Vec<(Vec<f32>, Vec<f64>)> = (0..calls.max(1) as u64)
+        .map(|i| {
+            let e = sampler.example(4242, i, &mut sc);
+            Ok((local.encode(&e.contacts[..e.k])?, e.q_init))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let time = |f: &dyn Fn(&[f32], &[f64]) -> anyhow::Result<Vec<f64>>| -> anyhow::Result<f64> {
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            for (z, q) in &cases {
+                std::hint::black_box(f(z, q)?);
+            }
+            best = best.min(t.elapsed().as_secs_f64() * 1e6 / cases.len() as f64);
+        }
+        Ok(best)
+    };
+    let plugin_us = time(&|z, q| Ok(p.decode(z, q)?))?;
+    let in_process_us = time(&|z, q| Ok(local.decode(z, q)?))?;
+    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us })
 }

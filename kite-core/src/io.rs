@@ -75,6 +75,16 @@ impl TensorFile {
         SafeTensors::deserialize(&bytes).map_err(|e| format!("not a valid safetensors file: {e}"))?;
         Ok(TensorFile { bytes })
     }
+    pub fn from_bytes(bytes: Vec<u8>) -> Result<Self, String> {
+        SafeTensors::deserialize(&bytes).map_err(|e| format!("not a valid safetensors file: {e}"))?;
+        Ok(TensorFile { bytes })
+    }
+    /// Tensor names, sorted.
+    pub fn names(&self) -> Vec<String> {
+        let mut n: Vec<String> = self.st().names().into_iter().map(|s| s.to_string()).collect();
+        n.sort();
+        n
+    }
     fn st(&self) -> SafeTensors<'_> {
         SafeTensors::deserialize(&self.bytes).expect("validated in read")
     }

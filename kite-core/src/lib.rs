@@ -13,5 +13,7 @@ pub mod ik;
 pub mod io;
 pub mod latent;
 pub mod npz;
+pub mod onboard;
+pub mod plugin;
 pub mod synth;
 pub mod viz;

@@ -121,6 +121,56 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// The main job: from a body's YAML to a plugin decoder (template, synthesis,
+    /// shared latent space trained or extended, evaluation, plugin), with a report.
+    Onboard {
+        /// The embodiment YAML (e.g. embodiments/wuji.yaml).
+        yaml: PathBuf,
+        /// Recipe YAML (default: the embedded recipes/default.yaml).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Report and plugin directory (default: out/onboard/<body>).
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+        /// Where latent checkpoints live (<root>/<recipe>, <root>/<recipe>+<body>).
+        #[arg(long, default_value = "out/latent")]
+        latent_root: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Inspect and run plugin decoders (the files `kite onboard` emits).
+    Plugin {
+        #[command(subcommand)]
+        which: PluginCmd,
+    },
+    /// Decode held-out synthesized pairs in-process from a latent checkpoint (the reference a plugin must match).
+    Decode {
+        /// Latent checkpoint directory.
+        #[arg(long)]
+        latent: PathBuf,
+        /// The body's YAML.
+        #[arg(long)]
+        body: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        examples: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Bring-up of the physical Wuji hand (or its simulated device with --fake).
+    Hand {
+        #[command(subcommand)]
+        which: HandCmd,
+        /// Use the in-process simulated hand instead of USB.
+        #[arg(long, global = true)]
+        fake: bool,
+        /// USB serial number of the hand (when several are plugged in).
+        #[arg(long, global = true)]
+        serial: Option<String>,
+        /// The body whose joint limits the safety layer intersects with the device's.
+        #[arg(long, global = true, default_value = "embodiments/wuji.yaml")]
+        body: PathBuf,
+    },
     /// Benchmarks, each beside a reference measured in the same run.
     Bench {
         #[command(subcommand)]
@@ -129,7 +179,61 @@ enum Cmd {
 }
 
 #[derive(Subcommand)]
+enum HandCmd {
+    /// Firmware, features, serial number, voltage, temperatures, decoded joint errors.
+    Status,
+    /// The safety limits (factory-calibrated limits intersected with the body's), radians.
+    Limits,
+    /// Drive every joint to 0 rad (clamped into the limits) at the velocity limit.
+    Home {
+        #[arg(long, default_value_t = 10.0)]
+        timeout_s: f64,
+    },
+    /// Control-loop timing at a rate: missed deadlines and jitter.
+    Bench {
+        #[arg(long, default_value_t = 100.0)]
+        rate_hz: f64,
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+    },
+}
+
+#[derive(Subcommand)]
+enum PluginCmd {
+    /// Print a plugin's metadata, read through its C ABI.
+    Info {
+        file: PathBuf,
+        /// Also check that the plugin was built for this body.
+        #[arg(long)]
+        body: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Decode held-out synthesized pairs of the body through the plugin (JSON: z and q per pair).
+    Decode {
+        file: PathBuf,
+        /// The body being driven (the plugin must be built for it).
+        #[arg(long)]
+        body: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        examples: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Subcommand)]
 enum BenchCmd {
+    /// Decode latency through a plugin on one core, beside the in-process decoder in the same run.
+    Plugin {
+        file: PathBuf,
+        #[arg(long)]
+        body: PathBuf,
+        #[arg(long, default_value_t = 200)]
+        calls: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Latent-space training steps per second and the decoder's latency for one (z, q) on one thread.
     Latent {
         /// Recipe YAML (default: the embedded default recipe).
@@ -210,6 +314,36 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Synth { yaml, n, seed, out, shard_size, preview } => cli_synth(&yaml, n, seed, &out, shard_size, preview),
         Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
         Cmd::EvalDecoder { checkpoint, examples, ik_examples, json } => cli_eval(&checkpoint, examples, ik_examples, json),
+        Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
+        Cmd::Onboard { yaml, recipe, out, latent_root, json } => cli_onboard(&yaml, recipe, out, latent_root, json),
+        Cmd::Plugin { which: PluginCmd::Info { file, body, json } } => cli_plugin_info(&file, body, json),
+        Cmd::Plugin { which: PluginCmd::Decode { file, body, examples, seed } } => {
+            let plugin = kite_core::plugin::loader::Plugin::load(&file)?;
+            let b = Embodiment::load(&body)?;
+            plugin.expect_body(&b)?;
+            let out = decode_pairs(&b, examples, seed, |c| Ok(plugin.encode(c)?), |z, q| Ok(plugin.decode(z, q)?))?;
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            Ok(())
+        }
+        Cmd::Decode { latent, body, examples, seed } => {
+            let d = kite_core::plugin::runtime::RuntimeDecoder::from_checkpoint(&latent, &body)?;
+            let b = Embodiment::load(&body)?;
+            let out = decode_pairs(&b, examples, seed, |c| Ok(d.encode(c)?), |z, q| Ok(d.decode(z, q)?))?;
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            Ok(())
+        }
+        Cmd::Bench { which: BenchCmd::Plugin { file, body, calls, json } } => {
+            let r = bench::plugin(&file, &body, calls)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!("plugin decode latency, {} ({} DOF), one core, {} calls (best of 3 rounds):", r.body, r.dof, r.calls);
+                println!("  through the plugin (C ABI): {:>8.1} us per call (target: under 500 us)", r.plugin_us);
+                println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
+                println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
+            }
+            Ok(())
+        }
         Cmd::Bench { which: BenchCmd::Synth { body, n, seed, out, python, reference_script, json } } => {
             let r = bench::synth(&bench::SynthBenchOptions { body, n, seed, out, python, reference_script })?;
             if json {
@@ -514,13 +648,27 @@ fn cli_synth(yaml: &PathBuf, n: u64, seed: u64, out: &PathBuf, shard_size: usize
 }
 
 fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
-    println!("\n{:<16} {:>9} {:>9} {:>9} {:>7} | {:>8} {:>8} | {:>9} {:>8}", "body", "decoder", "q_init", "IK", "ratio", "normal", "unmasked", "dec us", "IK us");
-    println!("{:<16} {:>9} {:>9} {:>9} {:>7} | {:>8} {:>8} | {:>9} {:>8}", "", "mm", "mm", "mm", "", "deg", "motion", "/sample", "/sample");
+    println!("\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked");
+    println!(
+        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>7}",
+        "body", "decoder", "q_init", "IK", "ratio", "point", "q_init", "ratio", "normal", "unmasked", "dec us", "IK us"
+    );
+    println!("{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>7}", "", "mm", "mm", "mm", "", "mm", "mm", "", "deg", "motion", "/sample", "/sample");
     for e in evals {
         println!(
-            "{:<16} {:>9.2} {:>9.2} {:>9.2} {:>7.2} | {:>8.2} {:>8.4} | {:>9.1} {:>8.1}",
-            e.body, e.decoder.contact_error_mm, e.q_init.contact_error_mm, e.ik.contact_error_mm, e.ratio_to_q_init,
-            e.decoder.normal_error_deg, e.decoder.unmasked_motion, e.decoder.us_per_sample, e.ik.us_per_sample
+            "{:<16} {:>8.2} {:>8.2} {:>7.2} {:>6.2} | {:>8.2} {:>8.2} {:>6.2} | {:>7.2} {:>8.4} | {:>8.1} {:>7.1}",
+            e.body,
+            e.decoder.contact_error_mm,
+            e.q_init.contact_error_mm,
+            e.ik.contact_error_mm,
+            e.ratio_to_q_init,
+            e.decoder.selected_point_error_mm,
+            e.q_init.selected_point_error_mm,
+            e.selected_point_ratio,
+            e.decoder.normal_error_deg,
+            e.decoder.unmasked_motion,
+            e.decoder.us_per_sample,
+            e.ik.us_per_sample
         );
     }
 }
@@ -573,12 +721,12 @@ fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend
         (None, false) => train::Start::Fresh,
     };
     let fam = load_family(&paths)?;
-    let data: Vec<BodyData> = fam.bodies.iter().zip(&fam.templates).map(|(b, t)| BodyData::new(b, t, b.spec.tokens.count, r.seed)).collect();
+    let data: Vec<BodyData> = fam.bodies.iter().zip(&fam.templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
     let out = out.unwrap_or_else(|| PathBuf::from("out/latent").join(&r.name));
     {
         let dev = train::device(r.device)?;
-        let dofs: Vec<usize> = data.iter().map(|d| d.dof()).collect();
-        let m = r.model.init(&dofs, &dev);
+        let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
+        let m = r.model.init(&shapes, &dev);
         let (shared, head, enc) = m.parameter_counts(0);
         println!(
             "family: {}; model: encoder {enc} parameters, shared decoder {shared}, {} projector {head} -> {:.1}% of its decoder shared",
@@ -625,12 +773,12 @@ fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, json: boo
         fam_paths.push(p);
     }
     let fam = load_family(&fam_paths)?;
-    let data: Vec<BodyData> = fam.bodies.iter().zip(&fam.templates).map(|(b, t)| BodyData::new(b, t, b.spec.tokens.count, r.seed)).collect();
+    let data: Vec<BodyData> = fam.bodies.iter().zip(&fam.templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
     let members = train::family_members(&data);
     train::check_family(ck, &info, &members, false)?;
     let dev = train::device(r.device)?;
-    let dofs: Vec<usize> = data.iter().map(|d| d.dof()).collect();
-    let model = train::Checkpoint::load_model(ck, r.model.init(&dofs, &dev), false)?;
+    let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
+    let model = train::Checkpoint::load_model(ck, r.model.init(&shapes, &dev), false)?;
     let n = examples.unwrap_or(r.eval.examples_per_body);
     let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, n, ik_examples, &dev)).collect();
     if json {
@@ -640,4 +788,142 @@ fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, json: boo
         print_eval(&evals);
     }
     Ok(())
+}
+
+#[derive(serde::Serialize)]
+struct DecodedPair {
+    q_init: Vec<f64>,
+    z: Vec<f32>,
+    q: Vec<f64>,
+}
+
+/// Held-out-style pairs of `body` (seed `seed`), encoded and decoded by the given functions.
+fn decode_pairs(
+    body: &Embodiment,
+    n: usize,
+    seed: u64,
+    encode: impl Fn(&[[f64; 6]]) -> Result<Vec<f32>>,
+    decode: impl Fn(&[f32], &[f64]) -> Result<Vec<f64>>,
+) -> Result<Vec<DecodedPair>> {
+    let (template, _) = kite_core::geometry::Template::load_or_build(body, &kite_core::geometry::default_cache_dir())?;
+    let sampler = kite_core::synth::Sampler::new(&body.model, &template);
+    let mut sc = kite_core::synth::Scratch::default();
+    (0..n as u64)
+        .map(|i| {
+            let e = sampler.example(seed, i, &mut sc);
+            let z = encode(&e.contacts[..e.k])?;
+            let q = decode(&z, &e.q_init)?;
+            Ok(DecodedPair { q_init: e.q_init, z, q })
+        })
+        .collect()
+}
+
+fn cli_plugin_info(file: &PathBuf, body: Option<PathBuf>, json: bool) -> Result<()> {
+    use kite_core::plugin::abi::*;
+    let p = kite_core::plugin::loader::Plugin::load(file)?;
+    if let Some(b) = &body {
+        p.expect_body(&Embodiment::load(b)?)?;
+    }
+    if json {
+        println!("{}", p.string(KEY_METADATA_JSON)?);
+        return Ok(());
+    }
+    let m = p.meta();
+    println!("plugin {}", file.display());
+    println!("  ABI version {}, KITE {}", p.info.abi_version, p.string(KEY_KITE_VERSION)?);
+    println!("  body `{}`, content hash {}", p.string(KEY_BODY_NAME)?, p.string(KEY_CONTENT_HASH)?);
+    println!("  latent space: dim(Z) = {}, recipe `{}`, family {} (step {})", p.info.z_dim, p.string(KEY_RECIPE)?, m.family.join(", "), m.latent_step);
+    println!("  psi: up to {} contacts of {} values (world position m, unit normal)", p.info.max_contacts, p.info.contact_features);
+    println!("  configuration: {} slots{}", p.info.dof, if p.info.floating_base == 1 { " (floating base: translation m, 6D rotation, then joints)" } else { "" });
+    for s in 0..p.info.dof as usize {
+        let (lo, hi) = p.slot_limits(s)?;
+        println!("    {s:>3} {:<28} [{lo:>9.4}, {hi:>9.4}]", p.slot_name(s)?);
+    }
+    if let Some(b) = body {
+        println!("  built for {}: yes", b.display());
+    }
+    Ok(())
+}
+
+fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, latent_root: PathBuf, json: bool) -> Result<()> {
+    use kite_core::latent::recipe::Recipe;
+    use kite_core::onboard::{onboard, Event, OnboardOptions};
+    let (r, dir) = match &recipe {
+        Some(p) => Recipe::load(p)?,
+        None => (Recipe::from_yaml(std::path::Path::new("recipes/default.yaml (embedded)"), kite_core::latent::recipe::DEFAULT_RECIPE)?, PathBuf::from("recipes")),
+    };
+    let body = Embodiment::load(yaml)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("out/onboard").join(&body.model.name));
+    let library = kite_core::plugin::emit::generic_library()?;
+    let opts = OnboardOptions { yaml: yaml.clone(), recipe: r, recipe_dir: dir, out, latent_root, library };
+    let bar = std::sync::Mutex::new(None::<indicatif::ProgressBar>);
+    let report = onboard(&opts, &|e| {
+        let mut b = bar.lock().unwrap();
+        match e {
+            Event::StageStart { stage, total } => {
+                *b = Some(progress_bar(total, stage));
+            }
+            Event::Progress { done, message } => {
+                if let Some(pb) = b.as_ref() {
+                    pb.set_position(done);
+                    if !message.is_empty() {
+                        pb.set_message(message);
+                    }
+                }
+            }
+            Event::StageEnd { stage, seconds, note } => {
+                if let Some(pb) = b.take() {
+                    pb.finish_and_clear();
+                }
+                if !json {
+                    println!("{stage:>10}  {seconds:>7.1} s  {note}");
+                }
+            }
+        }
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("\nonboarded `{}` in {:.1} s ({})", report.body, report.total_s, report.stages.iter().map(|s| format!("{} {:.0}%", s.stage, 100.0 * s.seconds / report.total_s)).collect::<Vec<_>>().join(", "));
+    print_eval(std::slice::from_ref(&report.eval));
+    println!("\nplugin: {}\nreport: {}", report.plugin.display(), opts.out.join("report.md").display());
+    Ok(())
+}
+
+fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf) -> Result<()> {
+    use kite_wuji::backend::{control_loop_timing, BackendConfig, HandBackend};
+    use kite_wuji::fake::{FakeConfig, FakeHand};
+    use kite_wuji::safety::BodyLimits;
+    use std::time::Duration;
+    let b = Embodiment::load(body)?;
+    let limits = BodyLimits::new(b.model.layout.slots.iter().filter(|s| s.joint.is_some()).map(|s| (s.name.clone(), [s.lower, s.upper])));
+    fn go<T: kite_wuji::transport::Transport>(which: HandCmd, t: T, limits: &BodyLimits) -> Result<()> {
+        if let HandCmd::Bench { rate_hz, seconds } = which {
+            let r = control_loop_timing(t, rate_hz, Duration::from_secs_f64(seconds))?;
+            println!("{r}");
+            return Ok(());
+        }
+        let mut hand = HandBackend::start(t, limits, BackendConfig::default())?;
+        match which {
+            HandCmd::Status => println!("{:#?}", hand.status()?),
+            HandCmd::Limits => {
+                for ((n, l), f) in hand.joint_names().iter().zip(hand.limits()).zip(hand.factory_limits()) {
+                    println!("{n:<24} [{:>8.4}, {:>8.4}] rad   (factory [{:>8.4}, {:>8.4}])", l.lower_rad, l.upper_rad, f.lower_rad, f.upper_rad);
+                }
+            }
+            HandCmd::Home { timeout_s } => println!("{:#?}", hand.home(Duration::from_secs_f64(timeout_s))?),
+            HandCmd::Bench { .. } => unreachable!("handled above"),
+        }
+        hand.stop()?;
+        Ok(())
+    }
+    if fake {
+        let f = FakeHand::new(FakeConfig::default());
+        go(which, f.transport(), &limits)
+    } else {
+        let t = kite_wuji::usb::UsbTransport::open(&kite_wuji::usb::UsbFilter { serial, ..Default::default() })
+            .context("opening the Wuji hand over USB (see plugins/wuji-hand/README.md for the udev rule); use --fake for the simulated hand")?;
+        go(which, t, &limits)
+    }
 }

@@ -8,6 +8,7 @@ use kite_core::embodiment::Embodiment;
 use kite_core::geometry::Template;
 use kite_core::latent::data::BodyData;
 use kite_core::latent::eval::encode_sets;
+use kite_core::latent::model::HeadShape;
 use kite_core::latent::recipe::Recipe;
 use kite_core::latent::train::{self, Checkpoint, Start};
 
@@ -31,7 +32,7 @@ fn fam(names: &[&str]) -> Fam {
 }
 
 fn data<'a>(f: &'a Fam, r: &Recipe) -> Vec<BodyData<'a>> {
-    f.bodies.iter().zip(&f.templates).map(|(b, t)| BodyData::new(b, t, 32, r.seed)).collect()
+    f.bodies.iter().zip(&f.templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect()
 }
 
 fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
@@ -52,7 +53,8 @@ fn psi_is_permutation_invariant() {
     let f = fam(&["robotiq_2f85", "barrett"]);
     let d = data(&f, &r);
     let dev = train::device(r.device).unwrap();
-    let model = r.model.init(&[10, 13], &dev);
+    let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+    let model = r.model.init(&shapes, &dev);
     let batch = d[1].batch(1, 0, 64);
     let sets: Vec<Vec<[f64; 6]>> = batch.examples.iter().map(|e| e.contacts[..e.k].to_vec()).collect();
     let shuffled: Vec<Vec<[f64; 6]>> = sets.iter().map(|s| s.iter().rev().cloned().collect()).collect();
@@ -71,7 +73,9 @@ fn psi_is_permutation_invariant() {
 fn decoder_parameters_are_mostly_shared() {
     let (r, _) = Recipe::load(&root().join("recipes/default.yaml")).unwrap();
     let dev = train::device(r.device).unwrap();
-    let m = r.model.init(&[10, 13, 25, 29, 9], &dev);
+    // Floating bases: 9 configuration slots, 6 residual values (see data::ResidualCoding).
+    let shapes: Vec<HeadShape> = [10, 13, 25, 29, 9].iter().map(|&dof| HeadShape { dof, out_dim: dof - 3 }).collect();
+    let m = r.model.init(&shapes, &dev);
     for (i, dof) in [10, 13, 25, 29, 9].iter().enumerate() {
         let (shared, head, _) = m.parameter_counts(i);
         let frac = shared as f64 / (shared + head) as f64;
@@ -164,10 +168,70 @@ fn extension_adds_a_body_and_bad_checkpoints_are_refused() {
     bytes.truncate(bytes.len() / 2);
     std::fs::write(bad_ck.join("model.safetensors"), bytes).unwrap();
     let dev = train::device(r.device).unwrap();
-    let e = Checkpoint::load_model(&bad_ck, r.model.init(&[10, 13], &dev), false).unwrap_err().to_string();
+    let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+    let e = Checkpoint::load_model(&bad_ck, r.model.init(&shapes, &dev), false).unwrap_err().to_string();
     assert!(e.contains("model.safetensors") && e.contains("corrupted"), "{e}");
     // A checkpoint.json that is not one.
     std::fs::write(bad_ck.join("checkpoint.json"), "{ not json").unwrap();
     let e = Checkpoint::read_info(&bad_ck).unwrap_err().to_string();
     assert!(e.contains("not a KITE checkpoint"), "{e}");
+}
+
+#[test]
+fn residual_coding_round_trips_to_q_goal() {
+    let r = tiny();
+    let f = fam(&["robotiq_2f85", "barrett"]);
+    for x in &data(&f, &r) {
+        let b = x.batch(3, 0, 48);
+        let od = b.out_dim;
+        assert_eq!(od, x.dof() - 3, "floating base: 3 + 3 residual values instead of 9 slots");
+        for (i, e) in b.examples.iter().enumerate() {
+            let q = x.coding.apply(&e.q_init, &b.target[i * od..(i + 1) * od]);
+            for s in 0..x.dof() {
+                assert!((q[s] - e.q_goal[s]).abs() < 1e-6, "{}: slot {s}: {} vs q_goal {}", x.body.model.name, q[s], e.q_goal[s]);
+            }
+        }
+    }
+}
+
+#[test]
+fn decoder_jacobian_matches_finite_differences() {
+    // The kinematic step's Jacobian: token positions in the base frame at q (units of
+    // the 5 mm translation noise) per unit of each residual coordinate.
+    let r = tiny();
+    let f = fam(&["robotiq_2f85", "barrett"]);
+    for x in &data(&f, &r) {
+        let e = x.batch(11, 0, 1).examples.remove(0);
+        let q = &e.q_init;
+        let t = x.tokens.len();
+        let od = x.coding.dim();
+        let base = x.decoder_inputs(&[q]);
+        let (r0, t0) = x.coding.base_frame(q);
+        let world = |inp: &kite_core::latent::data::DecoderInputs, i: usize| {
+            let s = kite_core::latent::model::POSITION_SCALE_M as f64;
+            let w = &inp.tokens[i * 9..i * 9 + 3];
+            nalgebra::Vector3::new(w[0] as f64 * s, w[1] as f64 * s, w[2] as f64 * s)
+        };
+        let h = 1e-2;
+        let mut worst: f64 = 0.0;
+        for o in 0..od {
+            let mut step = vec![0.0f32; od];
+            step[o] = h as f32;
+            let qp = x.coding.apply(q, &step);
+            step[o] = -h as f32;
+            let qm = x.coding.apply(q, &step);
+            let (ip, im) = (x.decoder_inputs(&[&qp]), x.decoder_inputs(&[&qm]));
+            for i in 0..t {
+                let d = r0.transpose() * (world(&ip, i) - world(&im, i)) / (2.0 * h) / kite_core::synth::SD_TRANSLATION_M;
+                for k in 0..3 {
+                    let j = base.jacobian[(3 * i + k) * od + o] as f64;
+                    worst = worst.max((j - d[k]).abs());
+                }
+            }
+        }
+        let _ = t0;
+        println!("{}: max |J - finite difference| = {worst:.2e} (units of 5 mm per residual unit)", x.body.model.name);
+        // f32 token positions limit the finite difference to about 1e-3 here.
+        assert!(worst < 1e-2, "{}: Jacobian off by {worst}", x.body.model.name);
+    }
 }

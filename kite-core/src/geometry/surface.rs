@@ -205,3 +205,45 @@ impl QueryShape {
         (proj.point - q).length() as f64
     }
 }
+
+/// Distance from a world point to a body's contact-capable surface at a
+/// configuration: the measure of whether a requested contact is realised by
+/// *some* part of the body (paper Sec. 3.2: an intent names a contact, not the
+/// link or point that must make it). Rigid links: exact point-to-surface
+/// distance to their collision geometry (parry). A skinned body (MANO): the
+/// distance to the nearest template point, so it includes the template's
+/// spacing.
+pub struct SurfaceProbe {
+    /// (link, link-to-geometry pose, shape) of every contact-capable geometry.
+    shapes: Vec<(usize, crate::embodiment::model::Pose64, QueryShape)>,
+    skinned: bool,
+}
+
+impl SurfaceProbe {
+    pub fn new(body: &crate::embodiment::Embodiment) -> SurfaceProbe {
+        let m = &body.model;
+        let mut shapes = Vec::new();
+        for &l in &body.contact_links {
+            for g in &m.links[l].geometry {
+                shapes.push((l, g.origin, QueryShape::new(&g.shape)));
+            }
+        }
+        SurfaceProbe { shapes, skinned: m.skin.is_some() }
+    }
+
+    /// Distance (m) from world point `p` to the surface, with link poses `poses`
+    /// (world frame) and, for a skinned body, the template points in the world frame.
+    pub fn distance(&self, p: &Point3<f64>, poses: &[crate::embodiment::model::Pose64], skinned_points: &[Point3<f64>]) -> f64 {
+        if self.skinned {
+            return skinned_points.iter().map(|x| (x - p).norm()).fold(f64::INFINITY, f64::min);
+        }
+        self.shapes
+            .iter()
+            .map(|(l, origin, q)| q.distance_to_surface(&((poses[*l] * origin).inverse() * p)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    pub fn is_skinned(&self) -> bool {
+        self.skinned
+    }
+}

@@ -1,8 +1,14 @@
 //! Decoder evaluation on held-out synthesized pairs (a stream the training
 //! never draws from), measured in the workspace and not only in joint space:
 //!
-//! - contact error: mean distance between FK(decoded q) at the selected
-//!   template points and the requested contact positions (mm), and the angle
+//! - contact error: mean distance from each requested contact position to the
+//!   body's contact-capable surface at the decoded q (mm; exact distance to
+//!   the collision geometry, see [`SurfaceProbe`]). An intent asks for a
+//!   contact, not for a particular body point (paper Sec. 3.2), and the
+//!   decoder is never told which template point the synthesis picked, so this
+//!   is the measure of whether the requested contact is realised;
+//! - selected-point error: the stricter distance between FK(decoded q) at the
+//!   template points the synthesis picked and the contacts (mm), and the angle
 //!   between the normals there (degrees);
 //! - joint-space error against q_goal (RMS over joint slots, radians or metres);
 //! - motion of unmasked joints (mean |q - q_init| over joint slots with m = 0);
@@ -21,12 +27,16 @@ use super::data::{Batch, BodyData, EVAL_STREAM};
 use super::model::LatentModel;
 use super::train::batch_tensors;
 use crate::embodiment::model::Pose64;
+use crate::geometry::surface::SurfaceProbe;
 use crate::ik::{dls_ik, IkOptions};
 use crate::synth::Example;
 
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct Figures {
+    /// Requested contact to the body's surface.
     pub contact_error_mm: f64,
+    /// Requested contact to the template point the synthesis picked.
+    pub selected_point_error_mm: f64,
     pub normal_error_deg: f64,
     pub joint_rmse: f64,
     pub unmasked_motion: f64,
@@ -42,21 +52,18 @@ pub struct BodyEval {
     pub ik: Figures,
     /// decoder contact error / q_init contact error.
     pub ratio_to_q_init: f64,
+    /// The same for the selected-point error.
+    pub selected_point_ratio: f64,
 }
 
 /// Decodes a batch: returns q for every example (f64, the body's layout).
 pub fn decode_batch(model: &LatentModel, body: usize, data: &BodyData, batch: &Batch, device: &Device) -> Vec<Vec<f64>> {
-    let (c, p, t, q, _) = batch_tensors(batch, device);
+    let (c, p, inputs, _) = batch_tensors(batch, device);
     let z = model.encode(c, p);
-    let res = model.decode(body, z, t, q);
+    let res = model.decode(body, z, inputs);
     let v: Vec<f32> = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
-    let dof = batch.dof;
-    batch
-        .examples
-        .iter()
-        .enumerate()
-        .map(|(i, e)| (0..dof).map(|s| e.q_init[s] + v[i * dof + s] as f64 * data.norm.residual[s]).collect())
-        .collect()
+    let od = batch.out_dim;
+    batch.examples.iter().enumerate().map(|(i, e)| data.coding.apply(&e.q_init, &v[i * od..(i + 1) * od])).collect()
 }
 
 /// Encodes contact sets (world frame: position, normal) into z.
@@ -71,8 +78,9 @@ pub fn encode_sets(model: &LatentModel, sets: &[Vec<[f64; 6]>], device: &Device)
     v.chunks(zd).map(<[f32]>::to_vec).collect()
 }
 
-fn figures(data: &BodyData, examples: &[Example], qs: &[Vec<f64>]) -> Figures {
+fn figures(data: &BodyData, probe: &SurfaceProbe, examples: &[Example], qs: &[Vec<f64>]) -> Figures {
     let m = &data.body.model;
+    let mut se = 0.0;
     let j0 = m.layout.joint_offset();
     let mut poses: Vec<Pose64> = vec![Pose64::identity(); data.plan.n_links()];
     let (mut ce, mut ne, mut npts) = (0.0, 0.0, 0usize);
@@ -81,10 +89,13 @@ fn figures(data: &BodyData, examples: &[Example], qs: &[Vec<f64>]) -> Figures {
     for (e, q) in examples.iter().zip(qs) {
         data.plan.forward(q, &mut poses);
         let skin = data.template.skin_state(m, q, &poses);
+        let skinned: Vec<Point3<f64>> = if probe.is_skinned() { data.template.world_all(m, q, &poses).0 } else { Vec::new() };
         for j in 0..e.k {
             let (x, n) = data.template.world_point(m, &poses, skin.as_ref(), e.indices[j] as usize);
             let c = &e.contacts[j];
-            ce += (x - Point3::new(c[0], c[1], c[2])).norm();
+            let cp = Point3::new(c[0], c[1], c[2]);
+            ce += (x - cp).norm();
+            se += probe.distance(&cp, &poses, &skinned);
             let cn = Vector3::new(c[3], c[4], c[5]);
             ne += n.normalize().dot(&cn).clamp(-1.0, 1.0).acos();
             npts += 1;
@@ -99,7 +110,8 @@ fn figures(data: &BodyData, examples: &[Example], qs: &[Vec<f64>]) -> Figures {
         }
     }
     Figures {
-        contact_error_mm: 1e3 * ce / npts.max(1) as f64,
+        contact_error_mm: 1e3 * se / npts.max(1) as f64,
+        selected_point_error_mm: 1e3 * ce / npts.max(1) as f64,
         normal_error_deg: (ne / npts.max(1) as f64).to_degrees(),
         joint_rmse: (jse / jn.max(1) as f64).sqrt(),
         unmasked_motion: um / un.max(1) as f64,
@@ -109,21 +121,33 @@ fn figures(data: &BodyData, examples: &[Example], qs: &[Vec<f64>]) -> Figures {
 
 /// Evaluates body `index` of the family on `n` held-out pairs; IK on the first `n_ik` of them.
 pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_ik: usize, device: &Device) -> BodyEval {
-    let batch = data.batch(data.seed ^ EVAL_STREAM, 0, n);
+    let batch = data.batch(held_out_seed(data), 0, n);
+    evaluate_examples(model, index, data, batch.examples, n_ik, device)
+}
+
+/// The stream the held-out pairs of a body come from (never drawn by training).
+pub fn held_out_seed(data: &BodyData) -> u64 {
+    data.seed ^ EVAL_STREAM
+}
+
+/// Evaluates body `index` on given examples; IK on the first `n_ik`.
+pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, examples: Vec<Example>, n_ik: usize, device: &Device) -> BodyEval {
+    let n = examples.len();
     let t = Instant::now();
     let mut qs = Vec::with_capacity(n);
-    for chunk in batch.examples.chunks(256) {
+    for chunk in examples.chunks(256) {
         let b = Batch::from_examples(data, chunk.to_vec());
         qs.extend(decode_batch(model, index, data, &b, device));
     }
     let dec_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
-    let mut decoder = figures(data, &batch.examples, &qs);
+    let probe = SurfaceProbe::new(data.body);
+    let mut decoder = figures(data, &probe, &examples, &qs);
     decoder.us_per_sample = dec_us;
-    let init: Vec<Vec<f64>> = batch.examples.iter().map(|e| e.q_init.clone()).collect();
-    let q_init = figures(data, &batch.examples, &init);
+    let init: Vec<Vec<f64>> = examples.iter().map(|e| e.q_init.clone()).collect();
+    let q_init = figures(data, &probe, &examples, &init);
     let n_ik = n_ik.min(n);
     let t = Instant::now();
-    let ik_q: Vec<Vec<f64>> = batch.examples[..n_ik]
+    let ik_q: Vec<Vec<f64>> = examples[..n_ik]
         .iter()
         .map(|e| {
             let idx: Vec<usize> = e.indices[..e.k].iter().map(|&i| i as usize).collect();
@@ -132,12 +156,13 @@ pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_
         })
         .collect();
     let ik_us = t.elapsed().as_secs_f64() * 1e6 / n_ik.max(1) as f64;
-    let mut ik = figures(data, &batch.examples[..n_ik], &ik_q);
+    let mut ik = figures(data, &probe, &examples[..n_ik], &ik_q);
     ik.us_per_sample = ik_us;
     BodyEval {
         body: data.body.model.name.clone(),
         examples: n,
         ratio_to_q_init: decoder.contact_error_mm / q_init.contact_error_mm,
+        selected_point_ratio: decoder.selected_point_error_mm / q_init.selected_point_error_mm,
         decoder,
         q_init,
         ik,

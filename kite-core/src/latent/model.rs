@@ -1,19 +1,35 @@
 //! The latent intent space (paper Sec. 3.2-3.3, appendix A.1.2) in burn.
 //!
-//! - Encoder psi: each contact (position / `POSITION_SCALE_M`, normal) is
-//!   embedded by a linear layer; a learnable read-out token is prepended; a
-//!   pre-norm Transformer encoder runs over the set with padded contacts masked
-//!   out (no positional encoding, so psi is permutation-invariant); the
-//!   read-out token, layer-normalised and projected, is z.
-//! - Decoder g^e: z is unpacked into `queries` intent query tokens; the body
-//!   tokens at q_init (position / `POSITION_SCALE_M` and 6D orientation) are
-//!   embedded; a pre-norm Transformer decoder lets the queries attend to the
-//!   body tokens (cross-attention, plus self-attention among the queries);
-//!   the attended queries, flattened, together with a projection of the
-//!   normalised q_init, go through a shared MLP; the body's output projector
-//!   gives the residual q_goal - q_init in normalised units.
+//! - Encoder psi: each contact (position / `POSITION_SCALE_M` with Fourier
+//!   features, normal) is embedded by a linear layer; `readout_tokens`
+//!   learnable read-out tokens are prepended; a pre-norm Transformer encoder
+//!   runs over the set with padded contacts masked out (no positional
+//!   encoding, so psi is permutation-invariant); the read-out tokens,
+//!   layer-normalised and projected, concatenated, are z. (The paper names one
+//!   read-out token; several let psi keep several contacts apart at this
+//!   small width. `readout_tokens: 1` is the paper's form.)
+//! - Decoder g^e: z is unpacked into `queries` intent query tokens, each with
+//!   `anchors_per_query` anchors: a position and a direction in the workspace
+//!   frame (appendix A.1.2: "both sets of tokens lie in the same workspace
+//!   frame"). The body tokens at q_init (position and orientation) are the
+//!   other token set. Correspondence: every body token attends over the
+//!   anchors (and a learnt "no contact" slot) with logits from their distance
+//!   and the agreement of their directions; the attention gives each token a
+//!   displacement toward the contacts it should realise, rotated into the
+//!   frame of the base at q_init. These geometric features join the token
+//!   embedding; the intent queries cross-attend to the body tokens
+//!   (Transformer decoder); the attended queries, flattened, with a
+//!   projection of the normalised q_init, go through a shared MLP whose output
+//!   the body's projector maps to the residual q_init -> q_goal in the base
+//!   frame (see `data::ResidualCoding`). Added to it: a kinematic step, the
+//!   residual that best moves the body tokens by their displacements (learnt
+//!   corrections added) weighted by their attention mass (learnt factors
+//!   applied), (J^T M J + lambda I) dx = J^T M d with J the tokens' Jacobian
+//!   at q_init from the body's kinematics, solved by a few differentiable
+//!   conjugate-gradient iterations.
 //!
-//! Shared across bodies: the encoder, the unpacker, the token embedding, the
+//! Shared across bodies: the encoder (with its anchor pointers), the unpacker,
+//! the correspondence block and kinematic step, the token embedding, the
 //! cross-attention decoder and the MLP. Body-specific (the action-space
 //! projectors): the q_init input projection and the output projection.
 
@@ -23,11 +39,12 @@ use burn::nn::transformer::{
     TransformerEncoderInput,
 };
 use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::tokens::TOKEN_FEATURES;
-use crate::synth::{CONTACT_FEATURES, K_MAX};
+use crate::synth::{CONTACT_FEATURES, K_MAX, SD_TRANSLATION_M};
 
 /// Workspace positions are divided by this before entering the networks, metres
 /// (the synthesized base translation spans +-0.40 m, paper appendix A.1.1).
@@ -49,6 +66,80 @@ pub struct ModelConfig {
     /// Fourier features of positions: sin/cos at pi * 2^k for k < this (0 = raw positions only).
     #[serde(default)]
     pub fourier_octaves: usize,
+    /// Read-out tokens of psi; z is their projections concatenated (z_dim must be a multiple).
+    #[serde(default = "one")]
+    pub readout_tokens: usize,
+    /// Anchors (workspace position + direction) per intent query.
+    #[serde(default = "two")]
+    pub anchors_per_query: usize,
+    /// Width of the per-token geometric features.
+    #[serde(default = "sixteen")]
+    pub token_hidden: usize,
+    /// Initial distance scale of the correspondence attention, metres.
+    #[serde(default = "default_sigma")]
+    pub correspondence_sigma_m: f64,
+    /// Template points (farthest-point order) the decoder's correspondence
+    /// and kinematic step use; the first `tokens.count` of the body (32) are
+    /// also the cross-attention's body tokens.
+    #[serde(default)]
+    pub geometry_tokens: usize,
+    /// Conjugate-gradient iterations of the kinematic step (0: none), see [`SharedDecoder::forward`].
+    #[serde(default = "default_cg")]
+    pub kinematic_step_iterations: usize,
+}
+
+fn default_cg() -> usize {
+    6
+}
+
+fn one() -> usize {
+    1
+}
+fn two() -> usize {
+    2
+}
+fn sixteen() -> usize {
+    16
+}
+fn default_sigma() -> f64 {
+    0.02
+}
+
+/// Scale of the anchor pointer logits (over layer-normalised contact
+/// features): large enough that each anchor starts pointing at mostly one
+/// contact rather than at the centroid of the set.
+pub const POINTER_SHARPNESS: f32 = 6.0;
+
+/// Values per anchor in z: position (3, workspace frame / `POSITION_SCALE_M`) + direction (3).
+pub const ANCHOR_FEATURES: usize = 6;
+
+/// Per-token geometric features: displacement (3, base frame, units of the
+/// q_init translation noise), attended anchor direction (3, base frame), attention mass (1).
+pub const GEO_FEATURES: usize = 7;
+
+/// The decoder's inputs for a batch (see `data::DecoderInputs`).
+pub struct DecoderTensors {
+    /// [B, T, TOKEN_FEATURES] world frame, positions scaled.
+    pub tokens: Tensor<3>,
+    /// [B, T, 3] world-frame normals.
+    pub normals: Tensor<3>,
+    /// [B, T, TOKEN_FEATURES] base frame at q_init, positions scaled.
+    pub tokens_body: Tensor<3>,
+    /// [B, 3, 3] world-from-base rotation at q_init.
+    pub base_rotation: Tensor<3>,
+    /// [B, dof] normalised q_init.
+    pub q_norm: Tensor<2>,
+    /// [B, T * 3, out_dim] Jacobian of the token positions (base frame) w.r.t. the residual coordinates.
+    pub jacobian: Tensor<3>,
+    /// The first this many tokens are the cross-attention's body tokens.
+    pub attention_tokens: usize,
+}
+
+/// Shape of one body's projectors.
+#[derive(Debug, Clone, Copy)]
+pub struct HeadShape {
+    pub dof: usize,
+    pub out_dim: usize,
 }
 
 /// `[..., 3]` positions (scaled) -> `[..., 3 + 6 * octaves]`: the positions, then
@@ -69,7 +160,11 @@ pub fn fourier(x: Tensor<3>, octaves: usize) -> Tensor<3> {
 #[derive(Module, Debug)]
 pub struct Encoder {
     octaves: usize,
+    readouts: usize,
+    anchors: usize,
     embed: Linear,
+    pointer_norm: LayerNorm,
+    pointer: Linear,
     readout: Param<Tensor<3>>,
     layers: TransformerEncoder,
     norm: LayerNorm,
@@ -80,12 +175,22 @@ pub struct Encoder {
 pub struct SharedDecoder {
     octaves: usize,
     unpack: Linear,
+    log_sigma: Param<Tensor<1>>,
+    log_damping: Param<Tensor<1>>,
+    step_gain: Param<Tensor<1>>,
+    cg_iterations: usize,
+    normal_gain: Param<Tensor<1>>,
+    null_logit: Param<Tensor<1>>,
+    geo_in: Linear,
+    geo_hidden: Linear,
+    step_refine: Linear,
     token_embed: Linear,
     cross: TransformerDecoder,
     mlp_in: Linear,
     mlp_hidden: Linear,
     act: Gelu,
     queries: usize,
+    anchors: usize,
     d_model: usize,
 }
 
@@ -111,21 +216,48 @@ impl ModelConfig {
         if self.z_dim == 0 || self.queries == 0 || self.d_ff == 0 || self.encoder_layers == 0 || self.decoder_layers == 0 {
             return Err("model: z_dim, queries, d_ff, encoder_layers and decoder_layers must be at least 1".into());
         }
+        let anchor_dims = self.anchor_count() * ANCHOR_FEATURES;
+        if self.readout_tokens == 0 || self.z_dim <= anchor_dims || (self.z_dim - anchor_dims) % self.readout_tokens != 0 {
+            return Err(format!(
+                "model.z_dim ({}) must be {anchor_dims} (queries x anchors_per_query x {ANCHOR_FEATURES} anchor values) plus a positive multiple of model.readout_tokens ({})",
+                self.z_dim, self.readout_tokens
+            ));
+        }
+        if self.anchors_per_query == 0 || self.token_hidden == 0 {
+            return Err("model: anchors_per_query and token_hidden must be at least 1".into());
+        }
+        if !(self.correspondence_sigma_m > 0.0 && self.correspondence_sigma_m.is_finite()) {
+            return Err(format!("model.correspondence_sigma_m must be a positive length in metres, got {}", self.correspondence_sigma_m));
+        }
         Ok(())
+    }
+
+    /// Anchors carried by z: queries x anchors_per_query.
+    pub fn anchor_count(&self) -> usize {
+        self.queries * self.anchors_per_query
+    }
+
+    /// Dimensions of z after its anchors: the read-out tokens' features.
+    pub fn feature_dim(&self) -> usize {
+        self.z_dim - self.anchor_count() * ANCHOR_FEATURES
     }
 
     pub fn init_encoder(&self, device: &Device) -> Encoder {
         let d = self.d_model;
         Encoder {
             octaves: self.fourier_octaves,
+            readouts: self.readout_tokens,
+            anchors: self.anchor_count(),
             embed: LinearConfig::new(CONTACT_FEATURES + 6 * self.fourier_octaves, d).init(device),
-            readout: Param::from_tensor(Tensor::random([1, 1, d], burn::tensor::Distribution::Normal(0.0, 0.02), device)),
+            pointer_norm: LayerNormConfig::new(d).init(device),
+            pointer: LinearConfig::new(d, self.anchor_count()).init(device),
+            readout: Param::from_tensor(Tensor::random([1, self.readout_tokens, d], burn::tensor::Distribution::Normal(0.0, 0.02), device)),
             layers: TransformerEncoderConfig::new(d, self.d_ff, self.heads, self.encoder_layers)
                 .with_dropout(0.0)
                 .with_norm_first(true)
                 .init(device),
             norm: LayerNormConfig::new(d).init(device),
-            out: LinearConfig::new(d, self.z_dim).init(device),
+            out: LinearConfig::new(d, self.feature_dim() / self.readout_tokens).init(device),
         }
     }
 
@@ -134,6 +266,20 @@ impl ModelConfig {
         SharedDecoder {
             octaves: self.fourier_octaves,
             unpack: LinearConfig::new(self.z_dim, self.queries * d).init(device),
+            log_sigma: Param::from_tensor(Tensor::from_data(
+                burn::tensor::TensorData::new(vec![(self.correspondence_sigma_m / POSITION_SCALE_M as f64).ln() as f32], [1]),
+                device,
+            )),
+            normal_gain: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![1.0f32], [1]), device)),
+            log_damping: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![0.0f32], [1]), device)),
+            step_gain: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![1.0f32], [1]), device)),
+            cg_iterations: self.kinematic_step_iterations,
+            null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
+            geo_in: LinearConfig::new(GEO_FEATURES + TOKEN_FEATURES, self.token_hidden).init(device),
+            geo_hidden: LinearConfig::new(self.token_hidden, d).init(device),
+            // Learnt corrections of each token's displacement (3) and weight (1) in the kinematic
+            // step; zero at start, so training begins from the plain geometric step.
+            step_refine: LinearConfig::new(d, 4).with_initializer(burn::nn::Initializer::Zeros).init(device),
             token_embed: LinearConfig::new(TOKEN_FEATURES + 6 * self.fourier_octaves, d).init(device),
             cross: TransformerDecoderConfig::new(d, self.d_ff, self.heads, self.decoder_layers)
                 .with_dropout(0.0)
@@ -143,25 +289,26 @@ impl ModelConfig {
             mlp_hidden: LinearConfig::new(self.d_ff, d).init(device),
             act: Gelu::new(),
             queries: self.queries,
+            anchors: self.anchors_per_query,
             d_model: d,
         }
     }
 
-    pub fn init_head(&self, dof: usize, device: &Device) -> BodyHead {
+    pub fn init_head(&self, shape: HeadShape, device: &Device) -> BodyHead {
         BodyHead {
-            q_in: LinearConfig::new(dof, self.d_model).init(device),
-            // Start from "do nothing": the residual head begins at zero.
-            q_out: LinearConfig::new(self.d_model, dof)
+            q_in: LinearConfig::new(shape.dof, self.d_model).init(device),
+            // Start from "do nothing": the residual heads begin at zero.
+            q_out: LinearConfig::new(self.d_model, shape.out_dim)
                 .with_initializer(burn::nn::Initializer::Zeros)
                 .init(device),
         }
     }
 
-    pub fn init(&self, dofs: &[usize], device: &Device) -> LatentModel {
+    pub fn init(&self, heads: &[HeadShape], device: &Device) -> LatentModel {
         LatentModel {
             encoder: self.init_encoder(device),
             decoder: self.init_decoder(device),
-            heads: dofs.iter().map(|&d| self.init_head(d, device)).collect(),
+            heads: heads.iter().map(|&h| self.init_head(h, device)).collect(),
         }
     }
 }
@@ -172,34 +319,110 @@ impl Encoder {
         let [b, _, _] = contacts.dims();
         let [_, k, f] = contacts.dims();
         let pos = fourier(contacts.clone().slice([0..b, 0..k, 0..3]), self.octaves);
-        let x = self.embed.forward(Tensor::cat(vec![pos, contacts.slice([0..b, 0..k, 3..f])], 2));
+        let x = self.embed.forward(Tensor::cat(vec![pos, contacts.clone().slice([0..b, 0..k, 3..f])], 2));
         let d = x.dims()[2];
-        let r = self.readout.val().expand([b, 1, d]);
+        let nr = self.readouts;
+        let r = self.readout.val().expand([b, nr, d]);
         let x = Tensor::cat(vec![r, x], 1);
         let device = pad.device();
-        let keep_readout = Tensor::<2, Bool>::from_data(burn::tensor::TensorData::new(vec![false; b], [b, 1]), &device);
+        let keep_readout = Tensor::<2, Bool>::from_data(burn::tensor::TensorData::new(vec![false; b * nr], [b, nr]), &device);
         let pad = Tensor::cat(vec![keep_readout, pad], 1);
-        let h = self.layers.forward(TransformerEncoderInput::new(x).mask_pad(pad));
-        let first = h.slice([0..b, 0..1]).reshape([b, d]);
-        self.out.forward(self.norm.forward(first))
+        let h = self.layers.forward(TransformerEncoderInput::new(x).mask_pad(pad.clone()));
+        let first = h.clone().slice([0..b, 0..nr]);
+        let feats = self.out.forward(self.norm.forward(first));
+        let zd = feats.dims()[2];
+        // Anchors: soft pointers over the contacts (masked softmax over the set).
+        let na = self.anchors;
+        let hc = h.slice([0..b, nr..nr + k]);
+        let padf = pad.slice([0..b, nr..nr + k]).float().reshape([b, k, 1]);
+        let logits = self.pointer.forward(self.pointer_norm.forward(hc)).mul_scalar(POINTER_SHARPNESS) - padf.mul_scalar(1e9);
+        let alpha = softmax(logits, 1).swap_dims(1, 2); // [B, A, K]
+        let anchors = alpha.matmul(contacts); // [B, A, 6]
+        Tensor::cat(vec![anchors.reshape([b, na * ANCHOR_FEATURES]), feats.reshape([b, nr * zd])], 1)
     }
 }
 
 impl SharedDecoder {
-    /// `z` [B, Z], `tokens` [B, T, TOKEN_FEATURES] (positions scaled), `q_norm` [B, dof]
-    /// normalised q_init; returns the residual in normalised units [B, dof].
-    pub fn forward(&self, head: &BodyHead, z: Tensor<2>, tokens: Tensor<3>, q_norm: Tensor<2>) -> Tensor<2> {
+    /// `z` [B, Z] and the decoder's inputs at q_init; returns the residual
+    /// q_init -> q_goal in the coordinates of `data::ResidualCoding` [B, out_dim].
+    pub fn forward(&self, head: &BodyHead, z: Tensor<2>, inp: DecoderTensors) -> Tensor<2> {
         let [b, _] = z.dims();
-        let queries = self.unpack.forward(z).reshape([b, self.queries, self.d_model]);
-        let [_, t, f] = tokens.dims();
-        let pos = fourier(tokens.clone().slice([0..b, 0..t, 0..3]), self.octaves);
-        let memory = self.token_embed.forward(Tensor::cat(vec![pos, tokens.slice([0..b, 0..t, 3..f])], 2));
+        let d = self.d_model;
+        let na = self.queries * self.anchors;
+        let queries = self.unpack.forward(z.clone()).reshape([b, self.queries, d]);
+        let anchors = z.slice([0..b, 0..na * ANCHOR_FEATURES]).reshape([b, na, ANCHOR_FEATURES]);
+        let ap = anchors.clone().slice([0..b, 0..na, 0..3]);
+        let an = anchors.slice([0..b, 0..na, 3..6]);
+        let [_, t, f] = inp.tokens.dims();
+        let x = inp.tokens.clone().slice([0..b, 0..t, 0..3]);
+
+        // Correspondence: body tokens attend over the anchors (+ a "no contact" slot).
+        let x2 = x.clone().powi_scalar(2).sum_dim(2); // [B, T, 1]
+        let p2 = ap.clone().powi_scalar(2).sum_dim(2).reshape([b, 1, na]);
+        let xp = x.clone().matmul(ap.clone().swap_dims(1, 2)); // [B, T, A]
+        let d2 = (x2 + p2 - xp.mul_scalar(2.0)).clamp_min(0.0);
+        let inv_two_s2 = (self.log_sigma.val().mul_scalar(-2.0)).exp().mul_scalar(0.5).reshape([1, 1, 1]);
+        let gain = self.normal_gain.val().reshape([1, 1, 1]);
+        let logits = d2.neg() * inv_two_s2 + inp.normals.matmul(an.clone().swap_dims(1, 2)) * gain;
+        let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
+        let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..t, 0..na]);
+        let mass = w.clone().sum_dim(2); // [B, T, 1]
+        let disp_w = w.clone().matmul(ap) - x.clone() * mass.clone();
+        let dir_w = w.matmul(an);
+        let to_units = POSITION_SCALE_M / SD_TRANSLATION_M as f32;
+        let disp_b = disp_w.matmul(inp.base_rotation.clone()).mul_scalar(to_units);
+        let dir_b = dir_w.matmul(inp.base_rotation);
+        let geo = Tensor::cat(vec![disp_b.clone(), dir_b, mass.clone(), inp.tokens_body], 2);
+        let geo = self.geo_hidden.forward(self.act.forward(self.geo_in.forward(geo)));
+        let refine = self.step_refine.forward(geo.clone()); // [B, T, 4]
+        let disp_step = disp_b.clone() + refine.clone().slice([0..b, 0..t, 0..3]);
+        let mass_step = mass.clone() * (refine.slice([0..b, 0..t, 3..4]).exp());
+
+        let ta = inp.attention_tokens.min(t);
+        let pos = fourier(x.slice([0..b, 0..ta]), self.octaves);
+        let memory = self.token_embed.forward(Tensor::cat(vec![pos, inp.tokens.slice([0..b, 0..ta, 3..f])], 2)) + geo.slice([0..b, 0..ta]);
         let attended = self.cross.forward(TransformerDecoderInput::new(queries, memory));
-        let flat = attended.reshape([b, self.queries * self.d_model]);
-        let q = head.q_in.forward(q_norm);
+        let flat = attended.reshape([b, self.queries * d]);
+        let q = head.q_in.forward(inp.q_norm);
         let h = self.act.forward(self.mlp_in.forward(Tensor::cat(vec![flat, q], 1)));
         let h = self.act.forward(self.mlp_hidden.forward(h));
-        head.q_out.forward(h)
+        let out = head.q_out.forward(h);
+        if self.cg_iterations == 0 {
+            return out;
+        }
+        // Kinematic step: the residual dx that best moves the body tokens by
+        // their displacements, weighted by their attention mass:
+        // (J^T M J + lambda I) dx = J^T M d, solved by a few conjugate-gradient
+        // iterations (differentiable; J from FK at q_init, d and M learnt).
+        let od = inp.jacobian.dims()[2];
+        let jac = inp.jacobian;
+        let m3 = mass_step.expand([b, t, 3]).reshape([b, t * 3, 1]);
+        let d = disp_step.reshape([b, t * 3, 1]);
+        let lambda = self.log_damping.val().exp().reshape([1, 1]);
+        let jt = jac.clone().swap_dims(1, 2); // [B, od, 3T]
+        let apply = |v: Tensor<2>| -> Tensor<2> {
+            // (J^T M J + lambda) v for v [B, od]
+            let jv = jac.clone().matmul(v.clone().reshape([b, od, 1])); // [B, 3T, 1]
+            let r = jt.clone().matmul(jv * m3.clone()).reshape([b, od]);
+            r + v * lambda.clone()
+        };
+        let rhs = jt.clone().matmul(d * m3.clone()).reshape([b, od]);
+        let eps = 1e-6;
+        let mut x = rhs.zeros_like();
+        let mut r = rhs.clone();
+        let mut p = rhs;
+        let mut rr = r.clone().powi_scalar(2).sum_dim(1); // [B, 1]
+        for _ in 0..self.cg_iterations {
+            let ap = apply(p.clone());
+            let alpha = rr.clone() / ((p.clone() * ap.clone()).sum_dim(1) + eps);
+            x = x + p.clone() * alpha.clone();
+            r = r - ap * alpha;
+            let rr_new = r.clone().powi_scalar(2).sum_dim(1);
+            let beta = rr_new.clone() / (rr + eps);
+            p = r.clone() + p * beta;
+            rr = rr_new;
+        }
+        out + x * self.step_gain.val().reshape([1, 1])
     }
 }
 
@@ -208,8 +431,8 @@ impl LatentModel {
         self.encoder.forward(contacts, pad)
     }
 
-    pub fn decode(&self, body: usize, z: Tensor<2>, tokens: Tensor<3>, q_norm: Tensor<2>) -> Tensor<2> {
-        self.decoder.forward(&self.heads[body], z, tokens, q_norm)
+    pub fn decode(&self, body: usize, z: Tensor<2>, inputs: DecoderTensors) -> Tensor<2> {
+        self.decoder.forward(&self.heads[body], z, inputs)
     }
 
     /// Parameter counts: (shared decoder, per-body projectors of body `e`, encoder).

@@ -17,15 +17,16 @@ use burn::tensor::{Bool, Device, Tensor, TensorData};
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
 
-use super::data::{Batch, BodyData};
-use super::model::{LatentModel, ModelConfig};
+use super::data::{Batch, BodyData, DecoderInputs};
+use super::model::{DecoderTensors, LatentModel, ModelConfig};
 use super::recipe::{DeviceKind, Recipe};
 use super::LatentError;
 use crate::geometry::tokens::TOKEN_FEATURES;
 use crate::io::write_atomic;
 use crate::synth::{CONTACT_FEATURES, K_MAX};
 
-pub const CHECKPOINT_FORMAT: u32 = 1;
+/// 2: base-frame residual coding and the correspondence decoder.
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FamilyMember {
@@ -33,6 +34,9 @@ pub struct FamilyMember {
     pub content_hash: String,
     pub dof: usize,
     pub tokens: usize,
+    /// Values of the body's residual coding (its projectors' output).
+    #[serde(default)]
+    pub out_dim: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -67,14 +71,32 @@ pub fn device(kind: DeviceKind) -> Result<Device, LatentError> {
     }
 }
 
-/// Uploads a batch: (contacts, pad, tokens, q_init_norm, target).
-pub fn batch_tensors(b: &Batch, device: &Device) -> (Tensor<3>, Tensor<2, Bool>, Tensor<3>, Tensor<2>, Tensor<2>) {
+/// Uploads the decoder's inputs.
+pub fn decoder_tensors(d: &DecoderInputs, device: &Device) -> DecoderTensors {
+    let (n, t) = (d.n, d.tokens_per_body);
+    DecoderTensors {
+        tokens: Tensor::from_data(TensorData::new(d.tokens.clone(), [n, t, TOKEN_FEATURES]), device),
+        normals: Tensor::from_data(TensorData::new(d.token_normals.clone(), [n, t, 3]), device),
+        tokens_body: Tensor::from_data(TensorData::new(d.tokens_body.clone(), [n, t, TOKEN_FEATURES]), device),
+        base_rotation: Tensor::from_data(TensorData::new(d.base_rotation.clone(), [n, 3, 3]), device),
+        q_norm: Tensor::from_data(TensorData::new(d.q_init_norm.clone(), [n, d.dof]), device),
+        jacobian: Tensor::from_data(TensorData::new(d.jacobian.clone(), [n, t * 3, d.out_dim]), device),
+        attention_tokens: d.attention_tokens,
+    }
+}
+
+/// Uploads psi's input: (contacts, pad).
+pub fn contact_tensors(b: &Batch, device: &Device) -> (Tensor<3>, Tensor<2, Bool>) {
     let c = Tensor::from_data(TensorData::new(b.contacts.clone(), [b.n, K_MAX, CONTACT_FEATURES]), device);
     let p = Tensor::from_data(TensorData::new(b.pad.clone(), [b.n, K_MAX]), device);
-    let t = Tensor::from_data(TensorData::new(b.tokens.clone(), [b.n, b.tokens_per_body, TOKEN_FEATURES]), device);
-    let q = Tensor::from_data(TensorData::new(b.q_init_norm.clone(), [b.n, b.dof]), device);
-    let g = Tensor::from_data(TensorData::new(b.target.clone(), [b.n, b.dof]), device);
-    (c, p, t, q, g)
+    (c, p)
+}
+
+/// Uploads a batch: (contacts, pad, decoder inputs, target).
+pub fn batch_tensors(b: &Batch, device: &Device) -> (Tensor<3>, Tensor<2, Bool>, DecoderTensors, Tensor<2>) {
+    let (c, p) = contact_tensors(b, device);
+    let g = Tensor::from_data(TensorData::new(b.target.clone(), [b.n, b.out_dim]), device);
+    (c, p, decoder_tensors(&b.decoder, device), g)
 }
 
 pub struct Checkpoint;
@@ -159,7 +181,8 @@ pub fn family_members(data: &[BodyData]) -> Vec<FamilyMember> {
             name: d.body.model.name.clone(),
             content_hash: d.body.content_hash.clone(),
             dof: d.dof(),
-            tokens: d.tokens.len(),
+            tokens: d.attention_tokens,
+            out_dim: d.coding.dim(),
         })
         .collect()
 }
@@ -217,8 +240,8 @@ pub fn train(
     let dev = device(recipe.device)?.autodiff();
     dev.seed(recipe.seed);
     let family = family_members(data);
-    let dofs: Vec<usize> = data.iter().map(|d| d.dof()).collect();
-    let mut model = recipe.model.init(&dofs, &dev).with_stable_ids();
+    let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
+    let mut model = recipe.model.init(&shapes, &dev).with_stable_ids();
     let mut optimizer = AdamConfig::new()
         .with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(recipe.train.weight_decay as f32)))
         .init();
@@ -280,9 +303,9 @@ pub fn train(
         let mut losses = Vec::with_capacity(data.len());
         for (e, d) in data.iter().enumerate() {
             let batch = d.batch(d.seed, step * b as u64, b);
-            let (c, p, t, q, g) = batch_tensors(&batch, &dev);
+            let (c, p, inputs, g) = batch_tensors(&batch, &dev);
             let z = model.encode(c, p);
-            let pred = model.decode(e, z, t, q);
+            let pred = model.decode(e, z, inputs);
             let loss = (pred - g).powi_scalar(2).mean();
             losses.push(loss.clone());
             total = Some(match total {

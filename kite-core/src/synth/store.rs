@@ -142,6 +142,34 @@ impl Shard {
         s
     }
 
+    /// The shard's examples (values widened from the stored f32).
+    pub fn examples(&self) -> Vec<crate::synth::Example> {
+        let d = self.dof;
+        let cf = K_MAX * CONTACT_FEATURES;
+        (0..self.n)
+            .map(|i| {
+                let mut contacts = [[0.0; CONTACT_FEATURES]; K_MAX];
+                for (j, c) in contacts.iter_mut().enumerate() {
+                    for (f, v) in c.iter_mut().enumerate() {
+                        *v = self.contacts[i * cf + j * CONTACT_FEATURES + f] as f64;
+                    }
+                }
+                let mut indices = [-1i32; K_MAX];
+                indices.copy_from_slice(&self.indices[i * K_MAX..(i + 1) * K_MAX]);
+                let w = |v: &[f32]| v[i * d..(i + 1) * d].iter().map(|&x| x as f64).collect::<Vec<f64>>();
+                crate::synth::Example {
+                    k: self.k[i] as usize,
+                    indices,
+                    contacts,
+                    q_contact: w(&self.q_contact),
+                    q_init: w(&self.q_init),
+                    q_goal: w(&self.q_goal),
+                    mask: self.mask[i * d..(i + 1) * d].iter().map(|&m| m != 0).collect(),
+                }
+            })
+            .collect()
+    }
+
     fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let (n, d) = (self.n, self.dof);
         safetensors_bytes(

@@ -1,0 +1,330 @@
+//! `kite onboard`: one command from a body's YAML to a loadable decoder plugin.
+//!
+//! Stages (each reported with its wall time, each cached or resumable):
+//! 1. **template**: the surface template of the new body and of every body of
+//!    the family (cached by content hash in `$KITE_CACHE_DIR`);
+//! 2. **synthesis**: the new body's held-out evaluation pairs, written as a
+//!    dataset (`<out>/heldout/`, reused when its manifest matches the body,
+//!    seed and count). Training pairs are synthesized on the fly (recipe
+//!    `data: on_the_fly`);
+//! 3. **latent**: the shared latent space. If the recipe's family checkpoint
+//!    (`<latent root>/<recipe>/checkpoint`) exists and already holds this body
+//!    (same content hash), it is reused; if it exists without the body, the
+//!    body joins the family and everything retrains jointly, warm-started from
+//!    it (paper Sec. 3.4), into `<latent root>/<recipe>+<body>/`; if there is
+//!    none, the recipe's family (plus the body) is trained. An interrupted
+//!    training resumes from its last checkpoint;
+//! 4. **evaluation**: the decoder on the held-out pairs, beside q_init and IK;
+//! 5. **plugin**: the plugin file, then loaded back through the ABI and
+//!    checked against the in-process decoder on the held-out pairs.
+//!
+//! The report (`report.json`, `report.md`, `curves.png`) lands in `<out>`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use crate::embodiment::Embodiment;
+use crate::geometry::{default_cache_dir, Template};
+use crate::latent::data::BodyData;
+use crate::latent::eval::{evaluate_examples, held_out_seed, BodyEval};
+use crate::latent::recipe::Recipe;
+use crate::latent::train::{self, Checkpoint, Start};
+use crate::plugin::emit::emit;
+use crate::plugin::loader::Plugin;
+use crate::plugin::runtime::RuntimeDecoder;
+use crate::synth::store::{synthesize, Dataset, SynthOptions};
+
+/// Held-out pairs checked through the emitted plugin against the in-process decoder.
+pub const PLUGIN_CHECK_EXAMPLES: usize = 50;
+
+pub struct OnboardOptions {
+    pub yaml: PathBuf,
+    pub recipe: Recipe,
+    /// Directory the recipe's family paths are relative to.
+    pub recipe_dir: PathBuf,
+    /// Report and plugin directory.
+    pub out: PathBuf,
+    /// Where latent checkpoints live (`<root>/<recipe name>[+<body>]`).
+    pub latent_root: PathBuf,
+    /// The generic decoder library the plugin is built from.
+    pub library: PathBuf,
+}
+
+/// Progress events for the CLI's bars.
+pub enum Event<'a> {
+    StageStart { stage: &'a str, total: u64 },
+    Progress { done: u64, message: String },
+    StageEnd { stage: &'a str, seconds: f64, note: String },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StageTime {
+    pub stage: String,
+    pub seconds: f64,
+    pub note: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct OnboardReport {
+    pub body: String,
+    pub content_hash: String,
+    pub recipe: String,
+    pub latent: String,
+    pub latent_mode: String,
+    pub family: Vec<String>,
+    pub stages: Vec<StageTime>,
+    pub total_s: f64,
+    pub eval: BodyEval,
+    pub plugin: PathBuf,
+    pub plugin_bytes: u64,
+    /// Largest |q_plugin - q_in_process| over the checked pairs.
+    pub plugin_max_abs_diff: f64,
+    pub plugin_checked_examples: usize,
+}
+
+fn same_body(a: &Embodiment, b: &Embodiment) -> bool {
+    a.model.name == b.model.name && a.content_hash == b.content_hash
+}
+
+pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Result<OnboardReport> {
+    let t_all = Instant::now();
+    let mut stages = Vec::new();
+    let r = &opts.recipe;
+    let stage = |name: &str, t: Instant, note: String, stages: &mut Vec<StageTime>| {
+        let s = t.elapsed().as_secs_f64();
+        progress(Event::StageEnd { stage: name, seconds: s, note: note.clone() });
+        stages.push(StageTime { stage: name.to_string(), seconds: s, note });
+    };
+
+    // 1. Templates.
+    let t = Instant::now();
+    let body = Embodiment::load(&opts.yaml)?;
+    let family_paths: Vec<PathBuf> = r.family.iter().map(|f| opts.recipe_dir.join(f)).collect();
+    progress(Event::StageStart { stage: "template", total: family_paths.len() as u64 + 1 });
+    let mut family: Vec<(PathBuf, Embodiment)> = Vec::new();
+    for p in &family_paths {
+        let b = Embodiment::load(p).with_context(|| format!("recipe `{}` family member {}", r.name, p.display()))?;
+        family.push((p.clone(), b));
+    }
+    let mut cached = 0;
+    let (template, hit) = Template::load_or_build(&body, &default_cache_dir())?;
+    cached += hit as usize;
+    let mut templates = Vec::new();
+    for (i, (_, b)) in family.iter().enumerate() {
+        let (tpl, hit) = Template::load_or_build(b, &default_cache_dir())?;
+        cached += hit as usize;
+        templates.push(tpl);
+        progress(Event::Progress { done: i as u64 + 2, message: b.model.name.clone() });
+    }
+    stage("template", t, format!("{} bodies, {cached} from the cache", family.len() + 1), &mut stages);
+
+    // 2. Held-out synthesis for the new body.
+    let t = Instant::now();
+    let n_eval = r.eval.examples_per_body.max(1) as u64;
+    let probe_data = BodyData::new(&body, &template, &r.model, r.seed);
+    let eval_seed = held_out_seed(&probe_data);
+    drop(probe_data);
+    let heldout = opts.out.join("heldout");
+    progress(Event::StageStart { stage: "synthesis", total: n_eval });
+    let reuse = Dataset::open(&heldout).map(|d| d.manifest.body_hash == body.content_hash && d.manifest.seed == eval_seed && d.manifest.n == n_eval && d.verify().is_ok()).unwrap_or(false);
+    if !reuse {
+        if heldout.exists() {
+            std::fs::remove_dir_all(&heldout).with_context(|| format!("{}: cannot replace the old held-out set", heldout.display()))?;
+        }
+        synthesize(&body, &template, &SynthOptions { n: n_eval, seed: eval_seed, shard_size: n_eval as usize, out_dir: heldout.clone() }, &|d| {
+            progress(Event::Progress { done: d, message: String::new() })
+        })?;
+    }
+    let ds = Dataset::open(&heldout)?;
+    let mut examples = Vec::new();
+    for i in 0..ds.manifest.shards.len() {
+        examples.extend(ds.shard(i)?.examples());
+    }
+    stage("synthesis", t, format!("{n_eval} held-out pairs{}", if reuse { ", reused" } else { "" }), &mut stages);
+
+    // 3. The latent space.
+    let t = Instant::now();
+    let base_dir = opts.latent_root.join(&r.name);
+    let base_ck = Checkpoint::dir(&base_dir);
+    let in_family = family.iter().any(|(_, b)| same_body(b, &body));
+    if !in_family && family.iter().any(|(_, b)| b.model.name == body.model.name) {
+        bail!("{}: the recipe's family has another version of `{}`; edit the recipe's family or rename the body", opts.yaml.display(), body.model.name);
+    }
+    let base_info = Checkpoint::read_info(&base_ck).ok();
+    let base_has_body = base_info.as_ref().is_some_and(|i| i.family.iter().any(|m| m.name == body.model.name && m.content_hash == body.content_hash));
+    let base_complete = base_info.as_ref().is_some_and(|i| i.step >= r.train.steps);
+    let (dir, start, mode, members): (PathBuf, Start, String, Vec<(PathBuf, Embodiment, Template)>);
+    let with_templates = |v: Vec<(PathBuf, Embodiment)>, extra: Option<(PathBuf, Embodiment, Template)>, templates: Vec<Template>| {
+        let mut m: Vec<(PathBuf, Embodiment, Template)> = v.into_iter().zip(templates).map(|((p, b), t)| (p, b, t)).collect();
+        if let Some(e) = extra {
+            m.push(e);
+        }
+        m
+    };
+    if base_info.is_some() && base_has_body && base_complete {
+        dir = base_dir.clone();
+        start = Start::Resume; // not used: nothing to train
+        mode = "reused".into();
+        members = with_templates(family, None, templates);
+    } else if base_info.is_some() && base_complete && !base_has_body {
+        // Extension: the checkpoint's bodies first and in order, then the new one.
+        dir = opts.latent_root.join(format!("{}+{}", r.name, body.model.name));
+        let info = base_info.as_ref().expect("checked");
+        let mut ordered = Vec::new();
+        let mut fam: Vec<Option<(PathBuf, Embodiment, Template)>> = family.into_iter().zip(templates).map(|((p, b), t)| Some((p, b, t))).collect();
+        for m in &info.family {
+            let i = fam.iter().position(|f| f.as_ref().is_some_and(|(_, b, _)| b.model.name == m.name)).ok_or_else(|| {
+                anyhow::anyhow!("{}: the checkpoint's body `{}` is not in recipe `{}`'s family", base_ck.display(), m.name, r.name)
+            })?;
+            ordered.push(fam[i].take().expect("unused"));
+        }
+        ordered.push((opts.yaml.clone(), body.clone(), template.clone()));
+        let ext_ck = Checkpoint::dir(&dir);
+        start = match Checkpoint::read_info(&ext_ck) {
+            Ok(i) if i.step < r.train.steps => Start::Resume,
+            _ => Start::Extend(base_ck.clone()),
+        };
+        mode = "extended".into();
+        members = ordered;
+    } else {
+        // Train the recipe's family (with the body if it is not a member).
+        let extra = (!in_family).then(|| (opts.yaml.clone(), body.clone(), template.clone()));
+        dir = if in_family { base_dir.clone() } else { opts.latent_root.join(format!("{}+{}", r.name, body.model.name)) };
+        start = match Checkpoint::read_info(&Checkpoint::dir(&dir)) {
+            Ok(i) if i.step < r.train.steps => Start::Resume,
+            Ok(_) => Start::Resume,
+            Err(_) => Start::Fresh,
+        };
+        mode = if in_family { "trained the recipe's family".into() } else { "trained the recipe's family with the body".into() };
+        members = with_templates(family, extra, templates);
+    }
+    let ck = Checkpoint::dir(&dir);
+    let done_steps = Checkpoint::read_info(&ck).map(|i| i.step).unwrap_or(0);
+    let data: Vec<BodyData> = members.iter().map(|(_, b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
+    let needs_training = mode != "reused" && !(matches!(start, Start::Resume) && done_steps >= r.train.steps);
+    let note;
+    if needs_training {
+        progress(Event::StageStart { stage: "latent", total: r.train.steps });
+        let (_, summary) = train::train(&data, r, &dir, start, &|p| {
+            if p.step % 5 == 0 || p.step == p.steps {
+                let mean = p.loss.iter().sum::<f64>() / p.loss.len().max(1) as f64;
+                progress(Event::Progress { done: p.step, message: format!("loss {mean:.3}") });
+            }
+        })?;
+        crate::latent::curves::write_curves(&dir, &data)?;
+        note = format!(
+            "{mode}: {} bodies, {} steps{}",
+            data.len(),
+            summary.steps,
+            summary.resumed_from.map(|s| format!(" (resumed at step {s})")).unwrap_or_default()
+        );
+    } else {
+        progress(Event::StageStart { stage: "latent", total: 1 });
+        note = format!("reused {} (step {done_steps})", ck.display());
+    }
+    stage("latent", t, note, &mut stages);
+
+    // 4. Evaluation on the held-out set.
+    let t = Instant::now();
+    progress(Event::StageStart { stage: "evaluation", total: 1 });
+    let index = data.iter().position(|d| same_body(d.body, &body)).expect("the body is in the trained family");
+    let info = Checkpoint::read_info(&ck)?;
+    let dev = train::device(crate::latent::recipe::DeviceKind::Flex)?;
+    let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
+    let model = Checkpoint::load_model(&ck, info.model.init(&shapes, &dev), false)?;
+    let eval = evaluate_examples(&model, index, &data[index], examples.clone(), 200.min(examples.len()), &dev);
+    stage("evaluation", t, format!("contact error {:.2} mm (q_init {:.2} mm), ratio {:.2}", eval.decoder.contact_error_mm, eval.q_init.contact_error_mm, eval.ratio_to_q_init), &mut stages);
+    let family_names: Vec<String> = data.iter().map(|d| d.body.model.name.clone()).collect();
+    drop(model);
+    drop(data);
+
+    // 5. The plugin, then loaded back and checked.
+    let t = Instant::now();
+    progress(Event::StageStart { stage: "plugin", total: 1 });
+    let decoder = RuntimeDecoder::from_checkpoint(&ck, &opts.yaml)?;
+    let plugin_path = opts.out.join(format!("kite_decoder_{}.so", body.model.name));
+    let bytes = emit(&decoder, &opts.library, &plugin_path)?;
+    let plugin = Plugin::load(&plugin_path)?;
+    plugin.expect_body(&body)?;
+    let mut max_diff: f64 = 0.0;
+    let n_check = PLUGIN_CHECK_EXAMPLES.min(examples.len());
+    for e in &examples[..n_check] {
+        let z = decoder.encode(&e.contacts[..e.k])?;
+        let zp = plugin.encode(&e.contacts[..e.k])?;
+        let a = decoder.decode(&z, &e.q_init)?;
+        let b = plugin.decode(&zp, &e.q_init)?;
+        for (x, y) in a.iter().zip(&b) {
+            max_diff = max_diff.max((x - y).abs());
+        }
+    }
+    drop(plugin);
+    stage("plugin", t, format!("{} ({:.1} MB), checked on {n_check} pairs: max |dq| {max_diff:.1e}", plugin_path.display(), bytes as f64 / 1e6), &mut stages);
+
+    let report = OnboardReport {
+        body: body.model.name.clone(),
+        content_hash: body.content_hash.clone(),
+        recipe: r.name.clone(),
+        latent: ck.display().to_string(),
+        latent_mode: mode,
+        family: family_names,
+        stages,
+        total_s: t_all.elapsed().as_secs_f64(),
+        eval,
+        plugin: plugin_path,
+        plugin_bytes: bytes,
+        plugin_max_abs_diff: max_diff,
+        plugin_checked_examples: n_check,
+    };
+    write_report(&opts.out, &report, &dir)?;
+    Ok(report)
+}
+
+fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> {
+    crate::io::write_atomic(&out.join("report.json"), serde_json::to_string_pretty(r)?.as_bytes())?;
+    let mut md = format!(
+        "# KITE onboard: {}\n\nRecipe `{}`; latent space: {} ({}); family: {}.\n\n## Stages\n\n| stage | seconds | share | note |\n|---|---|---|---|\n",
+        r.body,
+        r.recipe,
+        r.latent,
+        r.latent_mode,
+        r.family.join(", ")
+    );
+    for s in &r.stages {
+        md.push_str(&format!("| {} | {:.1} | {:.0}% | {} |\n", s.stage, s.seconds, 100.0 * s.seconds / r.total_s.max(1e-9), s.note));
+    }
+    md.push_str(&format!("| total | {:.1} | 100% | |\n\n", r.total_s));
+    let e = &r.eval;
+    md.push_str(&format!(
+        "## Decoder on {} held-out pairs\n\n| | decoder | q_init | IK (true correspondence) |\n|---|---|---|---|\n| contact to body surface (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the picked template point (mm) | {:.2} | {:.2} | {:.2} |\n| normal error (deg) | {:.2} | {:.2} | {:.2} |\n| time per pair (us) | {:.0} | | {:.0} |\n\nRatio decoder / q_init: {:.2} (surface), {:.2} (picked point).\n\n",
+        e.examples,
+        e.decoder.contact_error_mm,
+        e.q_init.contact_error_mm,
+        e.ik.contact_error_mm,
+        e.decoder.selected_point_error_mm,
+        e.q_init.selected_point_error_mm,
+        e.ik.selected_point_error_mm,
+        e.decoder.normal_error_deg,
+        e.q_init.normal_error_deg,
+        e.ik.normal_error_deg,
+        e.decoder.us_per_sample,
+        e.ik.us_per_sample,
+        e.ratio_to_q_init,
+        e.selected_point_ratio
+    ));
+    md.push_str(&format!(
+        "## Plugin\n\n`{}` ({:.1} MB). Loaded back through the ABI: max |q_plugin - q_in-process| = {:.1e} over {} pairs.\n\n![training curves](curves.png)\n",
+        r.plugin.display(),
+        r.plugin_bytes as f64 / 1e6,
+        r.plugin_max_abs_diff,
+        r.plugin_checked_examples
+    ));
+    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    let curves = latent_dir.join("curves.png");
+    if curves.exists() {
+        std::fs::copy(&curves, out.join("curves.png")).with_context(|| format!("copying {}", curves.display()))?;
+    }
+    Ok(())
+}

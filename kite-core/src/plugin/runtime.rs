@@ -1,0 +1,240 @@
+//! The decoder at run time: one body's g^e (and psi), with everything it needs
+//! (kinematic model, template, body tokens), built either from a latent
+//! checkpoint and the body's YAML (in-process) or from a plugin's payload.
+//! Both paths run the same code, so a plugin decodes exactly like the
+//! checkpoint it was emitted from.
+
+use std::path::Path;
+
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::tensor::{Device, Tensor, TensorData};
+
+use super::bundle::{Bundle, BundleMeta, SlotMeta, BUNDLE_FORMAT};
+use super::PluginError;
+use crate::embodiment::{rotation_from_6d, BaseKind, Embodiment, FLOATING_BASE_DOF};
+use crate::geometry::Template;
+use crate::latent::data::{Batch, BodyData};
+use crate::latent::model::LatentModel;
+use crate::latent::train::{decoder_tensors, Checkpoint};
+use crate::synth::{CONTACT_FEATURES, K_MAX};
+
+/// One body's decoder, ready to run.
+pub struct RuntimeDecoder {
+    // Field order matters: `data` borrows `body` and `template` and is dropped first.
+    data: BodyData<'static>,
+    model: LatentModel,
+    device: Device,
+    _template: Box<Template>,
+    _body: Box<Embodiment>,
+    pub meta: BundleMeta,
+}
+
+// SAFETY: the burn model and the body data are only used through `&self` from one
+// thread at a time by the plugin (a Mutex) and by the CLI; nothing is thread-bound.
+unsafe impl Send for RuntimeDecoder {}
+
+fn err(m: impl std::fmt::Display) -> PluginError {
+    PluginError::Invalid(m.to_string())
+}
+
+impl RuntimeDecoder {
+    fn assemble(body: Embodiment, template: Template, model: LatentModel, meta: BundleMeta) -> RuntimeDecoder {
+        let body = Box::new(body);
+        let template = Box::new(template);
+        // SAFETY: both boxes live in the returned struct, are never moved out or
+        // mutated, and outlive `data` (declared first, so dropped first).
+        let (b, t): (&'static Embodiment, &'static Template) = unsafe { (&*(body.as_ref() as *const Embodiment), &*(template.as_ref() as *const Template)) };
+        let data = BodyData::new(b, t, &meta.model, meta.seed);
+        RuntimeDecoder { data, model, device: Device::flex(), _template: template, _body: body, meta }
+    }
+
+    /// The decoder of body `yaml` from a latent checkpoint directory (its family must contain the body).
+    pub fn from_checkpoint(checkpoint: &Path, yaml: &Path) -> Result<RuntimeDecoder, PluginError> {
+        let info = Checkpoint::read_info(checkpoint).map_err(err)?;
+        let body = Embodiment::load(yaml).map_err(err)?;
+        let index = info.family.iter().position(|m| m.name == body.model.name).ok_or_else(|| {
+            err(format!(
+                "{}: body `{}` is not in this checkpoint's family ({}); onboard it first",
+                checkpoint.display(),
+                body.model.name,
+                info.family.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        let member = &info.family[index];
+        if member.content_hash != body.content_hash {
+            return Err(err(format!(
+                "{}: body `{}` changed since the checkpoint was trained (content hash {} there, {} now); retrain or onboard it again",
+                checkpoint.display(),
+                body.model.name,
+                &member.content_hash[..12],
+                &body.content_hash[..12]
+            )));
+        }
+        let (template, _) = Template::load_or_build(&body, &crate::geometry::default_cache_dir()).map_err(err)?;
+        // Build the whole family's shapes to load the checkpoint, then keep this body's head.
+        let device = Device::flex();
+        let data = BodyData::new(&body, &template, &info.model, info.recipe.seed);
+        let mut shapes = Vec::new();
+        for (i, m) in info.family.iter().enumerate() {
+            shapes.push(if i == index { data.head_shape() } else { placeholder_shape(m) });
+        }
+        drop(data);
+        let full = info.model.init(&shapes, &device);
+        let mut full = Checkpoint::load_model(checkpoint, full, true).map_err(err)?;
+        let head = full.heads.swap_remove(index);
+        let model = LatentModel { encoder: full.encoder, decoder: full.decoder, heads: vec![head] };
+        let meta = BundleMeta {
+            format: BUNDLE_FORMAT,
+            abi_version: super::abi::ABI_VERSION,
+            kite_version: env!("CARGO_PKG_VERSION").to_string(),
+            body: body.model.name.clone(),
+            content_hash: body.content_hash.clone(),
+            template_hash: template.content_hash(),
+            yaml: String::new(),
+            floating_base: body.model.layout.base == BaseKind::Floating,
+            slots: body
+                .model
+                .layout
+                .slots
+                .iter()
+                .enumerate()
+                .map(|(s, slot)| SlotMeta {
+                    name: slot.name.clone(),
+                    kind: if slot.joint.is_none() { if s < 3 { "base translation (m)".into() } else { "base rotation (6D)".into() } } else { "joint".into() },
+                    lower: slot.lower.is_finite().then_some(slot.lower),
+                    upper: slot.upper.is_finite().then_some(slot.upper),
+                })
+                .collect(),
+            z_dim: info.model.z_dim,
+            model: info.model.clone(),
+            seed: info.recipe.seed,
+            recipe: info.recipe.name.clone(),
+            family: info.family.iter().map(|m| m.name.clone()).collect(),
+            latent_step: info.step,
+        };
+        Ok(Self::assemble(body, template, model, meta))
+    }
+
+    /// The payload of a plugin for this decoder (see [`super::bundle`]).
+    pub fn to_bundle(&self) -> Result<Bundle, PluginError> {
+        let tmp = tempfile::tempdir().map_err(err)?;
+        let tp = tmp.path().join("template.safetensors");
+        self.data.template.save(&tp).map_err(err)?;
+        let template = std::fs::read(&tp).map_err(err)?;
+        let mp = tmp.path().join("model.safetensors");
+        let mut store = SafetensorsStore::from_file(&mp).overwrite(true);
+        self.model.save_into(&mut store).map_err(|e| err(format!("saving the decoder weights: {e}")))?;
+        let model = std::fs::read(&mp).map_err(err)?;
+        let (yaml, files) = Bundle::body_files(&self.data.body.path, &self.data.body.source_files)?;
+        let mut meta = self.meta.clone();
+        meta.yaml = yaml;
+        Ok(Bundle { meta, files, template, model })
+    }
+
+    /// Rebuilds the decoder from a plugin's payload: the body's files are
+    /// written to a private temporary directory, loaded like any body (and
+    /// checked against the recorded content hash), then removed.
+    pub fn from_bundle(bundle: Bundle) -> Result<RuntimeDecoder, PluginError> {
+        let tmp = tempfile::tempdir().map_err(err)?;
+        for (rel, bytes) in &bundle.files {
+            let rel = Path::new(rel);
+            if rel.is_absolute() || rel.components().any(|c| matches!(c, std::path::Component::ParentDir)) {
+                return Err(err(format!("plugin payload: file path `{}` leaves the bundle", rel.display())));
+            }
+            let p = tmp.path().join(rel);
+            if let Some(d) = p.parent() {
+                std::fs::create_dir_all(d).map_err(err)?;
+            }
+            std::fs::write(&p, bytes).map_err(err)?;
+        }
+        let body = Embodiment::load(tmp.path().join(&bundle.meta.yaml)).map_err(|e| err(format!("plugin payload: the body does not load: {e}")))?;
+        if body.content_hash != bundle.meta.content_hash {
+            return Err(err(format!("plugin payload: body content hash {} differs from the recorded {}", &body.content_hash[..12], &bundle.meta.content_hash[..12])));
+        }
+        let tp = tmp.path().join(".template.safetensors");
+        std::fs::write(&tp, &bundle.template).map_err(err)?;
+        let template = Template::load(&tp, &body).map_err(err)?;
+        if template.content_hash() != bundle.meta.template_hash {
+            return Err(err("plugin payload: template hash mismatch"));
+        }
+        let device = Device::flex();
+        let shape = BodyData::new(&body, &template, &bundle.meta.model, bundle.meta.seed).head_shape();
+        let model = bundle.meta.model.init(&[shape], &device);
+        let mut store = SafetensorsStore::from_bytes(Some(bundle.model.clone()));
+        let mut model = model;
+        let res = model.load_from(&mut store).map_err(|e| err(format!("plugin payload: decoder weights: {e}")))?;
+        if !res.errors.is_empty() || !res.missing.is_empty() {
+            return Err(err(format!("plugin payload: decoder weights do not fit ({} errors, {} missing)", res.errors.len(), res.missing.len())));
+        }
+        Ok(Self::assemble(body, template, model, bundle.meta))
+    }
+
+    pub fn dof(&self) -> usize {
+        self.data.dof()
+    }
+
+    pub fn z_dim(&self) -> usize {
+        self.meta.z_dim
+    }
+
+    pub fn body(&self) -> &Embodiment {
+        self.data.body
+    }
+
+    pub fn body_data(&self) -> &BodyData<'static> {
+        &self.data
+    }
+
+    /// q_goal = g(z, q_init) (the body's layout; joints clamped to their limits).
+    pub fn decode(&self, z: &[f32], q_init: &[f64]) -> Result<Vec<f64>, PluginError> {
+        if z.len() != self.z_dim() {
+            return Err(err(format!("z has {} values; this decoder's latent space has {}", z.len(), self.z_dim())));
+        }
+        if q_init.len() != self.dof() {
+            return Err(err(format!("q_init has {} values; body `{}` has {} configuration slots", q_init.len(), self.meta.body, self.dof())));
+        }
+        if let Some(i) = z.iter().position(|v| !v.is_finite()) {
+            return Err(err(format!("z[{i}] is not finite")));
+        }
+        if let Some(i) = q_init.iter().position(|v| !v.is_finite()) {
+            return Err(err(format!("q_init[{i}] is not finite")));
+        }
+        if self.data.coding.floating {
+            let r = &q_init[3..FLOATING_BASE_DOF];
+            let a = nalgebra::Vector3::new(r[0], r[1], r[2]);
+            let b = nalgebra::Vector3::new(r[3], r[4], r[5]);
+            if a.norm() < 1e-9 || a.cross(&b).norm() < 1e-9 * a.norm() * b.norm().max(1e-300) {
+                return Err(err("q_init's base rotation (slots 3..9, the 6D representation) is degenerate"));
+            }
+            let _ = rotation_from_6d(r);
+        }
+        let inputs = self.data.decoder_inputs(&[q_init]);
+        let zt = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device);
+        let res = self.model.decode(0, zt, decoder_tensors(&inputs, &self.device));
+        let pred: Vec<f32> = res.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))?;
+        if pred.iter().any(|v| !v.is_finite()) {
+            return Err(err("the decoder produced a non-finite value"));
+        }
+        Ok(self.data.coding.apply(q_init, &pred))
+    }
+
+    /// z = psi(contacts): 1 to 6 contacts (world position, unit normal).
+    pub fn encode(&self, contacts: &[[f64; CONTACT_FEATURES]]) -> Result<Vec<f32>, PluginError> {
+        if contacts.is_empty() || contacts.len() > K_MAX {
+            return Err(err(format!("{} contacts; psi takes 1 to {K_MAX}", contacts.len())));
+        }
+        if contacts.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(err("a contact value is not finite"));
+        }
+        let (c, p) = Batch::contacts_only(&[contacts.to_vec()]);
+        let ct = Tensor::<3>::from_data(TensorData::new(c, [1, K_MAX, CONTACT_FEATURES]), &self.device);
+        let pt = Tensor::<2, burn::tensor::Bool>::from_data(TensorData::new(p, [1, K_MAX]), &self.device);
+        let z = self.model.encode(ct, pt);
+        z.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))
+    }
+}
+
+/// Shape of another family member's projectors (only to load a checkpoint; discarded).
+fn placeholder_shape(m: &crate::latent::train::FamilyMember) -> crate::latent::model::HeadShape {
+    crate::latent::model::HeadShape { dof: m.dof, out_dim: m.out_dim }
+}
