@@ -15,3 +15,4 @@ pub mod latent;
 pub mod npz;
 pub mod synth;
 pub mod viz;
+pub mod sim;

@@ -291,9 +291,23 @@ pub struct SimSpec {
     /// Position-actuator damping (N m s / rad).
     #[serde(default)]
     pub joint_kv: Option<f64>,
-    /// MuJoCo geom friction (sliding, torsional, rolling).
+    /// MuJoCo geom friction (sliding, torsional, rolling; dimensionless, metres for the last two).
     #[serde(default)]
     pub friction: Option<[f64; 3]>,
+    /// Reflected rotor inertia added to every joint (kg m^2).
+    #[serde(default)]
+    pub joint_armature: Option<f64>,
+    /// Density of the links for mass and inertia from the collision geometry (kg / m^3).
+    #[serde(default)]
+    pub density: Option<f64>,
+    /// Time constant of the weld that drives a floating base onto its commanded pose (s;
+    /// at least twice the task's time step).
+    #[serde(default)]
+    pub base_timeconst_s: Option<f64>,
+    /// Contact dimensionality of the body's geoms: 1 (frictionless), 3 (sliding friction),
+    /// 4 (+ torsional), 6 (+ rolling).
+    #[serde(default)]
+    pub condim: Option<u32>,
 }
 
 /// Physical-hardware settings read by the runtime.
@@ -395,11 +409,28 @@ impl EmbodimentSpec {
             }
         }
         if let Some(s) = &self.sim {
-            for (f, v) in [("sim.joint_kp", s.joint_kp), ("sim.joint_kv", s.joint_kv)] {
+            for (f, v) in [("sim.joint_kp", s.joint_kp), ("sim.joint_kv", s.joint_kv), ("sim.joint_armature", s.joint_armature)] {
                 if let Some(v) = v {
                     if !(v.is_finite() && v >= 0.0) {
                         return Err(err(f, format!("{v}; expected a finite non-negative number")));
                     }
+                }
+            }
+            for (f, v) in [("sim.density", s.density), ("sim.base_timeconst_s", s.base_timeconst_s)] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(err(f, format!("{v}; expected a positive finite number")));
+                    }
+                }
+            }
+            if let Some(fr) = s.friction {
+                if fr.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+                    return Err(err("sim.friction", format!("{fr:?}; expected three finite non-negative numbers [sliding, torsional, rolling]")));
+                }
+            }
+            if let Some(c) = s.condim {
+                if ![1, 3, 4, 6].contains(&c) {
+                    return Err(err("sim.condim", format!("{c}; expected 1, 3, 4 or 6")));
                 }
             }
         }

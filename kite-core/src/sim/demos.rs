@@ -1,0 +1,184 @@
+//! Scripted source demonstrations recorded to MCAP, and the simulation benchmark.
+//!
+//! MCAP layout (JSON messages with JSON-schema schemas; Foxglove opens them):
+//! - `/object/points` (`foxglove.PointCloud`, frame `world`): the object-only point cloud per frame;
+//! - `/source/q` (`kite.SourceConfiguration`): the measured source configuration q_t and the
+//!   commanded target, with the layout's slot names on the first frame of an episode;
+//! - `/object/state` (`kite.ObjectState`): object root pose and key/pump joints;
+//! - `/episode` (`kite.Episode`): per episode, its index, seed, randomization and success.
+//!
+//! Time: episode `e`, step `k` is logged at `(e * (max_steps + 1) + k) * control_period_s`.
+//! The file is written atomically (temporary file, then rename; see [`crate::viz::mcap`]).
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde_json::json;
+
+use super::backend::Backend;
+use super::camera::NoiseSpec;
+use super::env::MujocoBackend;
+use super::error::{Result, SimError};
+use super::scripted::{run_script, script_for};
+use super::success::SuccessDetector;
+use super::task::Task;
+use crate::viz::mcap::McapWriter;
+
+/// Success counts of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoStats {
+    pub episodes: usize,
+    pub successes: usize,
+    /// Decision steps recorded over all episodes.
+    pub frames: usize,
+    /// Wall-clock seconds of the whole recording.
+    pub wall_s: f64,
+}
+
+impl DemoStats {
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes == 0 {
+            0.0
+        } else {
+            self.successes as f64 / self.episodes as f64
+        }
+    }
+}
+
+/// Progress of a recording: episodes done, episodes total, successes so far.
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
+
+/// Seed of episode `i` of a recording with base seed `seed`.
+pub fn episode_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(i as u64)
+}
+
+const SOURCE_Q_SCHEMA: &str = r#"{"title":"kite.SourceConfiguration","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"q":{"type":"array","items":{"type":"number"}},"q_target":{"type":"array","items":{"type":"number"}},"slot_names":{"type":"array","items":{"type":"string"}}},"required":["episode","step","time_s","q"]}"#;
+const OBJECT_STATE_SCHEMA: &str = r#"{"title":"kite.ObjectState","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"pos_m":{"type":"array","items":{"type":"number"}},"quat_wxyz":{"type":"array","items":{"type":"number"}},"joints_m":{"type":"object","additionalProperties":{"type":"number"}}},"required":["episode","step","pos_m","quat_wxyz"]}"#;
+const EPISODE_SCHEMA: &str = r#"{"title":"kite.Episode","type":"object","properties":{"task":{"type":"string"},"source":{"type":"string"},"episode":{"type":"integer"},"seed":{"type":"integer"},"success":{"type":"boolean"},"steps":{"type":"integer"},"object_pos_m":{"type":"array","items":{"type":"number"}},"cube_side_m":{"type":["number","null"]},"cube_yaw_rad":{"type":["number","null"]}},"required":["task","source","episode","seed","success"]}"#;
+
+fn viz(e: crate::viz::VizError) -> SimError {
+    SimError::new(e.to_string())
+}
+
+/// Records `episodes` scripted demonstrations of `source` on the task file
+/// `task_path` to `out_mcap`, episode `i` with seed [`episode_seed`]`(seed, i)`.
+/// `noise`: the appendix C.4 augmentation on the recorded clouds.
+pub fn record(
+    task_path: &Path,
+    source: &str,
+    episodes: usize,
+    seed: u64,
+    out_mcap: &Path,
+    noise: Option<NoiseSpec>,
+    progress: Progress<'_>,
+) -> Result<DemoStats> {
+    let task = Task::load(task_path)?;
+    let mut env = MujocoBackend::new(&task, source)?;
+    env.set_noise(noise, seed);
+    let mut w = McapWriter::create(out_mcap).map_err(viz)?;
+    let start = Instant::now();
+    let period = task.spec.control_period_s;
+    let stride = task.spec.max_steps + 1;
+    let names: Vec<String> = env.layout().slots.iter().map(|s| s.name.clone()).collect();
+    let mut stats = DemoStats { episodes, successes: 0, frames: 0, wall_s: 0.0 };
+    for e in 0..episodes {
+        let s = episode_seed(seed, e);
+        env.reset(s)?;
+        let ep = env.episode().clone();
+        let q0 = env.q();
+        let script = script_for(&task, &env.body, &ep, &q0)?;
+        let mut det = SuccessDetector::new(&task, &env.object_state());
+        let t_ns = |k: usize| (((e * stride + k) as f64) * period * 1e9).round() as u64;
+        let mut frame = |env: &mut MujocoBackend, k: usize, q_target: Option<&[f64]>| -> Result<()> {
+            let (cloud, _) = env.point_cloud()?;
+            let pts: Vec<[f32; 3]> = cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+            let t = t_ns(k);
+            w.point_cloud("/object/points", t, "world", &pts, None).map_err(viz)?;
+            let mut msg = json!({"episode": e, "step": k, "time_s": env.time_s(), "q": env.q()});
+            if let Some(qt) = q_target {
+                msg["q_target"] = json!(qt);
+            }
+            if k == 0 {
+                msg["slot_names"] = json!(names);
+            }
+            w.json("/source/q", "kite.SourceConfiguration", SOURCE_Q_SCHEMA, t, &msg).map_err(viz)?;
+            let st = env.object_state();
+            let joints: serde_json::Map<String, serde_json::Value> = st.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
+            let msg = json!({"episode": e, "step": k, "time_s": env.time_s(), "pos_m": st.pos_m, "quat_wxyz": st.quat_wxyz, "joints_m": joints});
+            w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)
+        };
+        frame(&mut env, 0, None)?;
+        let steps = run_script(&mut env, &script, |env, k, q| {
+            frame(env, k + 1, Some(q))?;
+            det.update(&env.object_state());
+            Ok(true)
+        })?;
+        stats.frames += steps + 1;
+        let ok = det.succeeded();
+        if ok {
+            stats.successes += 1;
+        }
+        let msg = json!({
+            "task": task.name(), "source": source, "episode": e, "seed": s, "success": ok, "steps": steps,
+            "object_pos_m": ep.object_pos_m, "cube_side_m": ep.cube_side_m, "cube_yaw_rad": ep.cube_yaw_rad,
+        });
+        w.json("/episode", "kite.Episode", EPISODE_SCHEMA, t_ns(steps), &msg).map_err(viz)?;
+        progress(e + 1, episodes, stats.successes);
+    }
+    w.finish().map_err(viz)?;
+    stats.wall_s = start.elapsed().as_secs_f64();
+    Ok(stats)
+}
+
+/// Runs the scripted source without recording; returns per-episode success.
+pub fn evaluate_scripted(task: &Task, source: &str, episodes: usize, seed: u64) -> Result<Vec<bool>> {
+    let mut env = MujocoBackend::new(task, source)?;
+    let mut out = Vec::with_capacity(episodes);
+    for e in 0..episodes {
+        env.reset(episode_seed(seed, e))?;
+        let ep = env.episode().clone();
+        let q0 = env.q();
+        let script = script_for(task, &env.body, &ep, &q0)?;
+        let mut det = SuccessDetector::new(task, &env.object_state());
+        run_script(&mut env, &script, |env, _, _| Ok(!det.update(&env.object_state())))?;
+        out.push(det.succeeded());
+    }
+    Ok(out)
+}
+
+/// Simulation speed of `body` in `task` holding its initial configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepBench {
+    pub physics_steps: usize,
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub realtime_factor: f64,
+    /// Point-cloud observations per second (both cameras, FPS to 256).
+    pub observations_per_s: f64,
+}
+
+/// Benchmarks `physics_steps` MuJoCo steps and `observations` point clouds.
+pub fn bench_steps(task: &Task, body: &str, physics_steps: usize, observations: usize) -> Result<StepBench> {
+    let mut env = MujocoBackend::new(task, body)?;
+    let dt = env.model().opt().timestep;
+    let t = Instant::now();
+    for _ in 0..physics_steps {
+        env.physics_step()?;
+    }
+    let wall_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for _ in 0..observations {
+        env.point_cloud()?;
+    }
+    let obs_s = t.elapsed().as_secs_f64();
+    let sps = physics_steps as f64 / wall_s.max(1e-12);
+    Ok(StepBench {
+        physics_steps,
+        wall_s,
+        steps_per_s: sps,
+        realtime_factor: sps * dt,
+        observations_per_s: if observations > 0 { observations as f64 / obs_s.max(1e-12) } else { 0.0 },
+    })
+}

@@ -1,0 +1,30 @@
+//! Stage: simulation. MuJoCo 3.17.0 through mujoco-rs 7 (the C library comes
+//! from `scripts/mujoco-lib.sh`; see `kite-core/build.rs`).
+//!
+//! - [`task`]: the task files `tasks/<name>.yaml` (scene, object randomization,
+//!   cameras, initial configurations, success thresholds of appendix B.1).
+//! - [`mjcf`]: a body's MJCF generated from its embodiment YAML (links, geoms,
+//!   actuators, mimic equalities, the mocap-welded floating base).
+//! - [`backend`]: the [`Backend`] trait the runtime drives; [`env::MujocoBackend`]
+//!   implements it.
+//! - [`camera`]: object-only point clouds from two depth cameras, FPS to 256, noise.
+//! - [`success`]: the success detectors.
+//! - [`scripted`], [`demos`]: scripted source policies and MCAP demonstrations.
+//!
+//! Frames and units: world frame z up with the table top at z = 0; metres,
+//! radians, seconds; quaternions are MuJoCo's (w, x, y, z).
+
+pub mod backend;
+pub mod camera;
+pub mod env;
+pub mod error;
+pub mod mjcf;
+pub mod scripted;
+pub mod demos;
+pub mod success;
+pub mod task;
+
+pub use backend::{Backend, Observation};
+pub use env::{MujocoBackend, ObjectState};
+pub use error::{Result, SimError};
+pub use task::Task;

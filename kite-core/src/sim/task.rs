@@ -1,0 +1,322 @@
+//! Task files (`tasks/<name>.yaml`): the MJCF scene, the object and its
+//! randomization, the cameras, the initial configuration of every body, the
+//! success criteria (paper appendix B.1) and the scripted source's parameters.
+//! The schema is documented in `tasks/README.md`. Unknown keys are errors;
+//! paths are relative to the task YAML.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::error::{Result, SimError};
+
+/// Appendix B.1: cube picking succeeds when the cube is lifted at least 5 cm.
+pub const CUBE_LIFT_SUCCESS_M: f64 = 0.05;
+/// Appendix B.1: keyboard pressing succeeds when every target key is depressed past 50% of its travel.
+pub const KEY_PRESS_SUCCESS_FRACTION: f64 = 0.5;
+/// Appendix B.1: bottle pumping needs the bottle lifted at least 1 cm ...
+pub const BOTTLE_LIFT_SUCCESS_M: f64 = 0.01;
+/// ... and the pump button depressed at least 1 cm.
+pub const PUMP_PRESS_SUCCESS_M: f64 = 0.01;
+/// Appendix B.1: object positions are randomized in a 10 x 10 cm tabletop region.
+pub const REGION_SIZE_M: [f64; 2] = [0.10, 0.10];
+/// Appendix B.1: cube side lengths 3.5 - 5.0 cm.
+pub const CUBE_SIDE_RANGE_M: [f64; 2] = [0.035, 0.050];
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// `cube_pick`, `keyboard_press` or `bottle_pump`.
+    pub name: String,
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The MJCF scene (table, object, cameras, lights, options), relative to this YAML.
+    pub scene: PathBuf,
+    /// Directory of the body YAMLs (`<dir>/<body>.yaml`), relative to this YAML.
+    #[serde(default = "default_bodies_dir")]
+    pub bodies_dir: PathBuf,
+    /// Duration of one command (decision) step in seconds; a multiple of the scene's time step.
+    pub control_period_s: f64,
+    /// Decision steps per episode at most.
+    pub max_steps: usize,
+    pub object: ObjectSpec,
+    pub cameras: CameraSpec,
+    /// Initial configuration of every body this task may run (body name -> pose and joints).
+    pub bodies: BTreeMap<String, InitialSpec>,
+    /// Scripted source policy parameters (read by `sim::scripted`), per source body.
+    #[serde(default)]
+    pub scripted: BTreeMap<String, serde_yaml::Value>,
+}
+
+fn default_bodies_dir() -> PathBuf {
+    PathBuf::from("../embodiments")
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// MJCF body name of the object's root body; its geoms and those of its
+    /// descendants are the object (point clouds, object state).
+    pub body: String,
+    /// Centre of the randomization region on the table (world x, y; metres).
+    pub region_center_m: [f64; 2],
+    /// Side lengths of the region (metres); appendix B.1: 10 x 10 cm.
+    #[serde(default = "default_region")]
+    pub region_size_m: [f64; 2],
+    /// The object kind and its parameters: exactly one of `cube`, `keyboard`, `bottle`.
+    #[serde(default)]
+    pub cube: Option<CubeSpec>,
+    #[serde(default)]
+    pub keyboard: Option<KeyboardSpec>,
+    #[serde(default)]
+    pub bottle: Option<BottleSpec>,
+}
+
+/// The object kind of a task, borrowed from its [`ObjectSpec`].
+#[derive(Debug, Clone, Copy)]
+pub enum ObjectKind<'a> {
+    Cube(&'a CubeSpec),
+    Keyboard(&'a KeyboardSpec),
+    Bottle(&'a BottleSpec),
+}
+
+impl ObjectSpec {
+    /// The one object kind (validated at load).
+    pub fn kind(&self) -> ObjectKind<'_> {
+        match (&self.cube, &self.keyboard, &self.bottle) {
+            (Some(c), _, _) => ObjectKind::Cube(c),
+            (_, Some(k), _) => ObjectKind::Keyboard(k),
+            (_, _, Some(b)) => ObjectKind::Bottle(b),
+            _ => unreachable!("validated at load: exactly one object kind"),
+        }
+    }
+}
+
+fn default_region() -> [f64; 2] {
+    REGION_SIZE_M
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CubeSpec {
+    /// The cube's box geom in the scene (its size is set per episode).
+    pub geom: String,
+    /// Side length range (metres); appendix B.1: [0.035, 0.05].
+    #[serde(default = "default_side")]
+    pub side_m: [f64; 2],
+    /// Yaw range (radians); appendix B.1: the full rotation range.
+    #[serde(default = "default_yaw")]
+    pub yaw_rad: [f64; 2],
+    /// Lift for success (metres); appendix B.1: 0.05.
+    #[serde(default = "default_cube_lift")]
+    pub success_lift_m: f64,
+}
+
+fn default_side() -> [f64; 2] {
+    CUBE_SIDE_RANGE_M
+}
+fn default_yaw() -> [f64; 2] {
+    [-std::f64::consts::PI, std::f64::consts::PI]
+}
+fn default_cube_lift() -> f64 {
+    CUBE_LIFT_SUCCESS_M
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyboardSpec {
+    /// Slide joints of the keys (each travels down along -z from 0 to -travel).
+    pub keys: Vec<String>,
+    /// The fixed target sequence (key joint names, in order).
+    pub targets: Vec<String>,
+    /// Full key travel (metres), as the joints' range in the scene.
+    pub travel_m: f64,
+    /// Fraction of travel that counts as pressed; appendix B.1: 0.5.
+    #[serde(default = "default_key_fraction")]
+    pub success_fraction: f64,
+}
+
+fn default_key_fraction() -> f64 {
+    KEY_PRESS_SUCCESS_FRACTION
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BottleSpec {
+    /// Slide joint of the pump button (travels down along -z).
+    pub pump_joint: String,
+    /// Full pump travel (metres).
+    pub travel_m: f64,
+    /// Appendix B.1: bottle lifted at least 0.01 m ...
+    #[serde(default = "default_bottle_lift")]
+    pub success_lift_m: f64,
+    /// ... and pump depressed at least 0.01 m.
+    #[serde(default = "default_pump")]
+    pub success_pump_m: f64,
+}
+
+fn default_bottle_lift() -> f64 {
+    BOTTLE_LIFT_SUCCESS_M
+}
+fn default_pump() -> f64 {
+    PUMP_PRESS_SUCCESS_M
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// MJCF camera names: two fixed external depth cameras (appendix B.1).
+    pub names: Vec<String>,
+    /// Depth image width and height in pixels (one ray per pixel).
+    pub resolution: [usize; 2],
+    /// Farthest-point-sampled points per observation; appendix B.1: 256.
+    #[serde(default = "default_points")]
+    pub points: usize,
+    /// Rays longer than this find nothing (metres).
+    #[serde(default = "default_range")]
+    pub max_range_m: f64,
+}
+
+fn default_points() -> usize {
+    256
+}
+fn default_range() -> f64 {
+    3.0
+}
+
+/// A body's initial configuration in a task.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Base (root link) position in the world frame (metres).
+    pub base_xyz_m: [f64; 3],
+    /// Base orientation as roll, pitch, yaw (radians; R = Rz(yaw) Ry(pitch) Rx(roll)).
+    pub base_rpy_rad: [f64; 3],
+    /// Joint values by joint name (radians or metres); unlisted joints take their neutral value.
+    #[serde(default)]
+    pub joints: BTreeMap<String, f64>,
+}
+
+/// A loaded task: the spec plus resolved paths and the scene text.
+#[derive(Debug, Clone)]
+pub struct Task {
+    pub path: PathBuf,
+    pub spec: TaskSpec,
+    pub scene_path: PathBuf,
+    pub scene_xml: String,
+    pub bodies_dir: PathBuf,
+}
+
+impl Task {
+    /// Loads `tasks/<name>.yaml` and its scene.
+    pub fn load(path: impl AsRef<Path>) -> Result<Task> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, "the task YAML", &e))?;
+        let spec: TaskSpec = serde_yaml::from_str(&text).map_err(|e| SimError::in_file(path, format!("not a valid task file: {e}")))?;
+        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let scene_path = dir.join(&spec.scene);
+        let scene_xml = std::fs::read_to_string(&scene_path)
+            .map_err(|e| SimError::in_file(path, format!("field `scene`: cannot read the MJCF scene {}: {e}", scene_path.display())))?;
+        let task = Task { path: path.to_path_buf(), bodies_dir: dir.join(&spec.bodies_dir), spec, scene_path, scene_xml };
+        task.validate()?;
+        Ok(task)
+    }
+
+    /// Loads the task named `name` from the directory `tasks_dir`.
+    pub fn load_named(tasks_dir: impl AsRef<Path>, name: &str) -> Result<Task> {
+        let p = tasks_dir.as_ref().join(format!("{name}.yaml"));
+        if !p.exists() {
+            return Err(SimError::in_file(&p, format!("no task named `{name}`; expected one of cube_pick, keyboard_press, bottle_pump")));
+        }
+        Self::load(p)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.spec.name
+    }
+
+    fn err(&self, field: &str, msg: impl std::fmt::Display) -> SimError {
+        SimError::in_file(&self.path, format!("field `{field}`: {msg}"))
+    }
+
+    fn validate(&self) -> Result<()> {
+        let s = &self.spec;
+        if !(s.control_period_s.is_finite() && s.control_period_s > 0.0) {
+            return Err(self.err("control_period_s", format!("{}; expected a positive number of seconds", s.control_period_s)));
+        }
+        if s.max_steps == 0 {
+            return Err(self.err("max_steps", "0; expected at least one decision step"));
+        }
+        let o = &s.object;
+        if o.region_size_m.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(self.err("object.region_size_m", format!("{:?}; expected two non-negative lengths in metres", o.region_size_m)));
+        }
+        let n_kinds = [o.cube.is_some(), o.keyboard.is_some(), o.bottle.is_some()].iter().filter(|b| **b).count();
+        if n_kinds != 1 {
+            return Err(self.err("object", format!("names {n_kinds} object kinds; expected exactly one of `cube`, `keyboard`, `bottle`")));
+        }
+        match o.kind() {
+            ObjectKind::Cube(c) => {
+                if !(c.side_m[0] > 0.0 && c.side_m[0] <= c.side_m[1]) {
+                    return Err(self.err("object.cube.side_m", format!("{:?}; expected [min, max] with 0 < min <= max (metres)", c.side_m)));
+                }
+                if c.yaw_rad[0] > c.yaw_rad[1] {
+                    return Err(self.err("object.cube.yaw_rad", format!("{:?}; expected [min, max]", c.yaw_rad)));
+                }
+            }
+            ObjectKind::Keyboard(k) => {
+                if k.targets.is_empty() {
+                    return Err(self.err("object.keyboard.targets", "empty; expected the target key sequence"));
+                }
+                if let Some(t) = k.targets.iter().find(|t| !k.keys.contains(t)) {
+                    return Err(self.err("object.keyboard.targets", format!("`{t}` is not one of `keys` ({})", k.keys.join(", "))));
+                }
+                if !(k.travel_m > 0.0) {
+                    return Err(self.err("object.keyboard.travel_m", format!("{}; expected a positive length (metres)", k.travel_m)));
+                }
+                if !(k.success_fraction > 0.0 && k.success_fraction <= 1.0) {
+                    return Err(self.err("object.keyboard.success_fraction", format!("{}; expected a fraction in (0, 1]", k.success_fraction)));
+                }
+            }
+            ObjectKind::Bottle(b) => {
+                if !(b.travel_m > 0.0) {
+                    return Err(self.err("object.bottle.travel_m", format!("{}; expected a positive length (metres)", b.travel_m)));
+                }
+                if b.success_pump_m > b.travel_m {
+                    return Err(self.err("object.bottle.success_pump_m", format!("{} exceeds the pump travel {}", b.success_pump_m, b.travel_m)));
+                }
+            }
+        }
+        let c = &s.cameras;
+        if c.names.is_empty() {
+            return Err(self.err("cameras.names", "empty; expected the fixed depth cameras of the scene"));
+        }
+        if c.resolution[0] == 0 || c.resolution[1] == 0 {
+            return Err(self.err("cameras.resolution", format!("{:?}; expected [width, height] in pixels, both positive", c.resolution)));
+        }
+        if c.points == 0 {
+            return Err(self.err("cameras.points", "0; expected a positive number of points (appendix B.1: 256)"));
+        }
+        for (name, b) in &s.bodies {
+            if b.base_xyz_m.iter().chain(b.base_rpy_rad.iter()).chain(b.joints.values()).any(|v| !v.is_finite()) {
+                return Err(self.err(&format!("bodies.{name}"), "every value must be a finite number"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The YAML path of body `name`, or a clear error when the task does not
+    /// know the body or the file is missing.
+    pub fn body_path(&self, name: &str) -> Result<PathBuf> {
+        if !self.spec.bodies.contains_key(name) {
+            let known: Vec<&str> = self.spec.bodies.keys().map(|s| s.as_str()).collect();
+            return Err(self.err("bodies", format!("no initial configuration for body `{name}`; this task knows {}", known.join(", "))));
+        }
+        let p = self.bodies_dir.join(format!("{name}.yaml"));
+        if !p.exists() {
+            return Err(self.err(&format!("bodies.{name}"), format!("the body YAML {} does not exist (expected `<bodies_dir>/<name>.yaml`)", p.display())));
+        }
+        Ok(p)
+    }
+}

@@ -1,0 +1,134 @@
+//! Every simulation body in every task scene (MuJoCo): it loads, holds its
+//! initial configuration, and tracks a commanded trajectory.
+
+use std::path::{Path, PathBuf};
+
+use kite_core::sim::{Backend, MujocoBackend, Task};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn task(name: &str) -> Task {
+    Task::load(root().join(format!("tasks/{name}.yaml"))).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The five simulated bodies of the paper (Sec. 4.1); the MANO hand is kinematic only.
+const BODIES: [&str; 5] = ["robotiq_2f85", "barrett", "allegro", "wuji", "robotiq_stick"];
+const TASKS: [&str; 3] = ["cube_pick", "keyboard_press", "bottle_pump"];
+
+/// Drift limit over 2 s of holding (the bar): 1 mm.
+const HOLD_DRIFT_LIMIT_M: f64 = 1e-3;
+const HOLD_S: f64 = 2.0;
+
+/// Tracking tolerances along the smooth test trajectory below (measured lag plus margin).
+const TRACK_BASE_POS_TOL_M: f64 = 0.003;
+const TRACK_BASE_ROT_TOL_RAD: f64 = 0.02;
+const TRACK_JOINT_TOL_RAD: f64 = 0.05;
+
+fn max_drift(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max)
+}
+
+fn rot_err(q: &[f64], r: &[f64]) -> f64 {
+    use kite_core::embodiment::rotation_from_6d;
+    let a = rotation_from_6d(&q[3..9]);
+    let b = rotation_from_6d(&r[3..9]);
+    let rel = a.transpose() * b;
+    ((rel.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos()
+}
+
+#[test]
+fn every_body_loads_holds_and_tracks_in_every_task() {
+    let mut report = Vec::new();
+    for t in TASKS {
+        let task = task(t);
+        for b in BODIES {
+            let mut env = MujocoBackend::new(&task, b).unwrap_or_else(|e| panic!("{t}/{b}: {e}"));
+            // hold: command the initial configuration for 2 s
+            let q0 = env.q();
+            let p0 = env.link_positions();
+            let steps = (HOLD_S / env.control_period_s()).round() as usize;
+            for _ in 0..steps {
+                env.command(&q0).unwrap();
+                env.step().unwrap();
+            }
+            let drift = max_drift(&p0, &env.link_positions());
+            assert!(drift < HOLD_DRIFT_LIMIT_M, "{t}/{b}: link drift {drift:.2e} m over {HOLD_S} s (limit {HOLD_DRIFT_LIMIT_M} m)");
+
+            // track: over 2 s, the base moves 5 cm along +x and 3 cm up and turns 0.3 rad about
+            // world z; every joint moves a quarter of the way towards its upper limit (cosine profile)
+            let layout = env.layout().clone();
+            let j0 = layout.joint_offset();
+            let target_at = |s: f64| {
+                let s = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
+                let mut q = q0.clone();
+                q[0] += 0.05 * s;
+                q[2] += 0.03 * s;
+                let r = kite_core::embodiment::rotation_from_6d(&q0[3..9]);
+                let rz = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.3 * s);
+                q[3..9].copy_from_slice(&kite_core::embodiment::rotation_to_6d(&(rz.matrix() * r)));
+                for (i, slot) in layout.slots.iter().enumerate().skip(j0) {
+                    q[i] = q0[i] + 0.25 * s * (slot.upper - q0[i]);
+                }
+                q
+            };
+            let n = (2.0 / env.control_period_s()).round() as usize;
+            let (mut e_pos, mut e_rot, mut e_joint) = (0.0f64, 0.0f64, 0.0f64);
+            // settle 0.5 s at the end so the final error is measured too
+            for k in 0..n + 10 {
+                let s = ((k + 1) as f64 / n as f64).min(1.0);
+                let qt = target_at(s);
+                env.command(&qt).unwrap();
+                env.step().unwrap();
+                let q = env.q();
+                // error against the target of the previous command period (one period of lag is inherent)
+                let qt_prev = target_at((k as f64 / n as f64).min(1.0));
+                let pos = ((0..3).map(|i| (q[i] - qt[i]).powi(2)).sum::<f64>().sqrt()).min((0..3).map(|i| (q[i] - qt_prev[i]).powi(2)).sum::<f64>().sqrt());
+                e_pos = e_pos.max(pos);
+                e_rot = e_rot.max(rot_err(&q, &qt).min(rot_err(&q, &qt_prev)));
+                for i in j0..q.len() {
+                    e_joint = e_joint.max((q[i] - qt[i]).abs().min((q[i] - qt_prev[i]).abs()));
+                }
+            }
+            report.push(format!("{t:15} {b:14} drift {:.3} mm  track base {:.2} mm {:.4} rad  joints {:.4} rad", drift * 1e3, e_pos * 1e3, e_rot, e_joint));
+            assert!(e_pos < TRACK_BASE_POS_TOL_M, "{t}/{b}: base position error {e_pos:.4} m (tolerance {TRACK_BASE_POS_TOL_M} m)");
+            assert!(e_rot < TRACK_BASE_ROT_TOL_RAD, "{t}/{b}: base rotation error {e_rot:.4} rad (tolerance {TRACK_BASE_ROT_TOL_RAD} rad)");
+            assert!(e_joint < TRACK_JOINT_TOL_RAD, "{t}/{b}: joint error {e_joint:.4} rad (tolerance {TRACK_JOINT_TOL_RAD} rad)");
+        }
+    }
+    println!("{}", report.join("\n"));
+}
+
+#[test]
+fn mano_hand_is_refused_with_the_reason() {
+    let task = task("keyboard_press");
+    let err = MujocoBackend::new(&task, "human").err().expect("MANO is kinematic only");
+    let msg = err.to_string();
+    assert!(msg.contains("kinematic only"), "{msg}");
+}
+
+#[test]
+fn same_seed_same_episode() {
+    let task = task("cube_pick");
+    let mut a = MujocoBackend::new(&task, "robotiq_2f85").unwrap();
+    let mut b = MujocoBackend::new(&task, "robotiq_2f85").unwrap();
+    a.reset(7).unwrap();
+    b.reset(7).unwrap();
+    assert_eq!(a.episode(), b.episode());
+    for _ in 0..5 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    assert_eq!(a.q(), b.q());
+    assert_eq!(a.object_state(), b.object_state());
+    a.reset(8).unwrap();
+    assert_ne!(a.episode(), b.episode());
+    let ep = a.episode();
+    let side = ep.cube_side_m.unwrap();
+    assert!((0.035..=0.05).contains(&side), "{side}");
+    assert!(ep.offset_xy_m.iter().all(|v| v.abs() <= 0.05));
+}

@@ -1,0 +1,59 @@
+//! Scripted source demonstrations: success on a few episodes, MCAP contents.
+
+use std::path::{Path, PathBuf};
+
+use kite_core::sim::demos::{bench_steps, evaluate_scripted, record};
+use kite_core::sim::Task;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn task(name: &str) -> Task {
+    Task::load(root().join(format!("tasks/{name}.yaml"))).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn robotiq_picks_cubes() {
+    let ok = evaluate_scripted(&task("cube_pick"), "robotiq_2f85", 6, 11).unwrap();
+    assert!(ok.iter().filter(|s| **s).count() >= 6, "{ok:?}");
+}
+
+#[test]
+fn wuji_presses_keys() {
+    let ok = evaluate_scripted(&task("keyboard_press"), "wuji", 4, 11).unwrap();
+    assert!(ok.iter().filter(|s| **s).count() >= 4, "{ok:?}");
+}
+
+#[test]
+fn recording_writes_an_mcap_with_every_topic() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demos.mcap");
+    let mut calls = Vec::new();
+    let stats = record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, &out, None, &mut |d, n, s| calls.push((d, n, s))).unwrap();
+    assert_eq!(stats.episodes, 2);
+    assert_eq!(calls.last().unwrap().0, 2);
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[..8], b"\x89MCAP0\r\n");
+    let text = String::from_utf8_lossy(&bytes);
+    // schema names are stored uncompressed in the summary
+    for s in ["foxglove.PointCloud", "kite.SourceConfiguration", "kite.ObjectState", "kite.Episode"] {
+        assert!(text.contains(s), "schema {s} missing");
+    }
+    // deterministic: the same call writes the same bytes
+    let out2 = dir.path().join("demos2.mcap");
+    record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, &out2, None, &mut |_, _, _| {}).unwrap();
+    assert_eq!(bytes, std::fs::read(&out2).unwrap());
+}
+
+#[test]
+fn no_script_for_a_target_body() {
+    let msg = evaluate_scripted(&task("cube_pick"), "allegro", 1, 0).err().unwrap().to_string();
+    assert!(msg.contains("no scripted policy") && msg.contains("robotiq_2f85 on cube_pick"), "{msg}");
+}
+
+#[test]
+fn bench_reports_a_rate() {
+    let b = bench_steps(&task("cube_pick"), "robotiq_2f85", 500, 5).unwrap();
+    assert!(b.steps_per_s > 100.0 && b.observations_per_s > 1.0, "{b:?}");
+}

@@ -1,0 +1,43 @@
+# Cube picking (paper Sec. 4.1, appendix B.1): a cube of side 3.5-5.0 cm, yaw over the
+# full range, placed in a 10 x 10 cm region; success when it is lifted at least 5 cm.
+# Source: the Robotiq 2F-85 (scripted); targets: Barrett, Allegro, Wuji.
+name: cube_pick
+description: pick up a randomized cube
+scene: cube_pick.xml
+bodies_dir: ../embodiments
+control_period_s: 0.05      # one decision step = 25 physics steps of 2 ms
+max_steps: 120              # appendix B.1: up to 120 decision steps
+object:
+  body: cube
+  region_center_m: [0.0, 0.0]
+  region_size_m: [0.10, 0.10]
+  cube:
+    geom: cube
+    side_m: [0.035, 0.050]
+    yaw_rad: [-3.141592653589793, 3.141592653589793]
+    success_lift_m: 0.05
+cameras:
+  names: [cam_right, cam_left]
+  resolution: [128, 96]
+  points: 256
+# Initial configurations: every body above the region, approach axis pointing down
+# (base rotation Rx(pi): the bodies' +z approach axes point to world -z).
+bodies:
+  robotiq_2f85: { base_xyz_m: [0.0, 0.0, 0.30], base_rpy_rad: [3.141592653589793, 0.0, 0.0], joints: { finger_joint: 0.0 } }
+  robotiq_stick: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  allegro: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  wuji: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+scripted:
+  robotiq_2f85:
+    # pad centres are 0.144 m from the coupling face along the approach axis (robotiq_2f85.urdf)
+    grasp_depth_m: 0.144
+    # fingertips clear the table by this much at the grasp height (metres)
+    tip_clearance_m: 0.004
+    tip_reach_m: 0.166
+    pregrasp_height_m: 0.10
+    lift_height_m: 0.12
+    open_rad: 0.0
+    close_rad: 0.8
+    # phase durations (seconds): approach, descend, close, hold, lift, hold
+    phases_s: [1.0, 0.8, 0.6, 0.3, 1.0, 0.5]

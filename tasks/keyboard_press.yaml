@@ -1,0 +1,57 @@
+# Keyboard pressing (paper Sec. 4.1, appendix B.1): a keyboard in a 10 x 10 cm region,
+# keys with spring-loaded travel (4 mm), a fixed three-key target sequence; success when
+# every target key has been depressed past 50% of its travel.
+# Source: Wuji (scripted) and the human hand (MANO, kinematic); targets: Barrett, Allegro, Robotiq+Stick.
+name: keyboard_press
+description: press three keys of a keyboard in sequence
+scene: keyboard_press.xml
+bodies_dir: ../embodiments
+control_period_s: 0.05
+max_steps: 120
+object:
+  body: keyboard
+  region_center_m: [0.0, 0.0]
+  region_size_m: [0.10, 0.10]
+  keyboard:
+    keys: [key_0, key_1, key_2, key_3, key_4, key_5, key_6, key_7]
+    targets: [key_2, key_5, key_3]
+    travel_m: 0.004
+    success_fraction: 0.5
+cameras:
+  names: [cam_right, cam_left]
+  resolution: [128, 96]
+  points: 256
+bodies:
+  robotiq_2f85: { base_xyz_m: [0.0, 0.0, 0.30], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  robotiq_stick: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  allegro: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  wuji: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  human: { base_xyz_m: [0.0, -0.15, 0.25], base_rpy_rad: [0.0, 0.0, 1.5707963267948966] }
+scripted:
+  wuji:
+    # fingers point down (initial base rotation); index (finger2) straight, the others curled
+    # towards the palm so that the index fingertip is the lowest point of the hand
+    posture:
+      right_finger1_joint1: 0.6
+      right_finger1_joint3: 1.0
+      right_finger1_joint4: 1.0
+      right_finger3_joint1: 1.3
+      right_finger3_joint3: 1.4
+      right_finger3_joint4: 1.0
+      right_finger4_joint1: 1.3
+      right_finger4_joint3: 1.4
+      right_finger4_joint4: 1.0
+      right_finger5_joint1: 1.3
+      right_finger5_joint3: 1.4
+      right_finger5_joint4: 1.0
+    press_link: right_finger2_tip_link
+    hover_m: 0.02
+    # 3.5 mm: past 50% of the 4 mm travel, short of the bottom stop
+    press_depth_m: 0.0035
+    key_top_m: 0.029
+    approach_s: 1.0
+    move_s: 0.6
+    press_s: 0.4
+    hold_s: 0.2
+    release_s: 0.3
