@@ -3,16 +3,21 @@
   World frame: z up, the table top at z = 0. A static keyboard (base plate + one row of
   eight keys, 19 mm pitch) whose position is set per episode from keyboard_press.yaml.
   Each key is a slide joint along z with range [-travel, 0] (travel 4 mm) and a preloaded
-  spring (springref 2 mm above the upper stop, stiffness 60 N/m): it rests against its
-  upper stop and returns when released. Collision bits and geom groups as in cube_pick.xml.
+  spring (springref 1 mm above the upper stop, stiffness 60 N/m): it rests against its
+  upper stop and returns when released. A key cap weighs under a gram, and MuJoCo scales
+  constraint stiffness with the effective mass, so the keys carry 0.05 kg of armature and
+  stiff limit and contact references (time constant 4 ms = 2 x the time step; the key geoms
+  have priority so their solref applies to finger contacts): without that a fingertip sinks
+  into a key instead of pushing it, and the spring preload pushes the key past its stop.
+  Collision bits and geom groups as in cube_pick.xml.
 -->
 <mujoco model="keyboard_press">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <default>
     <default class="key">
-      <joint type="slide" axis="0 0 1" range="-0.004 0" stiffness="60" springref="0.002" damping="0.2" armature="0.001"/>
-      <geom type="box" size="0.0085 0.0085 0.004" density="300" friction="1 0.01 0.0001" condim="4" contype="1" conaffinity="3" group="2" rgba="0.9 0.9 0.9 1"/>
+      <joint type="slide" axis="0 0 1" range="-0.004 0" stiffness="60" springref="0.001" damping="2" armature="0.05" solreflimit="0.004 1"/>
+      <geom type="box" size="0.0085 0.0085 0.004" density="300" friction="1 0.01 0.0001" condim="4" contype="1" conaffinity="3" group="2" priority="1" solref="0.004 1" rgba="0.9 0.9 0.9 1"/>
     </default>
   </default>
   <worldbody>

@@ -47,8 +47,10 @@ scripted:
       right_finger5_joint4: 1.0
     press_link: right_finger2_tip_link
     hover_m: 0.02
-    # 3.5 mm: past 50% of the 4 mm travel, short of the bottom stop
-    press_depth_m: 0.0035
+    # the fingertip sphere reaches 1.5 mm past the tip link frame (wuji.urdf), so the key
+    # goes down about 3.3 mm (measured; contact compliance takes the rest): past 50% of its
+    # 4 mm travel with margin, short of the bottom stop
+    press_depth_m: 0.0022
     key_top_m: 0.029
     approach_s: 1.0
     move_s: 0.6

@@ -57,3 +57,18 @@ fn bench_reports_a_rate() {
     let b = bench_steps(&task("cube_pick"), "robotiq_2f85", 500, 5).unwrap();
     assert!(b.steps_per_s > 100.0 && b.observations_per_s > 1.0, "{b:?}");
 }
+
+/// The bar: >= 95% over 800 episodes per (task, source) pair. Slow (minutes on 2
+/// cores): `cargo test -p kite-core --test sim_demos -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn scripted_success_rates_over_800_episodes() {
+    for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
+        let start = std::time::Instant::now();
+        let ok = evaluate_scripted(&task(t), s, 800, 0).unwrap();
+        let n = ok.iter().filter(|v| **v).count();
+        let failed: Vec<usize> = ok.iter().enumerate().filter(|(_, v)| !**v).map(|(i, _)| i).take(10).collect();
+        println!("{t} / {s}: {n}/800 = {:.2}% in {:.1} s (first failures: {failed:?})", 100.0 * n as f64 / 800.0, start.elapsed().as_secs_f64());
+        assert!(n as f64 >= 0.95 * 800.0, "{t} / {s}: {n}/800");
+    }
+}
