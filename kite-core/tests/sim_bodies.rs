@@ -21,10 +21,12 @@ const TASKS: [&str; 3] = ["cube_pick", "keyboard_press", "bottle_pump"];
 const HOLD_DRIFT_LIMIT_M: f64 = 1e-3;
 const HOLD_S: f64 = 2.0;
 
-/// Tracking tolerances along the smooth test trajectory below (measured lag plus margin).
-const TRACK_BASE_POS_TOL_M: f64 = 0.003;
-const TRACK_BASE_ROT_TOL_RAD: f64 = 0.02;
-const TRACK_JOINT_TOL_RAD: f64 = 0.05;
+/// Tracking tolerances along the smooth test trajectory below, against the target of the
+/// current or the previous command (one control period of lag is inherent). Measured
+/// (this machine): base <= 0.11 mm and 0.0012 rad, joints <= 0.015 rad (Barrett).
+const TRACK_BASE_POS_TOL_M: f64 = 0.001;
+const TRACK_BASE_ROT_TOL_RAD: f64 = 0.005;
+const TRACK_JOINT_TOL_RAD: f64 = 0.03;
 
 fn max_drift(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
     a.iter()
@@ -131,4 +133,62 @@ fn same_seed_same_episode() {
     let side = ep.cube_side_m.unwrap();
     assert!((0.035..=0.05).contains(&side), "{side}");
     assert!(ep.offset_xy_m.iter().all(|v| v.abs() <= 0.05));
+}
+
+/// A body whose collision geometry is a mesh given as ASCII STL (MuJoCo itself rejects ASCII
+/// STL; the generated MJCF inlines the vertices): a Robotiq with an ASCII-STL block as a tool.
+#[test]
+fn ascii_stl_mesh_body_simulates() {
+    let dir = tempfile::tempdir().unwrap();
+    // a 2 cm cube as 12 triangles, ASCII STL
+    let v = |x: f64, y: f64, z: f64| format!("vertex {x} {y} {z}");
+    let h = 0.01;
+    let quads = [
+        [[-h, -h, -h], [h, -h, -h], [h, h, -h], [-h, h, -h]],
+        [[-h, -h, h], [-h, h, h], [h, h, h], [h, -h, h]],
+        [[-h, -h, -h], [-h, -h, h], [h, -h, h], [h, -h, -h]],
+        [[-h, h, -h], [h, h, -h], [h, h, h], [-h, h, h]],
+        [[-h, -h, -h], [-h, h, -h], [-h, h, h], [-h, -h, h]],
+        [[h, -h, -h], [h, -h, h], [h, h, h], [h, h, -h]],
+    ];
+    let mut stl = String::from("solid block\n");
+    for q in quads {
+        for t in [[0, 1, 2], [0, 2, 3]] {
+            stl += "facet normal 0 0 0\nouter loop\n";
+            for i in t {
+                stl += &format!("{}\n", v(q[i][0], q[i][1], q[i][2]));
+            }
+            stl += "endloop\nendfacet\n";
+        }
+    }
+    stl += "endsolid block\n";
+    std::fs::write(dir.path().join("block.stl"), stl).unwrap();
+    let emb = root().join("embodiments");
+    std::fs::write(
+        dir.path().join("mesh_gripper.yaml"),
+        format!(
+            "name: mesh_gripper\nkind: composite\ncomposite:\n  body: {}\n  tools:\n    - name: block\n      link: base_link\n      origin: {{ xyz: [0.0, 0.0, -0.02] }}\n      geometry:\n        - shape: {{ mesh: {{ path: block.stl }} }}\n",
+            emb.join("robotiq_2f85.yaml").display()
+        ),
+    )
+    .unwrap();
+    let yaml = std::fs::read_to_string(root().join("tasks/cube_pick.yaml")).unwrap();
+    let yaml = yaml
+        .replace("bodies_dir: ../embodiments", &format!("bodies_dir: {}", dir.path().display()))
+        .replace("scene: cube_pick.xml", &format!("scene: {}", root().join("tasks/cube_pick.xml").display()))
+        .replace("bodies:\n", "bodies:\n  mesh_gripper: { base_xyz_m: [0.0, 0.0, 0.30], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }\n");
+    let tp = dir.path().join("cube_pick.yaml");
+    std::fs::write(&tp, yaml).unwrap();
+    let task = Task::load(&tp).unwrap();
+    let mut env = MujocoBackend::new(&task, "mesh_gripper").unwrap_or_else(|e| panic!("{e}"));
+    let m = env.model();
+    let nmesh = m.ffi().nmesh;
+    assert_eq!(nmesh, 1, "the block is a MuJoCo mesh");
+    let q0 = env.q();
+    let p0 = env.link_positions();
+    for _ in 0..40 {
+        env.command(&q0).unwrap();
+        env.step().unwrap();
+    }
+    assert!(max_drift(&p0, &env.link_positions()) < HOLD_DRIFT_LIMIT_M);
 }

@@ -72,3 +72,21 @@ fn scripted_success_rates_over_800_episodes() {
         assert!(n as f64 >= 0.95 * 800.0, "{t} / {s}: {n}/800");
     }
 }
+
+/// Simulation steps per second per task and body, observations per second, and recorded
+/// demonstrations per minute: `cargo test -p kite-core --test sim_demos -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn benchmark_steps_per_second_and_demos_per_minute() {
+    for t in ["cube_pick", "keyboard_press", "bottle_pump"] {
+        for b in ["robotiq_2f85", "barrett", "allegro", "wuji", "robotiq_stick"] {
+            let r = bench_steps(&task(t), b, 20_000, 50).unwrap();
+            println!("{t:15} {b:14} {:8.0} steps/s ({:5.1}x real time), {:6.1} point clouds/s", r.steps_per_s, r.realtime_factor, r.observations_per_s);
+        }
+    }
+    for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
+        let dir = tempfile::tempdir().unwrap();
+        let stats = record(&root().join(format!("tasks/{t}.yaml")), s, 20, 0, &dir.path().join("d.mcap"), None, &mut |_, _, _| {}).unwrap();
+        println!("{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful", stats.episodes, stats.frames, stats.wall_s, 60.0 * stats.episodes as f64 / stats.wall_s, stats.successes, stats.episodes);
+    }
+}
