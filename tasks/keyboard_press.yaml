@@ -57,3 +57,26 @@ scripted:
     press_s: 0.4
     hold_s: 0.2
     release_s: 0.3
+  human:
+    # kinematic (appendix C.3): the MANO hand (fingers +x, palm +y, thumb +z in its frame)
+    # turned so that the fingers point down (R = Ry(pi/2)); index straight, the others curled
+    press_rpy_rad: [0.0, 1.5707963267948966, 0.0]
+    posture:
+      middle1_z: 1.4
+      middle2_z: 1.5
+      middle3_z: 1.0
+      ring1_z: 1.4
+      ring2_z: 1.5
+      ring3_z: 1.0
+      pinky1_z: 1.4
+      pinky2_z: 1.5
+      pinky3_z: 1.0
+    press_joint: index3
+    hover_m: 0.02
+    # the key follows the skin: 3 mm of its 4 mm travel
+    press_depth_m: 0.003
+    approach_s: 1.0
+    move_s: 0.6
+    press_s: 0.4
+    hold_s: 0.2
+    release_s: 0.3

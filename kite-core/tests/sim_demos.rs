@@ -90,3 +90,46 @@ fn benchmark_steps_per_second_and_demos_per_minute() {
         println!("{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful", stats.episodes, stats.frames, stats.wall_s, 60.0 * stats.episodes as f64 / stats.wall_s, stats.successes, stats.episodes);
     }
 }
+
+#[test]
+fn human_presses_keys_kinematically_and_only_the_targets() {
+    let t = task("keyboard_press");
+    let ok = evaluate_scripted(&t, "human", 3, 5).unwrap();
+    assert_eq!(ok, vec![true; 3]);
+    let body = kite_core::embodiment::Embodiment::load(root().join("embodiments/human.yaml")).unwrap();
+    let mut scene = kite_core::sim::kinematic::ObjectScene::new(&t).unwrap();
+    scene.reset(9).unwrap();
+    let mut deepest = std::collections::BTreeMap::new();
+    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, |_, f| {
+        assert_eq!(f.cloud.len(), 256);
+        for (k, v) in &f.object.joints_m {
+            let e = deepest.entry(k.clone()).or_insert(0.0f64);
+            *e = e.min(*v);
+        }
+        Ok(true)
+    })
+    .unwrap();
+    for (k, v) in &deepest {
+        let target = ["key_2", "key_5", "key_3"].contains(&k.as_str());
+        assert_eq!(*v < -0.002, target, "{k}: deepest {v} m");
+    }
+    // the MCAP of the human source records the 54-value MANO configuration
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("human.mcap");
+    let stats = record(&root().join("tasks/keyboard_press.yaml"), "human", 1, 0, &out, None, &mut |_, _, _| {}).unwrap();
+    assert_eq!(stats.successes, 1);
+}
+
+#[test]
+fn keys_follow_the_skin() {
+    use kite_core::sim::kinematic::{keys_from_skin, KeyBox};
+    use nalgebra::Point3;
+    let keys = vec![KeyBox { name: "a".into(), top_m: [0.0, 0.0, 0.03], half_xy_m: [0.01, 0.01] }, KeyBox { name: "b".into(), top_m: [0.05, 0.0, 0.03], half_xy_m: [0.01, 0.01] }];
+    // one vertex 2 mm into key a, one 10 mm below the top but outside both footprints
+    let verts = vec![Point3::new(0.005, 0.0, 0.028), Point3::new(0.03, 0.0, 0.02)];
+    let j = keys_from_skin(&keys, 0.004, &verts);
+    assert!((j[0].1 + 0.002).abs() < 1e-12 && j[1].1 == 0.0, "{j:?}");
+    // deeper than the travel: clamped
+    let j = keys_from_skin(&keys, 0.004, &[Point3::new(0.05, 0.0, 0.0)]);
+    assert_eq!(j[1].1, -0.004);
+}

@@ -17,11 +17,13 @@ use serde_json::json;
 
 use super::backend::Backend;
 use super::camera::NoiseSpec;
-use super::env::MujocoBackend;
+use super::env::{EpisodeParams, MujocoBackend, ObjectState};
+use super::kinematic::{rollout_human, ObjectScene};
 use super::error::{Result, SimError};
 use super::scripted::{run_script, script_for};
 use super::success::SuccessDetector;
 use super::task::Task;
+use crate::embodiment::{BodyKind, Embodiment};
 use crate::viz::mcap::McapWriter;
 
 /// Success counts of a recording.
@@ -61,9 +63,85 @@ fn viz(e: crate::viz::VizError) -> SimError {
     SimError::new(e.to_string())
 }
 
-/// Records `episodes` scripted demonstrations of `source` on the task file
-/// `task_path` to `out_mcap`, episode `i` with seed [`episode_seed`]`(seed, i)`.
-/// `noise`: the appendix C.4 augmentation on the recorded clouds.
+/// One recorded frame.
+struct Frame<'a> {
+    time_s: f64,
+    cloud: &'a [[f64; 3]],
+    q: &'a [f64],
+    q_target: Option<&'a [f64]>,
+    object: &'a ObjectState,
+}
+
+/// A scripted source: simulated (MuJoCo) or the kinematic human hand.
+enum Runner {
+    Physics(Box<MujocoBackend>),
+    Human { body: Embodiment, scene: Box<ObjectScene> },
+}
+
+impl Runner {
+    fn new(task: &Task, source: &str) -> Result<Self> {
+        let body = Embodiment::load(task.body_path(source)?)?;
+        if body.model.kind == BodyKind::Mano {
+            Ok(Runner::Human { body, scene: Box::new(ObjectScene::new(task)?) })
+        } else {
+            Ok(Runner::Physics(Box::new(MujocoBackend::with_body(task, body)?)))
+        }
+    }
+
+    fn set_noise(&mut self, noise: Option<NoiseSpec>, seed: u64) {
+        match self {
+            Runner::Physics(env) => env.set_noise(noise, seed),
+            Runner::Human { scene, .. } => scene.set_noise(noise, seed),
+        }
+    }
+
+    fn slot_names(&self) -> Vec<String> {
+        let layout = match self {
+            Runner::Physics(env) => &env.body.model.layout,
+            Runner::Human { body, .. } => &body.model.layout,
+        };
+        layout.slots.iter().map(|s| s.name.clone()).collect()
+    }
+
+    /// Runs episode `seed`; `on_frame(step, frame)` for step 0 and every decision step;
+    /// stops early when `on_frame` returns false. Returns (episode parameters, steps).
+    fn episode(&mut self, task: &Task, seed: u64, on_frame: &mut dyn FnMut(usize, &Frame) -> Result<bool>) -> Result<(EpisodeParams, usize)> {
+        match self {
+            Runner::Physics(env) => {
+                env.reset(seed)?;
+                let ep = env.episode().clone();
+                let q0 = env.q();
+                let script = script_for(task, &env.body, &ep, &q0)?;
+                let (cloud, _) = env.point_cloud()?;
+                let st = env.object_state();
+                if !on_frame(0, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q0, q_target: None, object: &st })? {
+                    return Ok((ep, 0));
+                }
+                let steps = run_script(env, &script, |env, k, qt| {
+                    let (cloud, _) = env.point_cloud()?;
+                    let st = env.object_state();
+                    let q = env.q();
+                    on_frame(k + 1, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q, q_target: Some(qt), object: &st })
+                })?;
+                Ok((ep, steps))
+            }
+            Runner::Human { body, scene } => {
+                scene.reset(seed)?;
+                let ep = scene.episode().clone();
+                let dt = task.spec.control_period_s;
+                let steps = rollout_human(task, body, scene, |k, f| {
+                    on_frame(k, &Frame { time_s: k as f64 * dt, cloud: &f.cloud, q: &f.q, q_target: None, object: &f.object })
+                })?;
+                Ok((ep, steps))
+            }
+        }
+    }
+}
+
+/// Records `episodes` scripted demonstrations of `source` (a simulated body, or the
+/// kinematic `human`) on the task file `task_path` to `out_mcap`, episode `i` with seed
+/// [`episode_seed`]`(seed, i)`. `noise`: the appendix C.4 augmentation on the recorded clouds.
+/// Every episode is recorded to the end of its script; success = the detector fired.
 pub fn record(
     task_path: &Path,
     source: &str,
@@ -74,48 +152,41 @@ pub fn record(
     progress: Progress<'_>,
 ) -> Result<DemoStats> {
     let task = Task::load(task_path)?;
-    let mut env = MujocoBackend::new(&task, source)?;
-    env.set_noise(noise, seed);
+    let mut runner = Runner::new(&task, source)?;
+    runner.set_noise(noise, seed);
     let mut w = McapWriter::create(out_mcap).map_err(viz)?;
     let start = Instant::now();
     let period = task.spec.control_period_s;
     let stride = task.spec.max_steps + 1;
-    let names: Vec<String> = env.layout().slots.iter().map(|s| s.name.clone()).collect();
+    let names = runner.slot_names();
     let mut stats = DemoStats { episodes, successes: 0, frames: 0, wall_s: 0.0 };
     for e in 0..episodes {
         let s = episode_seed(seed, e);
-        env.reset(s)?;
-        let ep = env.episode().clone();
-        let q0 = env.q();
-        let script = script_for(&task, &env.body, &ep, &q0)?;
-        let mut det = SuccessDetector::new(&task, &env.object_state());
         let t_ns = |k: usize| (((e * stride + k) as f64) * period * 1e9).round() as u64;
-        let mut frame = |env: &mut MujocoBackend, k: usize, q_target: Option<&[f64]>| -> Result<()> {
-            let (cloud, _) = env.point_cloud()?;
-            let pts: Vec<[f32; 3]> = cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+        let mut det: Option<SuccessDetector> = None;
+        let (ep, steps) = runner.episode(&task, s, &mut |k, f| {
+            let d = det.get_or_insert_with(|| SuccessDetector::new(&task, f.object));
+            if k > 0 {
+                d.update(f.object);
+            }
+            let pts: Vec<[f32; 3]> = f.cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
             let t = t_ns(k);
             w.point_cloud("/object/points", t, "world", &pts, None).map_err(viz)?;
-            let mut msg = json!({"episode": e, "step": k, "time_s": env.time_s(), "q": env.q()});
-            if let Some(qt) = q_target {
+            let mut msg = json!({"episode": e, "step": k, "time_s": f.time_s, "q": f.q});
+            if let Some(qt) = f.q_target {
                 msg["q_target"] = json!(qt);
             }
             if k == 0 {
                 msg["slot_names"] = json!(names);
             }
             w.json("/source/q", "kite.SourceConfiguration", SOURCE_Q_SCHEMA, t, &msg).map_err(viz)?;
-            let st = env.object_state();
-            let joints: serde_json::Map<String, serde_json::Value> = st.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
-            let msg = json!({"episode": e, "step": k, "time_s": env.time_s(), "pos_m": st.pos_m, "quat_wxyz": st.quat_wxyz, "joints_m": joints});
-            w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)
-        };
-        frame(&mut env, 0, None)?;
-        let steps = run_script(&mut env, &script, |env, k, q| {
-            frame(env, k + 1, Some(q))?;
-            det.update(&env.object_state());
+            let joints: serde_json::Map<String, serde_json::Value> = f.object.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
+            let msg = json!({"episode": e, "step": k, "time_s": f.time_s, "pos_m": f.object.pos_m, "quat_wxyz": f.object.quat_wxyz, "joints_m": joints});
+            w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)?;
             Ok(true)
         })?;
         stats.frames += steps + 1;
-        let ok = det.succeeded();
+        let ok = det.map(|d| d.succeeded()).unwrap_or(false);
         if ok {
             stats.successes += 1;
         }
@@ -131,18 +202,18 @@ pub fn record(
     Ok(stats)
 }
 
-/// Runs the scripted source without recording; returns per-episode success.
+/// Runs the scripted source (simulated or kinematic human) without recording; returns
+/// per-episode success. An episode stops when its detector fires.
 pub fn evaluate_scripted(task: &Task, source: &str, episodes: usize, seed: u64) -> Result<Vec<bool>> {
-    let mut env = MujocoBackend::new(task, source)?;
+    let mut runner = Runner::new(task, source)?;
     let mut out = Vec::with_capacity(episodes);
     for e in 0..episodes {
-        env.reset(episode_seed(seed, e))?;
-        let ep = env.episode().clone();
-        let q0 = env.q();
-        let script = script_for(task, &env.body, &ep, &q0)?;
-        let mut det = SuccessDetector::new(task, &env.object_state());
-        run_script(&mut env, &script, |env, _, _| Ok(!det.update(&env.object_state())))?;
-        out.push(det.succeeded());
+        let mut det: Option<SuccessDetector> = None;
+        runner.episode(task, episode_seed(seed, e), &mut |k, f| {
+            let d = det.get_or_insert_with(|| SuccessDetector::new(task, f.object));
+            Ok(k == 0 || !d.update(f.object))
+        })?;
+        out.push(det.map(|d| d.succeeded()).unwrap_or(false));
     }
     Ok(out)
 }

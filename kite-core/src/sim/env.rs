@@ -81,13 +81,49 @@ struct Ids {
     mocap: Option<usize>,
     slots: Vec<SlotMap>,
     mimics: Vec<MimicMap>,
-    object_body: usize,
+    obj: ObjectIds,
+}
+
+/// Where the object lives in a compiled scene.
+pub(crate) struct ObjectIds {
+    body: usize,
     /// Per model body: is it the object or one of its descendants.
-    object_bodies: Vec<bool>,
+    pub(crate) bodies: Vec<bool>,
     /// Object slide joints (keys / pump) and their qpos addresses.
-    object_joints: Vec<(String, usize)>,
+    joints: Vec<(String, usize)>,
     /// qpos address of the object's free joint, when it floats.
-    object_free_qpos: Option<usize>,
+    free_qpos: Option<usize>,
+}
+
+impl ObjectIds {
+    pub(crate) fn state(&self, data: &MjData<Arc<MjModel>>) -> ObjectState {
+        let qpos = data.qpos();
+        ObjectState {
+            pos_m: data.xpos()[self.body],
+            quat_wxyz: data.xquat()[self.body],
+            joints_m: self.joints.iter().map(|(n, a)| (n.clone(), qpos[*a])).collect(),
+        }
+    }
+
+    /// Writes `state` into `data` (root pose when the object floats, named joints), zero velocity, forward.
+    pub(crate) fn set_state(&self, data: &mut MjData<Arc<MjModel>>, state: &ObjectState, task: &Task) -> Result<()> {
+        if let Some(a) = self.free_qpos {
+            let qpos = data.qpos_mut();
+            qpos[a..a + 3].copy_from_slice(&state.pos_m);
+            qpos[a + 3..a + 7].copy_from_slice(&state.quat_wxyz);
+        }
+        for (name, v) in &state.joints_m {
+            let (_, a) = self
+                .joints
+                .iter()
+                .find(|(n, _)| n == name)
+                .ok_or_else(|| SimError::new(format!("the object of task `{}` has no joint `{name}`", task.name())))?;
+            data.qpos_mut()[*a] = *v;
+        }
+        data.qvel_mut().iter_mut().for_each(|v| *v = 0.0);
+        data.forward();
+        Ok(())
+    }
 }
 
 /// One body in one task scene, simulated by MuJoCo.
@@ -196,32 +232,13 @@ impl MujocoBackend {
 
     /// The object's state now.
     pub fn object_state(&self) -> ObjectState {
-        let b = self.ids.object_body;
-        let qpos = self.data.qpos();
-        ObjectState {
-            pos_m: self.data.xpos()[b],
-            quat_wxyz: self.data.xquat()[b],
-            joints_m: self.ids.object_joints.iter().map(|(n, a)| (n.clone(), qpos[*a])).collect(),
-        }
+        self.ids.obj.state(&self.data)
     }
 
     /// Puts the object into `state` (tests and kinematic rollouts): the root pose
     /// when the object floats (a free joint), and the named key/pump joints; zero velocity.
     pub fn set_object_state(&mut self, state: &ObjectState) -> Result<()> {
-        if let Some(a) = self.ids.object_free_qpos {
-            let qpos = self.data.qpos_mut();
-            qpos[a..a + 3].copy_from_slice(&state.pos_m);
-            qpos[a + 3..a + 7].copy_from_slice(&state.quat_wxyz);
-        }
-        for (name, v) in &state.joints_m {
-            let (_, a) = self.ids.object_joints.iter().find(|(n, _)| n == name).ok_or_else(|| {
-                SimError::new(format!("the object of task `{}` has no joint `{name}`", self.task.name()))
-            })?;
-            self.data.qpos_mut()[*a] = *v;
-        }
-        self.data.qvel_mut().iter_mut().for_each(|v| *v = 0.0);
-        self.data.forward();
-        Ok(())
+        self.ids.obj.set_state(&mut self.data, state, &self.task)
     }
 
     /// Runs MuJoCo's forward pass (positions, contacts) without advancing time.
@@ -240,31 +257,7 @@ impl MujocoBackend {
 
     /// The object-only point cloud with the number of raw hits per camera.
     pub fn point_cloud(&mut self) -> Result<(Vec<[f64; 3]>, Vec<usize>)> {
-        let (pts, per_cam) = self.rig.object_points(&mut self.data, &self.ids.object_bodies);
-        if pts.is_empty() {
-            return Err(SimError::in_file(&self.task.scene_path, "no camera sees the object (fully occluded or out of view)"));
-        }
-        let mut cloud = camera::farthest_point_sample(&pts, self.rig.points);
-        if let Some((spec, rng)) = &mut self.noise {
-            camera::add_noise(&mut cloud, spec, rng);
-        }
-        Ok((cloud, per_cam))
-    }
-
-    fn sample_episode(&self, seed: u64) -> EpisodeParams {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let o = &self.task.spec.object;
-        let mut u = |half: f64| if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 };
-        let offset = [u(o.region_size_m[0] * 0.5), u(o.region_size_m[1] * 0.5)];
-        let (side, yaw) = match o.kind() {
-            ObjectKind::Cube(c) => {
-                let side = if c.side_m[1] > c.side_m[0] { rng.random_range(c.side_m[0]..=c.side_m[1]) } else { c.side_m[0] };
-                let yaw = if c.yaw_rad[1] > c.yaw_rad[0] { rng.random_range(c.yaw_rad[0]..=c.yaw_rad[1]) } else { c.yaw_rad[0] };
-                (Some(side), Some(yaw))
-            }
-            _ => (None, None),
-        };
-        EpisodeParams { seed, offset_xy_m: offset, object_pos_m: [0.0; 3], cube_side_m: side, cube_yaw_rad: yaw }
+        object_cloud(&self.rig, &mut self.data, &self.ids.obj, &self.task, &mut self.noise)
     }
 
     /// Sets the body's state to configuration `q` (positions, mimics, mocap, actuator targets), zero velocity.
@@ -305,8 +298,68 @@ impl MujocoBackend {
     }
 }
 
+/// The object randomization of episode `seed` (deterministic).
+pub fn sample_episode(task: &Task, seed: u64) -> EpisodeParams {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let o = &task.spec.object;
+    let mut u = |half: f64| if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 };
+    let offset = [u(o.region_size_m[0] * 0.5), u(o.region_size_m[1] * 0.5)];
+    let (side, yaw) = match o.kind() {
+        ObjectKind::Cube(c) => {
+            let side = if c.side_m[1] > c.side_m[0] { rng.random_range(c.side_m[0]..=c.side_m[1]) } else { c.side_m[0] };
+            let yaw = if c.yaw_rad[1] > c.yaw_rad[0] { rng.random_range(c.yaw_rad[0]..=c.yaw_rad[1]) } else { c.yaw_rad[0] };
+            (Some(side), Some(yaw))
+        }
+        _ => (None, None),
+    };
+    EpisodeParams { seed, offset_xy_m: offset, object_pos_m: [0.0; 3], cube_side_m: side, cube_yaw_rad: yaw }
+}
+
+/// The object-only point cloud of the current state (FPS to the rig's point count, optional noise).
+pub(crate) fn object_cloud(
+    rig: &CameraRig,
+    data: &mut MjData<Arc<MjModel>>,
+    obj: &ObjectIds,
+    task: &Task,
+    noise: &mut Option<(NoiseSpec, ChaCha8Rng)>,
+) -> Result<(Vec<[f64; 3]>, Vec<usize>)> {
+    let (pts, per_cam) = rig.object_points(data, &obj.bodies);
+    if pts.is_empty() {
+        return Err(SimError::in_file(&task.scene_path, "no camera sees the object (fully occluded or out of view)"));
+    }
+    let mut cloud = camera::farthest_point_sample(&pts, rig.points);
+    if let Some((spec, rng)) = noise {
+        camera::add_noise(&mut cloud, spec, rng);
+    }
+    Ok((cloud, per_cam))
+}
+
+/// Applies the episode's randomization to the scene spec (object position, cube size and
+/// yaw) and records the object's position in `ep`.
+pub(crate) fn apply_episode(spec: &mut MjSpec, task: &Task, ep: &mut EpisodeParams) -> Result<()> {
+    let o = &task.spec.object;
+    let scene = &task.scene_path;
+    let base_pos = {
+        let b = spec.body(&o.body).ok_or_else(|| SimError::in_file(scene, format!("no body named `{}` (object.body)", o.body)))?;
+        *b.pos()
+    };
+    let mut pos = [o.region_center_m[0] + ep.offset_xy_m[0], o.region_center_m[1] + ep.offset_xy_m[1], base_pos[2]];
+    if let (ObjectKind::Cube(c), Some(side), Some(yaw)) = (o.kind(), ep.cube_side_m, ep.cube_yaw_rad) {
+        pos[2] = side * 0.5;
+        let g = spec.geom_mut(&c.geom).ok_or_else(|| SimError::in_file(scene, format!("no geom named `{}` (object.cube.geom)", c.geom)))?;
+        *g.size_mut() = [side * 0.5; 3];
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let b = spec.body_mut(&o.body).expect("checked above");
+        *b.quat_mut() = [q.w, q.i, q.j, q.k];
+    }
+    // x, y from the region; z stays the scene's (a cube rests on the table top, z = 0)
+    *spec.body_mut(&o.body).expect("checked above").pos_mut() = pos;
+    ep.object_pos_m = pos;
+    Ok(())
+}
+
 /// Compiles the spec, naming the scene file in errors.
-fn compile(spec: &mut MjSpec, task: &Task) -> Result<MjModel> {
+pub(crate) fn compile(spec: &mut MjSpec, task: &Task) -> Result<MjModel> {
     spec.compile().map_err(|e| SimError::in_file(&task.scene_path, format!("MuJoCo cannot compile the scene: {e}")))
 }
 
@@ -397,6 +450,18 @@ fn resolve_ids(task: &Task, body: &Embodiment, bm: &BodyMjcf, model: &MjModel) -
             mimics.push(MimicMap { qpos: jnt_qposadr[j] as usize, leader_slot: leader_offset, multiplier, offset });
         }
     }
+    let obj = resolve_object(task, model)?;
+    Ok(Ids { base_qpos, mocap, slots, mimics, obj })
+}
+
+/// The object's ids in a compiled scene.
+pub(crate) fn resolve_object(task: &Task, model: &MjModel) -> Result<ObjectIds> {
+    let jnt_qposadr = model.jnt_qposadr();
+    let need = |ty: MjtObjBase, name: &str, what: &str| {
+        model
+            .name_to_id(ty, name)
+            .ok_or_else(|| SimError::in_file(&task.scene_path, format!("the compiled scene has no {what} named `{name}`")))
+    };
     let o = &task.spec.object;
     let object_body = model.name_to_id(MjtObjBase::mjOBJ_BODY, &o.body).ok_or_else(|| {
         SimError::in_file(&task.path, format!("field `object.body`: the scene {} has no body named `{}`", task.scene_path.display(), o.body))
@@ -434,7 +499,7 @@ fn resolve_ids(task: &Task, body: &Embodiment, bm: &BodyMjcf, model: &MjModel) -
     let object_free_qpos = (0..jnt_body.len())
         .find(|&j| jnt_body[j] as usize == object_body && jnt_type[j] == MjtJoint::mjJNT_FREE)
         .map(|j| jnt_qposadr[j] as usize);
-    Ok(Ids { base_qpos, mocap, slots, mimics, object_body, object_bodies, object_joints, object_free_qpos })
+    Ok(ObjectIds { body: object_body, bodies: object_bodies, joints: object_joints, free_qpos: object_free_qpos })
 }
 
 impl Backend for MujocoBackend {
@@ -447,25 +512,8 @@ impl Backend for MujocoBackend {
     }
 
     fn reset(&mut self, seed: u64) -> Result<()> {
-        let mut ep = self.sample_episode(seed);
-        let o = self.task.spec.object.clone();
-        let scene = self.task.scene_path.clone();
-        let base_pos = {
-            let b = self.spec.body(&o.body).ok_or_else(|| SimError::in_file(&scene, format!("no body named `{}` (object.body)", o.body)))?;
-            *b.pos()
-        };
-        let mut pos = [o.region_center_m[0] + ep.offset_xy_m[0], o.region_center_m[1] + ep.offset_xy_m[1], base_pos[2]];
-        if let (ObjectKind::Cube(c), Some(side), Some(yaw)) = (o.kind(), ep.cube_side_m, ep.cube_yaw_rad) {
-            pos[2] = side * 0.5;
-            let g = self.spec.geom_mut(&c.geom).ok_or_else(|| SimError::in_file(&scene, format!("no geom named `{}` (object.cube.geom)", c.geom)))?;
-            *g.size_mut() = [side * 0.5; 3];
-            let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
-            let b = self.spec.body_mut(&o.body).expect("checked above");
-            *b.quat_mut() = [q.w, q.i, q.j, q.k];
-        }
-        // x, y from the region; z stays the scene's (a cube rests on the table top, z = 0)
-        *self.spec.body_mut(&o.body).expect("checked above").pos_mut() = pos;
-        ep.object_pos_m = pos;
+        let mut ep = sample_episode(&self.task, seed);
+        apply_episode(&mut self.spec, &self.task, &mut ep)?;
         let model = Arc::new(compile(&mut self.spec, &self.task)?);
         self.data = MjData::new(model);
         self.episode = ep;

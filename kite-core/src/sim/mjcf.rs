@@ -174,7 +174,7 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
     if m.kind == BodyKind::Mano || m.joints.iter().any(|j| j.kind == JointKind::Ball) {
         return Err(SimError::in_file(
             &body.path,
-            format!("body `{}` is a MANO hand (ball joints): it is kinematic only and is not simulated; use it as a kinematic source (sim::scripted)", m.name),
+            format!("body `{}` is a MANO hand (ball joints): it is kinematic only and is not simulated; use it as the kinematic source (sim::kinematic)", m.name),
         ));
     }
     let p = SimParams::of(body);

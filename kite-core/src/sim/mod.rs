@@ -9,7 +9,8 @@
 //!   implements it.
 //! - [`camera`]: object-only point clouds from two depth cameras, FPS to 256, noise.
 //! - [`success`]: the success detectors.
-//! - [`scripted`], [`demos`]: scripted source policies and MCAP demonstrations.
+//! - [`scripted`], [`demos`]: scripted source policies and MCAP demonstrations;
+//!   [`kinematic`]: the MANO human source, rolled out without physics.
 //!
 //! Frames and units: world frame z up with the table top at z = 0; metres,
 //! radians, seconds; quaternions are MuJoCo's (w, x, y, z).
@@ -18,6 +19,7 @@ pub mod backend;
 pub mod camera;
 pub mod env;
 pub mod error;
+pub mod kinematic;
 pub mod mjcf;
 pub mod scripted;
 pub mod demos;
@@ -28,3 +30,5 @@ pub use backend::{Backend, Observation};
 pub use env::{MujocoBackend, ObjectState};
 pub use error::{Result, SimError};
 pub use task::Task;
+/// The MuJoCo bindings, for tools and tests that inspect the simulation state.
+pub use mujoco_rs;
