@@ -93,3 +93,14 @@ fn noise_has_the_appendix_statistics() {
     let std = (inliers.iter().map(|v| v * v).sum::<f64>() / inliers.len() as f64).sqrt();
     assert!((std - 0.003).abs() < 0.0003, "{std}");
 }
+
+#[test]
+fn picture_of_every_task_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    for (t, b) in [("cube_pick", "robotiq_2f85"), ("keyboard_press", "human"), ("bottle_pump", "wuji")] {
+        let out = std::env::var_os("KITE_PICTURE_DIR").map(std::path::PathBuf::from).unwrap_or_else(|| dir.path().to_path_buf()).join(format!("{t}.png"));
+        kite_core::sim::picture::picture(&root().join(format!("tasks/{t}.yaml")), b, 1, &out).unwrap();
+        let bytes = std::fs::read(&out).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+}

@@ -11,6 +11,7 @@
 //! - [`success`]: the success detectors.
 //! - [`scripted`], [`demos`]: scripted source policies and MCAP demonstrations;
 //!   [`kinematic`]: the MANO human source, rolled out without physics.
+//! - [`picture`]: a PNG of a scene (point clouds and body) without a GL context.
 //!
 //! Frames and units: world frame z up with the table top at z = 0; metres,
 //! radians, seconds; quaternions are MuJoCo's (w, x, y, z).
@@ -21,6 +22,7 @@ pub mod env;
 pub mod error;
 pub mod kinematic;
 pub mod mjcf;
+pub mod picture;
 pub mod scripted;
 pub mod demos;
 pub mod success;
