@@ -28,3 +28,31 @@ bodies:
   allegro: { base_xyz_m: [0.0, 0.0, 0.45], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   wuji: { base_xyz_m: [0.0, 0.0, 0.45], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   human: { base_xyz_m: [0.0, -0.15, 0.30], base_rpy_rad: [0.0, 0.0, 1.5707963267948966] }
+scripted:
+  human:
+    # kinematic (appendix C.3): the MANO hand (fingers +x, palm +y, thumb +z in its frame)
+    # turned thumb-down (R = Rx(pi)), fingers curled; the thumb tip presses the pump head,
+    # then hand and bottle rise together (the grasp is not simulated)
+    press_rpy_rad: [3.141592653589793, 0.0, 0.0]
+    posture:
+      index1_z: 1.2
+      index2_z: 1.3
+      index3_z: 0.8
+      middle1_z: 1.2
+      middle2_z: 1.3
+      middle3_z: 0.8
+      ring1_z: 1.2
+      ring2_z: 1.3
+      ring3_z: 0.8
+      pinky1_z: 1.2
+      pinky2_z: 1.3
+      pinky3_z: 0.8
+    press_joint: thumb3
+    pump_head_geom: pump_head
+    hover_m: 0.02
+    approach_clearance_m: 0.15
+    # 13 mm of the pump's 15 mm travel (success needs 10 mm)
+    press_depth_m: 0.013
+    lift_m: 0.03
+    # approach (high), descend, press, lift, hold (seconds)
+    phases_s: [1.2, 0.8, 0.6, 0.8, 0.4]

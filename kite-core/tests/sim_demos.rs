@@ -133,3 +133,26 @@ fn keys_follow_the_skin() {
     let j = keys_from_skin(&keys, 0.004, &[Point3::new(0.05, 0.0, 0.0)]);
     assert_eq!(j[1].1, -0.004);
 }
+
+#[test]
+fn human_pumps_the_bottle_kinematically() {
+    let t = task("bottle_pump");
+    assert_eq!(evaluate_scripted(&t, "human", 3, 2).unwrap(), vec![true; 3]);
+    let body = kite_core::embodiment::Embodiment::load(root().join("embodiments/human.yaml")).unwrap();
+    let mut scene = kite_core::sim::kinematic::ObjectScene::new(&t).unwrap();
+    scene.reset(4).unwrap();
+    let z0 = scene.object_state().pos_m[2];
+    let mut seen = Vec::new();
+    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, |_, f| {
+        seen.push((f.object.pos_m[2] - z0, f.object.joints_m[0].1));
+        Ok(true)
+    })
+    .unwrap();
+    // the pump is pressed by the thumb before the bottle rises, and never past its travel
+    let first_press = seen.iter().position(|(_, p)| *p < -0.001).unwrap();
+    let first_lift = seen.iter().position(|(l, _)| *l > 0.001).unwrap();
+    assert!(first_press < first_lift, "{seen:?}");
+    assert!(seen.iter().all(|(_, p)| *p >= -0.015 - 1e-12));
+    let (lift, pump) = *seen.last().unwrap();
+    assert!(lift > 0.025 && pump < -0.012, "final lift {lift}, pump {pump}");
+}

@@ -4,7 +4,9 @@
 //! the hand from the task's fixed initial pose to the demonstration. The hand is
 //! not simulated; the object's state follows from the hand surface: a key is
 //! depressed as far as the MANO skin reaches below its top within its footprint
-//! (clamped to the travel). The perception is rendered in the task scene (object
+//! (clamped to the travel), and the pump head likewise; on `bottle_pump` the
+//! bottle follows the hand rigidly once the pump is pressed (the grasp itself is
+//! not modelled: there is no physics). The perception is rendered in the task scene (object
 //! only; the hand is not in the scene, so it does not occlude the object).
 //!
 //! Task YAML: `scripted.human` ([`HumanKeyboardParams`]) and `bodies.human`
@@ -110,6 +112,30 @@ pub struct HumanKeyboardParams {
     pub release_s: f64,
 }
 
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HumanBottleParams {
+    /// Hand orientation while pumping, roll/pitch/yaw (radians).
+    pub press_rpy_rad: [f64; 3],
+    /// Finger pose: configuration slot name -> axis-angle component (radians).
+    pub posture: BTreeMap<String, f64>,
+    /// The MANO joint whose skin presses the pump (its lowest vertex).
+    pub press_joint: String,
+    /// Pump head geom (its top face is pressed).
+    pub pump_head_geom: String,
+    /// Hover of the pressing skin point above the pump head (metres) ...
+    pub hover_m: f64,
+    /// ... and the extra height of the approach, which reaches the press orientation high
+    /// above the bottle before descending (metres; the rollout has no collisions).
+    pub approach_clearance_m: f64,
+    /// Depth of the pressing skin point below the pump head top at rest (metres).
+    pub press_depth_m: f64,
+    /// Lift of hand and bottle after the press (metres).
+    pub lift_m: f64,
+    /// Durations (s): approach (high), descend to the hover, press, lift, hold.
+    pub phases_s: [f64; 5],
+}
+
 /// A human-hand rollout of one episode: per decision step the MANO configuration,
 /// the object state derived from it, and the point cloud.
 pub struct HumanFrame {
@@ -123,33 +149,38 @@ fn skin(body: &Embodiment, q: &[f64]) -> Vec<Point3<f64>> {
     body.model.skin.as_ref().expect("MANO bodies have a skin").vertices(q, &poses)
 }
 
-/// The authored keyboard demonstration for the episode: from the task's initial
-/// pose to a hover over each target key in turn, press, release.
-pub fn human_keyboard_script(task: &Task, body: &Embodiment, scene: &ObjectScene) -> Result<Script> {
-    let ObjectKind::Keyboard(k) = task.spec.object.kind() else {
-        return Err(SimError::in_file(&task.path, "the human keyboard demonstration needs a keyboard task"));
-    };
+fn human_params<T: for<'de> Deserialize<'de>>(task: &Task) -> Result<T> {
     let v = task.spec.scripted.get("human").ok_or_else(|| SimError::in_file(&task.path, "field `scripted`: no parameters for source `human`"))?;
-    let p: HumanKeyboardParams = serde_yaml::from_value(v.clone()).map_err(|e| SimError::in_file(&task.path, format!("field `scripted.human`: {e}")))?;
+    serde_yaml::from_value(v.clone()).map_err(|e| SimError::in_file(&task.path, format!("field `scripted.human`: {e}")))
+}
+
+/// The initial configuration, the posture (initial q with `posture` applied), and the
+/// pressing point: the lowest skin vertex of `press_joint` at the posture turned to `rot`,
+/// relative to the base (metres).
+fn posture_and_press_point(
+    task: &Task,
+    body: &Embodiment,
+    posture_map: &BTreeMap<String, f64>,
+    press_joint: &str,
+    rot: &UnitQuaternion<f64>,
+) -> Result<(Vec<f64>, Vec<f64>, Vector3<f64>)> {
     let m = &body.model;
     let init = task.spec.bodies.get("human").ok_or_else(|| SimError::in_file(&task.path, "field `bodies`: no initial configuration for `human`"))?;
     let q0 = initial_configuration(task, body, init)?;
     let j0 = m.layout.joint_offset();
     let mut posture = q0.clone();
-    for (name, val) in &p.posture {
+    for (name, val) in posture_map {
         let s = m.layout.slot_index(name).filter(|&s| s >= j0).ok_or_else(|| {
             SimError::in_file(&task.path, format!("field `scripted.human.posture`: `{name}` is not a configuration slot of `{}` (e.g. index1_z)", m.name))
         })?;
         posture[s] = *val;
     }
-    let rot = UnitQuaternion::from_matrix(&rotation_rpy(p.press_rpy_rad));
-    // the lowest skin point at the posture with the pressing orientation, relative to the base
     let mut qb = posture.clone();
     qb[..3].copy_from_slice(&[0.0; 3]);
     qb[3..FLOATING_BASE_DOF].copy_from_slice(&crate::embodiment::rotation_to_6d(rot.to_rotation_matrix().matrix()));
     let sk = m.skin.as_ref().ok_or_else(|| SimError::in_file(&body.path, "the human source needs a MANO body (with a skin)"))?;
-    let kj = crate::embodiment::mano::MANO_JOINT_NAMES.iter().position(|n| *n == p.press_joint).ok_or_else(|| {
-        SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: `{}` is not a MANO joint (e.g. index3)", p.press_joint))
+    let kj = crate::embodiment::mano::MANO_JOINT_NAMES.iter().position(|n| *n == press_joint).ok_or_else(|| {
+        SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: `{press_joint}` is not a MANO joint (e.g. index3)"))
     })?;
     /// A vertex belongs to the pressing joint when that joint carries most of its skinning weight.
     const PRESS_WEIGHT_MIN: f64 = 0.5;
@@ -159,8 +190,22 @@ pub fn human_keyboard_script(task: &Task, body: &Embodiment, scene: &ObjectScene
         .filter(|(i, _)| sk.weight(*i, kj) > PRESS_WEIGHT_MIN)
         .map(|(_, v)| v)
         .min_by(|a, b| a.z.total_cmp(&b.z))
-        .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: no skin vertex follows `{}`", p.press_joint)))?
+        .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: no skin vertex follows `{press_joint}`")))?
         .coords;
+    Ok((q0, posture, low))
+}
+
+/// The authored keyboard demonstration for the episode: from the task's initial
+/// pose to a hover over each target key in turn, press, release.
+pub fn human_keyboard_script(task: &Task, body: &Embodiment, scene: &ObjectScene) -> Result<Script> {
+    let ObjectKind::Keyboard(k) = task.spec.object.kind() else {
+        return Err(SimError::in_file(&task.path, "the human keyboard demonstration needs a keyboard task"));
+    };
+    let p: HumanKeyboardParams = human_params(task)?;
+    let m = &body.model;
+    let j0 = m.layout.joint_offset();
+    let rot = UnitQuaternion::from_matrix(&rotation_rpy(p.press_rpy_rad));
+    let (q0, posture, low) = posture_and_press_point(task, body, &p.posture, &p.press_joint, &rot)?;
     let r0 = UnitQuaternion::from_matrix(&crate::embodiment::rotation_from_6d(&q0[3..FLOATING_BASE_DOF]));
     let mut frames = vec![Keyframe { t_s: 0.0, base_pos_m: Vector3::new(q0[0], q0[1], q0[2]), base_rot: r0, joints: q0[j0..].to_vec() }];
     let joints = posture[j0..].to_vec();
@@ -218,17 +263,54 @@ pub fn keys_from_skin(keys: &[KeyBox], travel_m: f64, verts: &[Point3<f64>]) -> 
         .collect()
 }
 
+/// The authored bottle demonstration: from the initial pose to high above the pump
+/// head, down to a hover, press it with the `press_joint` skin, then lift. Returns the script and the
+/// time (s) at which the press is complete: from then on the bottle follows the hand
+/// rigidly (the grasp is not modelled: there is no physics in this rollout).
+pub fn human_bottle_script(task: &Task, body: &Embodiment, scene: &ObjectScene) -> Result<(Script, f64, HumanBottleParams)> {
+    let p: HumanBottleParams = human_params(task)?;
+    let j0 = body.model.layout.joint_offset();
+    let rot = UnitQuaternion::from_matrix(&rotation_rpy(p.press_rpy_rad));
+    let (q0, posture, low) = posture_and_press_point(task, body, &p.posture, &p.press_joint, &rot)?;
+    let (c, h) = scene.box_geom(&p.pump_head_geom)?;
+    let top = c[2] + h[2];
+    let at = |dz: f64| Vector3::new(c[0], c[1], top + dz) - low;
+    let r0 = UnitQuaternion::from_matrix(&crate::embodiment::rotation_from_6d(&q0[3..FLOATING_BASE_DOF]));
+    let joints = posture[j0..].to_vec();
+    let ph = p.phases_s;
+    let pressed = at(-p.press_depth_m);
+    let lifted = pressed + Vector3::new(0.0, 0.0, p.lift_m);
+    let frames = vec![
+        Keyframe { t_s: 0.0, base_pos_m: Vector3::new(q0[0], q0[1], q0[2]), base_rot: r0, joints: q0[j0..].to_vec() },
+        Keyframe { t_s: ph[0], base_pos_m: at(p.hover_m + p.approach_clearance_m), base_rot: rot, joints: joints.clone() },
+        Keyframe { t_s: ph[0] + ph[1], base_pos_m: at(p.hover_m), base_rot: rot, joints: joints.clone() },
+        Keyframe { t_s: ph[0] + ph[1] + ph[2], base_pos_m: pressed, base_rot: rot, joints: joints.clone() },
+        Keyframe { t_s: ph[0] + ph[1] + ph[2] + ph[3], base_pos_m: lifted, base_rot: rot, joints: joints.clone() },
+        Keyframe { t_s: ph[0] + ph[1] + ph[2] + ph[3] + ph[4], base_pos_m: lifted, base_rot: rot, joints },
+    ];
+    let t = frames.last().map(|f| f.t_s).unwrap_or(0.0);
+    let limit = task.spec.max_steps as f64 * task.spec.control_period_s;
+    if t > limit + 1e-9 {
+        return Err(SimError::in_file(&task.path, format!("the human demonstration takes {t:.2} s, more than max_steps x control_period_s = {limit:.2} s")));
+    }
+    Ok((Script { frames }, ph[0] + ph[1] + ph[2], p))
+}
+
 /// Rolls out the human demonstration of one episode (scene already reset); calls
 /// `on_frame` for step 0 (the initial pose) and after every decision step.
 pub fn rollout_human(task: &Task, body: &Embodiment, scene: &mut ObjectScene, mut on_frame: impl FnMut(usize, &HumanFrame) -> Result<bool>) -> Result<usize> {
     if body.model.kind != BodyKind::Mano {
         return Err(SimError::in_file(&body.path, "the kinematic human source needs a MANO body"));
     }
-    let ObjectKind::Keyboard(k) = task.spec.object.kind() else {
-        return Err(SimError::in_file(
-            &task.path,
-            format!("no human (MANO) demonstration for task `{}`; the human source exists for keyboard_press", task.name()),
-        ));
+    let k = match task.spec.object.kind() {
+        ObjectKind::Keyboard(k) => k,
+        ObjectKind::Bottle(b) => return rollout_human_bottle(task, body, scene, b, on_frame),
+        ObjectKind::Cube(_) => {
+            return Err(SimError::in_file(
+                &task.path,
+                format!("no human (MANO) demonstration for task `{}`; the human source exists for keyboard_press and bottle_pump", task.name()),
+            ))
+        }
     };
     let script = human_keyboard_script(task, body, scene)?;
     let rest = scene.object_state();
@@ -240,6 +322,45 @@ pub fn rollout_human(task: &Task, body: &Embodiment, scene: &mut ObjectScene, mu
         let verts = skin(body, &q);
         let mut st = rest.clone();
         st.joints_m = keys_from_skin(&boxes, k.travel_m, &verts);
+        scene.set_object_state(&st)?;
+        let (cloud, _) = scene.point_cloud()?;
+        let frame = HumanFrame { q, object: scene.object_state(), cloud };
+        if !on_frame(step, &frame)? {
+            return Ok(step);
+        }
+    }
+    Ok(n)
+}
+
+fn rollout_human_bottle(
+    task: &Task,
+    body: &Embodiment,
+    scene: &mut ObjectScene,
+    b: &super::task::BottleSpec,
+    mut on_frame: impl FnMut(usize, &HumanFrame) -> Result<bool>,
+) -> Result<usize> {
+    let (script, t_grasp, p) = human_bottle_script(task, body, scene)?;
+    let rest = scene.object_state();
+    let (c, h) = scene.box_geom(&p.pump_head_geom)?;
+    let rest_top = [c[0], c[1], c[2] + h[2]];
+    let dt = task.spec.control_period_s;
+    let n = (script.duration_s() / dt).ceil() as usize;
+    let z_grasp = script.q_at(t_grasp)[2];
+    for step in 0..=n {
+        let t = step as f64 * dt;
+        let q = script.q_at(t);
+        // after the press the bottle rides with the hand (vertical offset of the base)
+        let lift = if t >= t_grasp { q[2] - z_grasp } else { 0.0 };
+        let verts = skin(body, &q);
+        let top = rest_top[2] + lift;
+        let low = verts
+            .iter()
+            .filter(|v| (v.x - rest_top[0]).abs() <= h[0] && (v.y - rest_top[1]).abs() <= h[1])
+            .map(|v| v.z)
+            .fold(f64::INFINITY, f64::min);
+        let mut st = rest.clone();
+        st.pos_m[2] += lift;
+        st.joints_m = vec![(b.pump_joint.clone(), -(top - low).clamp(0.0, b.travel_m))];
         scene.set_object_state(&st)?;
         let (cloud, _) = scene.point_cloud()?;
         let frame = HumanFrame { q, object: scene.object_state(), cloud };

@@ -113,7 +113,7 @@ fn params<T: for<'de> Deserialize<'de>>(task: &Task, source: &str) -> Result<T> 
 
 /// Which scripted sources exist: (task, source body).
 /// (`human` is the kinematic MANO source of [`super::kinematic`].)
-pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human")];
+pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "human")];
 
 /// The script of `source` for the episode `ep` of `task`, starting at configuration `q0`.
 pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]) -> Result<Script> {
