@@ -23,3 +23,16 @@ composite:
           origin: { xyz: [0.0, 0.0, 0.16] }
 contact:
   links: [stick]
+# MuJoCo (kite_core::sim; embodiments/README.md, "In MuJoCo"): position actuators on the
+# independent joints, the floating base welded to a mocap target (the task scenes use
+# elliptic friction cones, impratio 10);
+# the stick has no joints: only the contact values and the base weld apply;
+# the loop is near critically damped at the 2 ms step (2 sqrt(kp * armature) = 0.13).
+sim:
+  joint_kp: 2.0              # N m / rad
+  joint_kv: 0.1              # N m s / rad
+  joint_armature: 0.002      # kg m^2
+  friction: [1.0, 0.01, 0.0001]
+  density: 1000              # kg / m^3
+  condim: 4
+  base_timeconst_s: 0.01     # s

@@ -5,6 +5,8 @@
 //!
 //! - [`embodiment`]: YAML bodies -> kinematic models, batched FK (stage 1).
 //! - [`bench`]: benchmark harnesses behind `kite bench ...`.
+//! - [`sim`]: MuJoCo task scenes, bodies in the simulator, the runtime [`sim::Backend`],
+//!   object-only point clouds, scripted source demonstrations to MCAP.
 
 pub mod bench;
 pub mod embodiment;

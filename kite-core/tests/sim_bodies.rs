@@ -192,3 +192,20 @@ fn ascii_stl_mesh_body_simulates() {
     }
     assert!(max_drift(&p0, &env.link_positions()) < HOLD_DRIFT_LIMIT_M);
 }
+
+#[test]
+fn sim_section_reaches_the_mjcf() {
+    use kite_core::sim::mjcf::{body_mjcf, SimParams};
+    let mut body = kite_core::embodiment::Embodiment::load(root().join("embodiments/robotiq_2f85.yaml")).unwrap();
+    let p = SimParams::of(&body);
+    assert_eq!((p.joint_kp, p.joint_kv, p.condim), (2.0, 0.1, 4), "the YAML's sim: section");
+    body.spec.sim.as_mut().unwrap().joint_kp = Some(7.5);
+    body.spec.sim.as_mut().unwrap().condim = Some(6);
+    let m = body_mjcf(&body, &kite_core::embodiment::model::Pose64::identity()).unwrap();
+    assert!(m.actuator.contains("kp=\"7.5\""), "{}", m.actuator);
+    assert!(m.worldbody.contains("condim=\"6\""));
+    // one actuator (finger_joint), five mimic equalities plus the base weld
+    assert_eq!(m.actuator.matches("<position").count(), 1);
+    assert_eq!(m.equality.matches("<joint").count(), 5);
+    assert_eq!(m.equality.matches("<weld").count(), 1);
+}

@@ -100,7 +100,7 @@ fn human_presses_keys_kinematically_and_only_the_targets() {
     let mut scene = kite_core::sim::kinematic::ObjectScene::new(&t).unwrap();
     scene.reset(9).unwrap();
     let mut deepest = std::collections::BTreeMap::new();
-    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, |_, f| {
+    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, true, |_, f| {
         assert_eq!(f.cloud.len(), 256);
         for (k, v) in &f.object.joints_m {
             let e = deepest.entry(k.clone()).or_insert(0.0f64);
@@ -143,7 +143,7 @@ fn human_pumps_the_bottle_kinematically() {
     scene.reset(4).unwrap();
     let z0 = scene.object_state().pos_m[2];
     let mut seen = Vec::new();
-    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, |_, f| {
+    kite_core::sim::kinematic::rollout_human(&t, &body, &mut scene, true, |_, f| {
         seen.push((f.object.pos_m[2] - z0, f.object.joints_m[0].1));
         Ok(true)
     })

@@ -104,21 +104,22 @@ impl Runner {
     }
 
     /// Runs episode `seed`; `on_frame(step, frame)` for step 0 and every decision step;
-    /// stops early when `on_frame` returns false. Returns (episode parameters, steps).
-    fn episode(&mut self, task: &Task, seed: u64, on_frame: &mut dyn FnMut(usize, &Frame) -> Result<bool>) -> Result<(EpisodeParams, usize)> {
+    /// stops early when `on_frame` returns false. Point clouds only with `clouds` (else
+    /// empty). Returns (episode parameters, steps).
+    fn episode(&mut self, task: &Task, seed: u64, clouds: bool, on_frame: &mut dyn FnMut(usize, &Frame) -> Result<bool>) -> Result<(EpisodeParams, usize)> {
         match self {
             Runner::Physics(env) => {
                 env.reset(seed)?;
                 let ep = env.episode().clone();
                 let q0 = env.q();
                 let script = script_for(task, &env.body, &ep, &q0)?;
-                let (cloud, _) = env.point_cloud()?;
+                let cloud = if clouds { env.point_cloud()?.0 } else { Vec::new() };
                 let st = env.object_state();
                 if !on_frame(0, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q0, q_target: None, object: &st })? {
                     return Ok((ep, 0));
                 }
                 let steps = run_script(env, &script, |env, k, qt| {
-                    let (cloud, _) = env.point_cloud()?;
+                    let cloud = if clouds { env.point_cloud()?.0 } else { Vec::new() };
                     let st = env.object_state();
                     let q = env.q();
                     on_frame(k + 1, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q, q_target: Some(qt), object: &st })
@@ -129,7 +130,7 @@ impl Runner {
                 scene.reset(seed)?;
                 let ep = scene.episode().clone();
                 let dt = task.spec.control_period_s;
-                let steps = rollout_human(task, body, scene, |k, f| {
+                let steps = rollout_human(task, body, scene, clouds, |k, f| {
                     on_frame(k, &Frame { time_s: k as f64 * dt, cloud: &f.cloud, q: &f.q, q_target: None, object: &f.object })
                 })?;
                 Ok((ep, steps))
@@ -164,7 +165,7 @@ pub fn record(
         let s = episode_seed(seed, e);
         let t_ns = |k: usize| (((e * stride + k) as f64) * period * 1e9).round() as u64;
         let mut det: Option<SuccessDetector> = None;
-        let (ep, steps) = runner.episode(&task, s, &mut |k, f| {
+        let (ep, steps) = runner.episode(&task, s, true, &mut |k, f| {
             let d = det.get_or_insert_with(|| SuccessDetector::new(&task, f.object));
             if k > 0 {
                 d.update(f.object);
@@ -209,7 +210,7 @@ pub fn evaluate_scripted(task: &Task, source: &str, episodes: usize, seed: u64) 
     let mut out = Vec::with_capacity(episodes);
     for e in 0..episodes {
         let mut det: Option<SuccessDetector> = None;
-        runner.episode(task, episode_seed(seed, e), &mut |k, f| {
+        runner.episode(task, episode_seed(seed, e), false, &mut |k, f| {
             let d = det.get_or_insert_with(|| SuccessDetector::new(task, f.object));
             Ok(k == 0 || !d.update(f.object))
         })?;

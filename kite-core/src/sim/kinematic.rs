@@ -297,14 +297,21 @@ pub fn human_bottle_script(task: &Task, body: &Embodiment, scene: &ObjectScene) 
 }
 
 /// Rolls out the human demonstration of one episode (scene already reset); calls
-/// `on_frame` for step 0 (the initial pose) and after every decision step.
-pub fn rollout_human(task: &Task, body: &Embodiment, scene: &mut ObjectScene, mut on_frame: impl FnMut(usize, &HumanFrame) -> Result<bool>) -> Result<usize> {
+/// `on_frame` for step 0 (the initial pose) and after every decision step. Point clouds
+/// are rendered only with `clouds` (else empty).
+pub fn rollout_human(
+    task: &Task,
+    body: &Embodiment,
+    scene: &mut ObjectScene,
+    clouds: bool,
+    mut on_frame: impl FnMut(usize, &HumanFrame) -> Result<bool>,
+) -> Result<usize> {
     if body.model.kind != BodyKind::Mano {
         return Err(SimError::in_file(&body.path, "the kinematic human source needs a MANO body"));
     }
     let k = match task.spec.object.kind() {
         ObjectKind::Keyboard(k) => k,
-        ObjectKind::Bottle(b) => return rollout_human_bottle(task, body, scene, b, on_frame),
+        ObjectKind::Bottle(b) => return rollout_human_bottle(task, body, scene, b, clouds, on_frame),
         ObjectKind::Cube(_) => {
             return Err(SimError::in_file(
                 &task.path,
@@ -323,7 +330,7 @@ pub fn rollout_human(task: &Task, body: &Embodiment, scene: &mut ObjectScene, mu
         let mut st = rest.clone();
         st.joints_m = keys_from_skin(&boxes, k.travel_m, &verts);
         scene.set_object_state(&st)?;
-        let (cloud, _) = scene.point_cloud()?;
+        let cloud = if clouds { scene.point_cloud()?.0 } else { Vec::new() };
         let frame = HumanFrame { q, object: scene.object_state(), cloud };
         if !on_frame(step, &frame)? {
             return Ok(step);
@@ -337,6 +344,7 @@ fn rollout_human_bottle(
     body: &Embodiment,
     scene: &mut ObjectScene,
     b: &super::task::BottleSpec,
+    clouds: bool,
     mut on_frame: impl FnMut(usize, &HumanFrame) -> Result<bool>,
 ) -> Result<usize> {
     let (script, t_grasp, p) = human_bottle_script(task, body, scene)?;
@@ -362,7 +370,7 @@ fn rollout_human_bottle(
         st.pos_m[2] += lift;
         st.joints_m = vec![(b.pump_joint.clone(), -(top - low).clamp(0.0, b.travel_m))];
         scene.set_object_state(&st)?;
-        let (cloud, _) = scene.point_cloud()?;
+        let cloud = if clouds { scene.point_cloud()?.0 } else { Vec::new() };
         let frame = HumanFrame { q, object: scene.object_state(), cloud };
         if !on_frame(step, &frame)? {
             return Ok(step);
