@@ -56,3 +56,31 @@ scripted:
     lift_m: 0.03
     # approach (high), descend, press, lift, hold (seconds)
     phases_s: [1.2, 0.8, 0.6, 0.8, 0.4]
+  wuji:
+    # palm against the bottle, the fingers wrap it, lift 2 cm, then the thumb presses the
+    # pump. The grasp holds while pumping (success), then slips when the pump bottoms out.
+    # palm facing the bottle (hand +x to world +x), fingers horizontal along world -y,
+    # the thumb on top (hand +y to world +z): R = Rx(pi/2)
+    grasp_rpy_rad: [1.5707963267948966, 0.0, 0.0]
+    # the palmar face of the palm box of wuji.urdf at its centre
+    palm_point_hand_m: [0.0141, -0.00235, 0.0434]
+    palm_height_m: 0.04
+    bottle_radius_m: 0.03
+    approach_gap_m: 0.04
+    finger_tips: [right_finger3_tip_link, right_finger4_tip_link, right_finger5_tip_link]
+    finger_joints: [right_finger3_, right_finger4_, right_finger5_]
+    wrap_angle_rad: 2.2
+    squeeze_m: 0.01
+    thumb_tip: right_finger1_tip_link
+    thumb_joints: right_finger1_
+    pump_top_m: 0.112
+    thumb_hover_m: 0.015
+    # the thumb tip's target 6 mm below the pump top: the thumb meets its joint limits first
+    # and presses with its middle links; the pump goes down 13-15 mm (measured)
+    thumb_press_m: 0.006
+    lift_m: 0.02
+    open_posture:
+      right_finger1_joint1: 0.0475
+    approach_height_m: 0.12
+    # turn above, descend, contact, wrap, lift, thumb over the pump, press, hold (seconds)
+    phases_s: [1.0, 0.6, 0.5, 0.6, 0.6, 0.6, 0.5, 0.4]

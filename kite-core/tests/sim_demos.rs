@@ -156,3 +156,9 @@ fn human_pumps_the_bottle_kinematically() {
     let (lift, pump) = *seen.last().unwrap();
     assert!(lift > 0.025 && pump < -0.012, "final lift {lift}, pump {pump}");
 }
+
+#[test]
+fn wuji_pumps_the_bottle() {
+    let ok = evaluate_scripted(&task("bottle_pump"), "wuji", 4, 11).unwrap();
+    assert_eq!(ok, vec![true; 4]);
+}

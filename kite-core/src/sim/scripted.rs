@@ -111,9 +111,45 @@ fn params<T: for<'de> Deserialize<'de>>(task: &Task, source: &str) -> Result<T> 
     serde_yaml::from_value(v.clone()).map_err(|e| SimError::in_file(&task.path, format!("field `scripted.{source}`: {e}")))
 }
 
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WujiBottleParams {
+    /// Hand orientation (roll, pitch, yaw; radians): palm facing the bottle, fingers horizontal.
+    pub grasp_rpy_rad: [f64; 3],
+    /// The palm point (hand frame, metres) put against the bottle.
+    pub palm_point_hand_m: [f64; 3],
+    /// Height of that palm point above the bottle root origin (metres).
+    pub palm_height_m: f64,
+    /// Bottle body radius (metres) and the approach distance of the palm from it.
+    pub bottle_radius_m: f64,
+    pub approach_gap_m: f64,
+    /// Fingertip links that wrap the bottle, the joint-name prefix of each finger, and the
+    /// angle (radians, about the bottle axis from the palm side, positive towards the
+    /// fingers' direction) their tips reach, `squeeze_m` inside the surface.
+    pub finger_tips: Vec<String>,
+    pub finger_joints: Vec<String>,
+    pub wrap_angle_rad: f64,
+    pub squeeze_m: f64,
+    /// The thumb: tip link, joint prefix; it hovers over the pump head and presses it.
+    pub thumb_tip: String,
+    pub thumb_joints: String,
+    /// Pump head top above the bottle root origin (metres); hover and press depth of the thumb tip.
+    pub pump_top_m: f64,
+    pub thumb_hover_m: f64,
+    pub thumb_press_m: f64,
+    /// Lift (metres).
+    pub lift_m: f64,
+    /// Open-hand posture (joint name -> radians).
+    pub open_posture: std::collections::BTreeMap<String, f64>,
+    /// Height above the approach point where the hand turns into the grasp orientation (metres).
+    pub approach_height_m: f64,
+    /// Durations (s): turn above, descend, contact, wrap, lift, thumb over the pump, press, hold.
+    pub phases_s: [f64; 8],
+}
+
 /// Which scripted sources exist: (task, source body).
 /// (`human` is the kinematic MANO source of [`super::kinematic`].)
-pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "human")];
+pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "wuji"), ("bottle_pump", "human")];
 
 /// The script of `source` for the episode `ep` of `task`, starting at configuration `q0`.
 pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]) -> Result<Script> {
@@ -121,6 +157,7 @@ pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]
     match (task.spec.object.kind(), source) {
         (ObjectKind::Cube(_), "robotiq_2f85") => robotiq_cube(task, body, ep, q0, &params(task, source)?),
         (ObjectKind::Keyboard(k), "wuji") => wuji_keyboard(task, body, ep, q0, &params(task, source)?, &k.targets),
+        (ObjectKind::Bottle(_), "wuji") => wuji_bottle(task, body, ep, q0, &params(task, source)?),
         _ => {
             let known: Vec<String> = SCRIPTED_SOURCES.iter().map(|(t, s)| format!("{s} on {t}")).collect();
             Err(SimError::in_file(
@@ -259,4 +296,109 @@ pub fn run_script(backend: &mut MujocoBackend, script: &Script, mut on_step: imp
         }
     }
     Ok(n)
+}
+
+/// Joint values that bring `link` as close as possible to `target` (world, metres),
+/// changing only `slots` (coordinate descent with a halving step, within the limits;
+/// deterministic). Returns the configuration and the remaining distance (metres).
+pub fn reach(model: &crate::embodiment::KinematicModel, q: &[f64], slots: &[usize], link: usize, target: &Vector3<f64>) -> (Vec<f64>, f64) {
+    /// Initial and final coordinate step (radians).
+    const STEP0: f64 = 0.3;
+    const STEP_MIN: f64 = 1e-3;
+    let plan = model.fk_plan::<f64>();
+    let dist = |q: &[f64]| (plan.poses(q)[link].translation.vector - target).norm();
+    let mut q = q.to_vec();
+    let mut best = dist(&q);
+    let mut step = STEP0;
+    while step > STEP_MIN {
+        let mut improved = false;
+        for &s in slots {
+            let slot = &model.layout.slots[s];
+            for dir in [1.0, -1.0] {
+                let old = q[s];
+                q[s] = (old + dir * step).clamp(slot.lower, slot.upper);
+                let d = dist(&q);
+                if d < best - 1e-9 {
+                    best = d;
+                    improved = true;
+                } else {
+                    q[s] = old;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    (q, best)
+}
+
+fn wuji_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p: &WujiBottleParams) -> Result<Script> {
+    let m = &body.model;
+    let j0 = m.layout.joint_offset();
+    let rot = UnitQuaternion::from_matrix(&rotation_rpy(p.grasp_rpy_rad));
+    let c = Vector3::from(ep.object_pos_m);
+    let palm = rot * Vector3::from(p.palm_point_hand_m);
+    let normal = rot * Vector3::x(); // palm normal, towards the bottle
+    let normal = Vector3::new(normal.x, normal.y, 0.0).normalize();
+    let base_at = |gap: f64, lift: f64| Vector3::new(c.x, c.y, c.z + p.palm_height_m + lift) - normal * (p.bottle_radius_m + gap) - palm;
+    let far = base_at(p.approach_gap_m, 0.0);
+    let touch = base_at(0.0, 0.0);
+    let lifted = base_at(0.0, p.lift_m);
+    let mut open = q0.to_vec();
+    for (name, v) in &p.open_posture {
+        let s = m.layout.slot_index(name).filter(|&s| s >= j0).ok_or_else(|| {
+            SimError::in_file(&task.path, format!("field `scripted.wuji.open_posture`: `{name}` is not a joint of `{}`", m.name))
+        })?;
+        open[s] = *v;
+    }
+    let slots_of = |prefix: &str| -> Vec<usize> { (j0..m.layout.dim()).filter(|&s| m.layout.slots[s].name.starts_with(prefix)).collect() };
+    let link_of = |name: &str| m.link_index(name).ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.wuji`: `{name}` is not a link of `{}`", m.name)));
+    if p.finger_tips.len() != p.finger_joints.len() {
+        return Err(SimError::in_file(&task.path, "field `scripted.wuji`: `finger_tips` and `finger_joints` must have the same length"));
+    }
+    // wrap: each fingertip to the point at `wrap_angle_rad` around the axis, at its own height
+    let mut wrap = open.clone();
+    wrap[..3].copy_from_slice(touch.as_slice());
+    wrap[3..FLOATING_BASE_DOF].copy_from_slice(&rotation_to_6d(rot.to_rotation_matrix().matrix()));
+    let plan = m.fk_plan::<f64>();
+    let along = rot * Vector3::z(); // the fingers' direction
+    let along = Vector3::new(along.x, along.y, 0.0).normalize();
+    let r_in = p.bottle_radius_m - p.squeeze_m;
+    for (tip, prefix) in p.finger_tips.iter().zip(&p.finger_joints) {
+        let l = link_of(tip)?;
+        let z = plan.poses(&wrap)[l].translation.vector.z;
+        // from the palm side (-normal), turning by the wrap angle towards `along`
+        let a = p.wrap_angle_rad;
+        let dir = -normal * a.cos() + along * a.sin();
+        let target = Vector3::new(c.x, c.y, z) + dir * r_in;
+        wrap = reach(m, &wrap, &slots_of(prefix), l, &target).0;
+    }
+    // the thumb over the pump head (after the lift), then pressing it
+    let thumb = link_of(&p.thumb_tip)?;
+    let thumb_slots = slots_of(&p.thumb_joints);
+    let top = c.z + p.pump_top_m + p.lift_m;
+    let mut at_lift = wrap.clone();
+    at_lift[..3].copy_from_slice(lifted.as_slice());
+    let (hover, _) = reach(m, &at_lift, &thumb_slots, thumb, &Vector3::new(c.x, c.y, top + p.thumb_hover_m));
+    let (press, _) = reach(m, &hover, &thumb_slots, thumb, &Vector3::new(c.x, c.y, top - p.thumb_press_m));
+    let (p0, r0) = base_of(q0);
+    let mut frames = vec![Keyframe { t_s: 0.0, base_pos_m: p0, base_rot: r0, joints: q0[j0..].to_vec() }];
+    let mut t = 0.0;
+    let mut push = |dt: f64, pos: Vector3<f64>, j: &[f64]| {
+        t += dt;
+        frames.push(Keyframe { t_s: t, base_pos_m: pos, base_rot: rot, joints: j[j0..].to_vec() });
+    };
+    let ph = p.phases_s;
+    // turn into the grasp orientation high above the approach point, then come down beside the bottle
+    push(ph[0], far + Vector3::new(0.0, 0.0, p.approach_height_m), &open);
+    push(ph[1], far, &open);
+    push(ph[2], touch, &open);
+    push(ph[3], touch, &wrap);
+    push(ph[4], lifted, &wrap);
+    push(ph[5], lifted, &hover);
+    push(ph[6], lifted, &press);
+    push(ph[7], lifted, &press);
+    check_duration(task, &frames)?;
+    Ok(Script { frames })
 }
