@@ -30,9 +30,9 @@ bodies:
   wuji: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
 scripted:
   robotiq_2f85:
-    # pad centres are 0.144 m from the coupling face along the approach axis (robotiq_2f85.urdf)
-    grasp_depth_m: 0.144
-    # fingertips clear the table by this much at the grasp height (metres)
+    # at the grasp height the fingertips (0.166 m from the coupling face along the approach
+    # axis, robotiq_2f85.urdf) clear the table by 4 mm; the pads (0.125-0.163 m) then span
+    # 7-45 mm above the table, the side of every cube
     tip_clearance_m: 0.004
     tip_reach_m: 0.166
     pregrasp_height_m: 0.10

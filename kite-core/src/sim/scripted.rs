@@ -66,8 +66,6 @@ impl Script {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotiqCubeParams {
-    /// Distance from the coupling face to the pad centres along the approach axis (metres).
-    pub grasp_depth_m: f64,
     /// Fingertip clearance above the table at the grasp height (metres).
     pub tip_clearance_m: f64,
     /// Distance from the coupling face to the fingertips along the approach axis (metres).
@@ -190,7 +188,6 @@ fn robotiq_cube(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], 
     let rot = UnitQuaternion::from_matrix(&(rotation_rpy([0.0, 0.0, psi]) * rotation_rpy([std::f64::consts::PI, 0.0, 0.0])));
     let c = ep.object_pos_m;
     let grasp_z = p.tip_clearance_m + p.tip_reach_m;
-    let _ = p.grasp_depth_m;
     let above = Vector3::new(c[0], c[1], grasp_z + p.pregrasp_height_m);
     let grasp = Vector3::new(c[0], c[1], grasp_z);
     let lifted = Vector3::new(c[0], c[1], grasp_z + p.lift_height_m);
