@@ -142,7 +142,8 @@ impl Runner {
 /// Records `episodes` scripted demonstrations of `source` (a simulated body, or the
 /// kinematic `human`) on the task file `task_path` to `out_mcap`, episode `i` with seed
 /// [`episode_seed`]`(seed, i)`. `noise`: the appendix C.4 augmentation on the recorded clouds.
-/// Every episode is recorded to the end of its script; success = the detector fired.
+/// An episode is recorded until its success detector fires (the appendix's task
+/// termination; that frame is the last) or its script ends.
 pub fn record(
     task_path: &Path,
     source: &str,
@@ -167,9 +168,7 @@ pub fn record(
         let mut det: Option<SuccessDetector> = None;
         let (ep, steps) = runner.episode(&task, s, true, &mut |k, f| {
             let d = det.get_or_insert_with(|| SuccessDetector::new(&task, f.object));
-            if k > 0 {
-                d.update(f.object);
-            }
+            let done = k > 0 && d.update(f.object);
             let pts: Vec<[f32; 3]> = f.cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
             let t = t_ns(k);
             w.point_cloud("/object/points", t, "world", &pts, None).map_err(viz)?;
@@ -184,7 +183,7 @@ pub fn record(
             let joints: serde_json::Map<String, serde_json::Value> = f.object.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
             let msg = json!({"episode": e, "step": k, "time_s": f.time_s, "pos_m": f.object.pos_m, "quat_wxyz": f.object.quat_wxyz, "joints_m": joints});
             w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)?;
-            Ok(true)
+            Ok(!done)
         })?;
         stats.frames += steps + 1;
         let ok = det.map(|d| d.succeeded()).unwrap_or(false);
