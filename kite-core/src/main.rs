@@ -157,6 +157,32 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Record scripted source demonstrations of a task in MuJoCo (or kinematically for MANO) to MCAP.
+    Demo {
+        /// Task YAML (tasks/cube_pick.yaml, tasks/keyboard_press.yaml, tasks/bottle_pump.yaml).
+        #[arg(long)]
+        task: PathBuf,
+        /// Source body: robotiq_2f85 (cube), wuji or human (keyboard, bottle).
+        #[arg(long)]
+        source: String,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output MCAP (Foxglove opens it).
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
+    DemoRates {
+        #[arg(long, default_value_t = 800)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Only this task (name, e.g. cube_pick).
+        #[arg(long)]
+        task: Option<String>,
+    },
     /// Bring-up of the physical Wuji hand (or its simulated device with --fake).
     Hand {
         #[command(subcommand)]
@@ -224,6 +250,13 @@ enum PluginCmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// MuJoCo steps per second per task and body, point clouds per second, and demonstrations per minute.
+    Sim {
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        #[arg(long, default_value_t = 20)]
+        demos: usize,
+    },
     /// Decode latency through a plugin on one core, beside the in-process decoder in the same run.
     Plugin {
         file: PathBuf,
@@ -314,6 +347,44 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Synth { yaml, n, seed, out, shard_size, preview } => cli_synth(&yaml, n, seed, &out, shard_size, preview),
         Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
         Cmd::EvalDecoder { checkpoint, examples, ik_examples, json } => cli_eval(&checkpoint, examples, ik_examples, json),
+        Cmd::Demo { task, source, episodes, seed, out } => {
+            let pb = progress_bar(episodes as u64, "episodes");
+            let st = kite_core::sim::demos::record(&task, &source, episodes, seed, &out, None, &mut |done, _, ok| {
+                pb.set_position(done as u64);
+                pb.set_message(format!("{ok} ok"));
+            })?;
+            pb.finish_and_clear();
+            println!("{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}", task.display(), st.episodes, st.successes, 100.0 * st.successes as f64 / st.episodes.max(1) as f64, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, out.display());
+            Ok(())
+        }
+        Cmd::DemoRates { episodes, seed, task } => {
+            for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
+                if task.as_deref().is_some_and(|x| x != *t) {
+                    continue;
+                }
+                let tk = kite_core::sim::Task::load(std::path::Path::new(&format!("tasks/{t}.yaml")))?;
+                let start = std::time::Instant::now();
+                let ok = kite_core::sim::demos::evaluate_scripted(&tk, s, episodes, seed)?;
+                let n = ok.iter().filter(|v| **v).count();
+                println!("{t:<15} {s:<13} {n}/{episodes} = {:.2}% ({:.1} s; target at least 95%)", 100.0 * n as f64 / episodes.max(1) as f64, start.elapsed().as_secs_f64());
+            }
+            Ok(())
+        }
+        Cmd::Bench { which: BenchCmd::Sim { steps, demos } } => {
+            for t in ["cube_pick", "keyboard_press", "bottle_pump"] {
+                let tk = kite_core::sim::Task::load(std::path::Path::new(&format!("tasks/{t}.yaml")))?;
+                for b in ["robotiq_2f85", "barrett", "allegro", "wuji", "robotiq_stick"] {
+                    let r = kite_core::sim::demos::bench_steps(&tk, b, steps, 50)?;
+                    println!("{t:15} {b:14} {:8.0} steps/s ({:5.1}x real time), {:6.1} point clouds/s", r.steps_per_s, r.realtime_factor, r.observations_per_s);
+                }
+            }
+            for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
+                let dir = tempfile::tempdir()?;
+                let st = kite_core::sim::demos::record(std::path::Path::new(&format!("tasks/{t}.yaml")), s, demos, 0, &dir.path().join("d.mcap"), None, &mut |_, _, _| {})?;
+                println!("{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful", st.episodes, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, st.successes, st.episodes);
+            }
+            Ok(())
+        }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
         Cmd::Onboard { yaml, recipe, out, latent_root, json } => cli_onboard(&yaml, recipe, out, latent_root, json),
         Cmd::Plugin { which: PluginCmd::Info { file, body, json } } => cli_plugin_info(&file, body, json),

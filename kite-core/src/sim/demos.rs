@@ -1,0 +1,255 @@
+//! Scripted source demonstrations recorded to MCAP, and the simulation benchmark.
+//!
+//! MCAP layout (JSON messages with JSON-schema schemas; Foxglove opens them):
+//! - `/object/points` (`foxglove.PointCloud`, frame `world`): the object-only point cloud per frame;
+//! - `/source/q` (`kite.SourceConfiguration`): the measured source configuration q_t and the
+//!   commanded target, with the layout's slot names on the first frame of an episode;
+//! - `/object/state` (`kite.ObjectState`): object root pose and key/pump joints;
+//! - `/episode` (`kite.Episode`): per episode, its index, seed, randomization and success.
+//!
+//! Time: episode `e`, step `k` is logged at `(e * (max_steps + 1) + k) * control_period_s`.
+//! The file is written atomically (temporary file, then rename; see [`crate::viz::mcap`]).
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde_json::json;
+
+use super::backend::Backend;
+use super::camera::NoiseSpec;
+use super::env::{EpisodeParams, MujocoBackend, ObjectState};
+use super::kinematic::{rollout_human, ObjectScene};
+use super::error::{Result, SimError};
+use super::scripted::{run_script, script_for};
+use super::success::SuccessDetector;
+use super::task::Task;
+use crate::embodiment::{BodyKind, Embodiment};
+use crate::viz::mcap::McapWriter;
+
+/// Success counts of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoStats {
+    pub episodes: usize,
+    pub successes: usize,
+    /// Decision steps recorded over all episodes.
+    pub frames: usize,
+    /// Wall-clock seconds of the whole recording.
+    pub wall_s: f64,
+}
+
+impl DemoStats {
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes == 0 {
+            0.0
+        } else {
+            self.successes as f64 / self.episodes as f64
+        }
+    }
+}
+
+/// Progress of a recording: episodes done, episodes total, successes so far.
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
+
+/// Seed of episode `i` of a recording with base seed `seed`.
+pub fn episode_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(i as u64)
+}
+
+const SOURCE_Q_SCHEMA: &str = r#"{"title":"kite.SourceConfiguration","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"q":{"type":"array","items":{"type":"number"}},"q_target":{"type":"array","items":{"type":"number"}},"slot_names":{"type":"array","items":{"type":"string"}}},"required":["episode","step","time_s","q"]}"#;
+const OBJECT_STATE_SCHEMA: &str = r#"{"title":"kite.ObjectState","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"pos_m":{"type":"array","items":{"type":"number"}},"quat_wxyz":{"type":"array","items":{"type":"number"}},"joints_m":{"type":"object","additionalProperties":{"type":"number"}}},"required":["episode","step","pos_m","quat_wxyz"]}"#;
+const EPISODE_SCHEMA: &str = r#"{"title":"kite.Episode","type":"object","properties":{"task":{"type":"string"},"source":{"type":"string"},"episode":{"type":"integer"},"seed":{"type":"integer"},"success":{"type":"boolean"},"steps":{"type":"integer"},"object_pos_m":{"type":"array","items":{"type":"number"}},"cube_side_m":{"type":["number","null"]},"cube_yaw_rad":{"type":["number","null"]}},"required":["task","source","episode","seed","success"]}"#;
+
+fn viz(e: crate::viz::VizError) -> SimError {
+    SimError::new(e.to_string())
+}
+
+/// One recorded frame.
+struct Frame<'a> {
+    time_s: f64,
+    cloud: &'a [[f64; 3]],
+    q: &'a [f64],
+    q_target: Option<&'a [f64]>,
+    object: &'a ObjectState,
+}
+
+/// A scripted source: simulated (MuJoCo) or the kinematic human hand.
+enum Runner {
+    Physics(Box<MujocoBackend>),
+    Human { body: Embodiment, scene: Box<ObjectScene> },
+}
+
+impl Runner {
+    fn new(task: &Task, source: &str) -> Result<Self> {
+        let body = Embodiment::load(task.body_path(source)?)?;
+        if body.model.kind == BodyKind::Mano {
+            Ok(Runner::Human { body, scene: Box::new(ObjectScene::new(task)?) })
+        } else {
+            Ok(Runner::Physics(Box::new(MujocoBackend::with_body(task, body)?)))
+        }
+    }
+
+    fn set_noise(&mut self, noise: Option<NoiseSpec>, seed: u64) {
+        match self {
+            Runner::Physics(env) => env.set_noise(noise, seed),
+            Runner::Human { scene, .. } => scene.set_noise(noise, seed),
+        }
+    }
+
+    fn slot_names(&self) -> Vec<String> {
+        let layout = match self {
+            Runner::Physics(env) => &env.body.model.layout,
+            Runner::Human { body, .. } => &body.model.layout,
+        };
+        layout.slots.iter().map(|s| s.name.clone()).collect()
+    }
+
+    /// Runs episode `seed`; `on_frame(step, frame)` for step 0 and every decision step;
+    /// stops early when `on_frame` returns false. Point clouds only with `clouds` (else
+    /// empty). Returns (episode parameters, steps).
+    fn episode(&mut self, task: &Task, seed: u64, clouds: bool, on_frame: &mut dyn FnMut(usize, &Frame) -> Result<bool>) -> Result<(EpisodeParams, usize)> {
+        match self {
+            Runner::Physics(env) => {
+                env.reset(seed)?;
+                let ep = env.episode().clone();
+                let q0 = env.q();
+                let script = script_for(task, &env.body, &ep, &q0)?;
+                let cloud = if clouds { env.point_cloud()?.0 } else { Vec::new() };
+                let st = env.object_state();
+                if !on_frame(0, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q0, q_target: None, object: &st })? {
+                    return Ok((ep, 0));
+                }
+                let steps = run_script(env, &script, |env, k, qt| {
+                    let cloud = if clouds { env.point_cloud()?.0 } else { Vec::new() };
+                    let st = env.object_state();
+                    let q = env.q();
+                    on_frame(k + 1, &Frame { time_s: env.time_s(), cloud: &cloud, q: &q, q_target: Some(qt), object: &st })
+                })?;
+                Ok((ep, steps))
+            }
+            Runner::Human { body, scene } => {
+                scene.reset(seed)?;
+                let ep = scene.episode().clone();
+                let dt = task.spec.control_period_s;
+                let steps = rollout_human(task, body, scene, clouds, |k, f| {
+                    on_frame(k, &Frame { time_s: k as f64 * dt, cloud: &f.cloud, q: &f.q, q_target: None, object: &f.object })
+                })?;
+                Ok((ep, steps))
+            }
+        }
+    }
+}
+
+/// Records `episodes` scripted demonstrations of `source` (a simulated body, or the
+/// kinematic `human`) on the task file `task_path` to `out_mcap`, episode `i` with seed
+/// [`episode_seed`]`(seed, i)`. `noise`: the appendix C.4 augmentation on the recorded clouds.
+/// An episode is recorded until its success detector fires (the appendix's task
+/// termination; that frame is the last) or its script ends.
+pub fn record(
+    task_path: &Path,
+    source: &str,
+    episodes: usize,
+    seed: u64,
+    out_mcap: &Path,
+    noise: Option<NoiseSpec>,
+    progress: Progress<'_>,
+) -> Result<DemoStats> {
+    let task = Task::load(task_path)?;
+    let mut runner = Runner::new(&task, source)?;
+    runner.set_noise(noise, seed);
+    let mut w = McapWriter::create(out_mcap).map_err(viz)?;
+    let start = Instant::now();
+    let period = task.spec.control_period_s;
+    let stride = task.spec.max_steps + 1;
+    let names = runner.slot_names();
+    let mut stats = DemoStats { episodes, successes: 0, frames: 0, wall_s: 0.0 };
+    for e in 0..episodes {
+        let s = episode_seed(seed, e);
+        let t_ns = |k: usize| (((e * stride + k) as f64) * period * 1e9).round() as u64;
+        let mut det: Option<SuccessDetector> = None;
+        let (ep, steps) = runner.episode(&task, s, true, &mut |k, f| {
+            let d = det.get_or_insert_with(|| SuccessDetector::new(&task, f.object));
+            let done = k > 0 && d.update(f.object);
+            let pts: Vec<[f32; 3]> = f.cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+            let t = t_ns(k);
+            w.point_cloud("/object/points", t, "world", &pts, None).map_err(viz)?;
+            let mut msg = json!({"episode": e, "step": k, "time_s": f.time_s, "q": f.q});
+            if let Some(qt) = f.q_target {
+                msg["q_target"] = json!(qt);
+            }
+            if k == 0 {
+                msg["slot_names"] = json!(names);
+            }
+            w.json("/source/q", "kite.SourceConfiguration", SOURCE_Q_SCHEMA, t, &msg).map_err(viz)?;
+            let joints: serde_json::Map<String, serde_json::Value> = f.object.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
+            let msg = json!({"episode": e, "step": k, "time_s": f.time_s, "pos_m": f.object.pos_m, "quat_wxyz": f.object.quat_wxyz, "joints_m": joints});
+            w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)?;
+            Ok(!done)
+        })?;
+        stats.frames += steps + 1;
+        let ok = det.map(|d| d.succeeded()).unwrap_or(false);
+        if ok {
+            stats.successes += 1;
+        }
+        let msg = json!({
+            "task": task.name(), "source": source, "episode": e, "seed": s, "success": ok, "steps": steps,
+            "object_pos_m": ep.object_pos_m, "cube_side_m": ep.cube_side_m, "cube_yaw_rad": ep.cube_yaw_rad,
+        });
+        w.json("/episode", "kite.Episode", EPISODE_SCHEMA, t_ns(steps), &msg).map_err(viz)?;
+        progress(e + 1, episodes, stats.successes);
+    }
+    w.finish().map_err(viz)?;
+    stats.wall_s = start.elapsed().as_secs_f64();
+    Ok(stats)
+}
+
+/// Runs the scripted source (simulated or kinematic human) without recording; returns
+/// per-episode success. An episode stops when its detector fires.
+pub fn evaluate_scripted(task: &Task, source: &str, episodes: usize, seed: u64) -> Result<Vec<bool>> {
+    let mut runner = Runner::new(task, source)?;
+    let mut out = Vec::with_capacity(episodes);
+    for e in 0..episodes {
+        let mut det: Option<SuccessDetector> = None;
+        runner.episode(task, episode_seed(seed, e), false, &mut |k, f| {
+            let d = det.get_or_insert_with(|| SuccessDetector::new(task, f.object));
+            Ok(k == 0 || !d.update(f.object))
+        })?;
+        out.push(det.map(|d| d.succeeded()).unwrap_or(false));
+    }
+    Ok(out)
+}
+
+/// Simulation speed of `body` in `task` holding its initial configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepBench {
+    pub physics_steps: usize,
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub realtime_factor: f64,
+    /// Point-cloud observations per second (both cameras, FPS to 256).
+    pub observations_per_s: f64,
+}
+
+/// Benchmarks `physics_steps` MuJoCo steps and `observations` point clouds.
+pub fn bench_steps(task: &Task, body: &str, physics_steps: usize, observations: usize) -> Result<StepBench> {
+    let mut env = MujocoBackend::new(task, body)?;
+    let dt = env.model().opt().timestep;
+    let t = Instant::now();
+    for _ in 0..physics_steps {
+        env.physics_step()?;
+    }
+    let wall_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for _ in 0..observations {
+        env.point_cloud()?;
+    }
+    let obs_s = t.elapsed().as_secs_f64();
+    let sps = physics_steps as f64 / wall_s.max(1e-12);
+    Ok(StepBench {
+        physics_steps,
+        wall_s,
+        steps_per_s: sps,
+        realtime_factor: sps * dt,
+        observations_per_s: if observations > 0 { observations as f64 / obs_s.max(1e-12) } else { 0.0 },
+    })
+}

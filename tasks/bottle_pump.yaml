@@ -1,0 +1,86 @@
+# Bottle pumping (paper Sec. 4.1, appendix B.1): a bottle in a 10 x 10 cm region with a
+# spring-loaded pump button (15 mm travel); success when the bottle is lifted at least
+# 1 cm and the pump is depressed at least 1 cm, in the same state.
+# Source: Wuji (scripted) and the human hand (MANO, kinematic); targets: Barrett, Allegro, Robotiq+Stick.
+name: bottle_pump
+description: lift a pump bottle and depress its pump
+scene: bottle_pump.xml
+bodies_dir: ../embodiments
+control_period_s: 0.05
+max_steps: 120
+object:
+  body: bottle
+  region_center_m: [0.0, 0.0]
+  region_size_m: [0.10, 0.10]
+  bottle:
+    pump_joint: pump
+    travel_m: 0.015
+    success_lift_m: 0.01
+    success_pump_m: 0.01
+cameras:
+  names: [cam_right, cam_left]
+  resolution: [128, 96]
+  points: 256
+bodies:
+  robotiq_2f85: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  robotiq_stick: { base_xyz_m: [0.0, 0.0, 0.50], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  barrett: { base_xyz_m: [0.0, 0.0, 0.45], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  allegro: { base_xyz_m: [0.0, 0.0, 0.45], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  wuji: { base_xyz_m: [0.0, 0.0, 0.45], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  human: { base_xyz_m: [0.0, -0.15, 0.30], base_rpy_rad: [0.0, 0.0, 1.5707963267948966] }
+scripted:
+  human:
+    # kinematic (appendix C.3): the MANO hand (fingers +x, palm +y, thumb +z in its frame)
+    # turned thumb-down (R = Rx(pi)), fingers curled; the thumb tip presses the pump head,
+    # then hand and bottle rise together (the grasp is not simulated)
+    press_rpy_rad: [3.141592653589793, 0.0, 0.0]
+    posture:
+      index1_z: 1.2
+      index2_z: 1.3
+      index3_z: 0.8
+      middle1_z: 1.2
+      middle2_z: 1.3
+      middle3_z: 0.8
+      ring1_z: 1.2
+      ring2_z: 1.3
+      ring3_z: 0.8
+      pinky1_z: 1.2
+      pinky2_z: 1.3
+      pinky3_z: 0.8
+    press_joint: thumb3
+    pump_head_geom: pump_head
+    hover_m: 0.02
+    approach_clearance_m: 0.15
+    # 13 mm of the pump's 15 mm travel (success needs 10 mm)
+    press_depth_m: 0.013
+    lift_m: 0.03
+    # approach (high), descend, press, lift, hold (seconds)
+    phases_s: [1.2, 0.8, 0.6, 0.8, 0.4]
+  wuji:
+    # palm against the bottle, the fingers wrap it, lift 2 cm, then the thumb presses the
+    # pump. The grasp holds while pumping (success), then slips when the pump bottoms out.
+    # palm facing the bottle (hand +x to world +x), fingers horizontal along world -y,
+    # the thumb on top (hand +y to world +z): R = Rx(pi/2)
+    grasp_rpy_rad: [1.5707963267948966, 0.0, 0.0]
+    # the palmar face of the palm box of wuji.urdf at its centre
+    palm_point_hand_m: [0.0141, -0.00235, 0.0434]
+    palm_height_m: 0.04
+    bottle_radius_m: 0.03
+    approach_gap_m: 0.04
+    finger_tips: [right_finger3_tip_link, right_finger4_tip_link, right_finger5_tip_link]
+    finger_joints: [right_finger3_, right_finger4_, right_finger5_]
+    wrap_angle_rad: 2.2
+    squeeze_m: 0.01
+    thumb_tip: right_finger1_tip_link
+    thumb_joints: right_finger1_
+    pump_top_m: 0.112
+    thumb_hover_m: 0.015
+    # the thumb tip's target 6 mm below the pump top: the thumb meets its joint limits first
+    # and presses with its middle links; the pump goes down 13-15 mm (measured)
+    thumb_press_m: 0.006
+    lift_m: 0.02
+    open_posture:
+      right_finger1_joint1: 0.0475
+    approach_height_m: 0.12
+    # turn above, descend, contact, wrap, lift, thumb over the pump, press, hold (seconds)
+    phases_s: [1.0, 0.6, 0.5, 0.6, 0.6, 0.6, 0.5, 0.4]
