@@ -28,7 +28,7 @@ model:
   geometry_tokens: 32
   kinematic_step_iterations: 6
 train:
-  steps: 3000
+  steps: 2000
   batch_per_body: 64
   lr: 1.0e-3
   weight_decay: 1.0e-6

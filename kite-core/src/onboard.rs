@@ -153,60 +153,99 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
     if !in_family && family.iter().any(|(_, b)| b.model.name == body.model.name) {
         bail!("{}: the recipe's family has another version of `{}`; edit the recipe's family or rename the body", opts.yaml.display(), body.model.name);
     }
-    let base_info = Checkpoint::read_info(&base_ck).ok();
+    // A checkpoint that exists but does not read is an error, never overwritten.
+    let read = |ck: &Path| -> Result<Option<crate::latent::train::CheckpointInfo>> {
+        if !ck.join("checkpoint.json").exists() {
+            return Ok(None);
+        }
+        Ok(Some(Checkpoint::read_info(ck).with_context(|| format!("{}: unreadable; move it away or pass another --latent-root", ck.display()))?))
+    };
+    let compatible = |i: &crate::latent::train::CheckpointInfo, ck: &Path| -> Result<()> {
+        if i.model != r.model || i.recipe.seed != r.seed {
+            bail!("{}: trained with another architecture or seed than recipe `{}`; move it away or pass another --latent-root", ck.display(), r.name);
+        }
+        Ok(())
+    };
+    let base_info = read(&base_ck)?;
+    if let Some(i) = &base_info {
+        compatible(i, &base_ck)?;
+    }
     let base_has_body = base_info.as_ref().is_some_and(|i| i.family.iter().any(|m| m.name == body.model.name && m.content_hash == body.content_hash));
     let base_complete = base_info.as_ref().is_some_and(|i| i.step >= r.train.steps);
-    let (dir, start, mode, members): (PathBuf, Start, String, Vec<(PathBuf, Embodiment, Template)>);
-    let with_templates = |v: Vec<(PathBuf, Embodiment)>, extra: Option<(PathBuf, Embodiment, Template)>, templates: Vec<Template>| {
-        let mut m: Vec<(PathBuf, Embodiment, Template)> = v.into_iter().zip(templates).map(|((p, b), t)| (p, b, t)).collect();
-        if let Some(e) = extra {
-            m.push(e);
-        }
-        m
+    // The family's members in a checkpoint's order (its heads are stored by position), new ones last.
+    let mut pool: Vec<Option<(PathBuf, Embodiment, Template)>> = family.into_iter().zip(templates).map(|((p, b), t)| Some((p, b, t))).collect();
+    pool.push(Some((opts.yaml.clone(), body.clone(), template.clone())));
+    type Member = (PathBuf, Embodiment, Template);
+    fn take(pool: &mut [Option<Member>], name: &str, hash: &str) -> Option<Member> {
+        pool.iter_mut().find(|m| m.as_ref().is_some_and(|(_, b, _)| b.model.name == name && b.content_hash == hash)).and_then(Option::take)
+    }
+    let in_checkpoint_order = |info: &crate::latent::train::CheckpointInfo, ck: &Path, pool: &mut [Option<Member>]| -> Result<Vec<Member>> {
+        info.family
+            .iter()
+            .map(|m| {
+                take(pool, &m.name, &m.content_hash).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "{}: the checkpoint's body `{}` (hash {}) is not in recipe `{}`'s family as it is now",
+                        ck.display(),
+                        m.name,
+                        crate::plugin::runtime::short(&m.content_hash),
+                        r.name
+                    )
+                })
+            })
+            .collect()
     };
-    if base_info.is_some() && base_has_body && base_complete {
+    let (dir, start, mode, members): (PathBuf, Option<Start>, String, Vec<Member>);
+    if let (Some(info), true, true) = (&base_info, base_has_body, base_complete) {
         dir = base_dir.clone();
-        start = Start::Resume; // not used: nothing to train
+        start = None;
         mode = "reused".into();
-        members = with_templates(family, None, templates);
-    } else if base_info.is_some() && base_complete && !base_has_body {
+        members = in_checkpoint_order(info, &base_ck, &mut pool)?;
+    } else if let (Some(info), true, false) = (&base_info, base_complete, base_has_body) {
         // Extension: the checkpoint's bodies first and in order, then the new one.
         dir = opts.latent_root.join(format!("{}+{}", r.name, body.model.name));
-        let info = base_info.as_ref().expect("checked");
-        let mut ordered = Vec::new();
-        let mut fam: Vec<Option<(PathBuf, Embodiment, Template)>> = family.into_iter().zip(templates).map(|((p, b), t)| Some((p, b, t))).collect();
-        for m in &info.family {
-            let i = fam.iter().position(|f| f.as_ref().is_some_and(|(_, b, _)| b.model.name == m.name)).ok_or_else(|| {
-                anyhow::anyhow!("{}: the checkpoint's body `{}` is not in recipe `{}`'s family", base_ck.display(), m.name, r.name)
-            })?;
-            ordered.push(fam[i].take().expect("unused"));
-        }
-        ordered.push((opts.yaml.clone(), body.clone(), template.clone()));
+        let mut m = in_checkpoint_order(info, &base_ck, &mut pool)?;
+        m.push(take(&mut pool, &body.model.name, &body.content_hash).expect("the new body is in the pool"));
         let ext_ck = Checkpoint::dir(&dir);
-        start = match Checkpoint::read_info(&ext_ck) {
-            Ok(i) if i.step < r.train.steps => Start::Resume,
-            _ => Start::Extend(base_ck.clone()),
+        start = match read(&ext_ck)? {
+            Some(i) => {
+                compatible(&i, &ext_ck)?;
+                (i.step < r.train.steps).then_some(Start::Resume)
+            }
+            None => Some(Start::Extend(base_ck.clone())),
         };
         mode = "extended".into();
-        members = ordered;
+        members = m;
     } else {
-        // Train the recipe's family (with the body if it is not a member).
-        let extra = (!in_family).then(|| (opts.yaml.clone(), body.clone(), template.clone()));
+        // Train the recipe's family (with the body if it is not a member), or resume that training.
         dir = if in_family { base_dir.clone() } else { opts.latent_root.join(format!("{}+{}", r.name, body.model.name)) };
-        start = match Checkpoint::read_info(&Checkpoint::dir(&dir)) {
-            Ok(i) if i.step < r.train.steps => Start::Resume,
-            Ok(_) => Start::Resume,
-            Err(_) => Start::Fresh,
+        let ck = Checkpoint::dir(&dir);
+        let existing = if in_family { base_info.clone() } else { read(&ck)? };
+        start = match &existing {
+            Some(i) => {
+                compatible(i, &ck)?;
+                (i.step < r.train.steps).then_some(Start::Resume)
+            }
+            None => Some(Start::Fresh),
         };
         mode = if in_family { "trained the recipe's family".into() } else { "trained the recipe's family with the body".into() };
-        members = with_templates(family, extra, templates);
+        members = match &existing {
+            Some(i) => in_checkpoint_order(i, &ck, &mut pool)?,
+            None => {
+                if in_family {
+                    // The body is already a member: drop its extra entry (pushed last).
+                    pool.pop();
+                }
+                pool.iter_mut().filter_map(Option::take).collect()
+            }
+        };
     }
+    let mode = if start.is_none() { "reused".to_string() } else { mode };
     let ck = Checkpoint::dir(&dir);
     let done_steps = Checkpoint::read_info(&ck).map(|i| i.step).unwrap_or(0);
     let data: Vec<BodyData> = members.iter().map(|(_, b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
-    let needs_training = mode != "reused" && !(matches!(start, Start::Resume) && done_steps >= r.train.steps);
     let note;
-    if needs_training {
+    if let Some(start) = start {
         progress(Event::StageStart { stage: "latent", total: r.train.steps });
         let (_, summary) = train::train(&data, r, &dir, start, &|p| {
             if p.step % 5 == 0 || p.step == p.steps {
@@ -324,7 +363,8 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
     crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     let curves = latent_dir.join("curves.png");
     if curves.exists() {
-        std::fs::copy(&curves, out.join("curves.png")).with_context(|| format!("copying {}", curves.display()))?;
+        let bytes = std::fs::read(&curves).with_context(|| format!("reading {}", curves.display()))?;
+        crate::io::write_atomic(&out.join("curves.png"), &bytes)?;
     }
     Ok(())
 }

@@ -120,7 +120,9 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     let mut other_abi = lib.to_vec();
     let mut pattern = b"KITEAPI\0".to_vec();
     pattern.extend(1u32.to_le_bytes());
-    let at = other_abi.windows(pattern.len()).position(|w| w == pattern.as_slice()).expect("the ABI table's header is in the library");
+    let hits: Vec<usize> = other_abi.windows(pattern.len()).enumerate().filter(|(_, w)| *w == pattern.as_slice()).map(|(i, _)| i).collect();
+    assert_eq!(hits.len(), 1, "the ABI table's header should appear once in the library");
+    let at = hits[0];
     other_abi[at + 8..at + 12].copy_from_slice(&99u32.to_le_bytes());
     refused(d, &bad("abi99.so", &seal(&other_abi, payload)), None, "plugin ABI version 99");
     // 5. A real shared library without the entry symbol (the C maths library), sealed like a plugin.
@@ -133,7 +135,7 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     for b in junk.iter_mut().skip(64).step_by(7) {
         *b = 0xff;
     }
-    refused(d, &bad("junk-payload.so", &seal(lib, &junk)), None, "refused to open");
+    refused(d, &bad("junk-payload.so", &seal(lib, &junk)), None, "refused to open (bad payload)");
     // 8. A missing file.
     refused(d, &d.join("nowhere.so"), None, "cannot read");
     // The good plugin still loads after all that.

@@ -30,6 +30,8 @@ fn bad(path: &Path, m: impl std::fmt::Display) -> PluginError {
 impl Plugin {
     /// Loads and opens a plugin file.
     pub fn load(path: &Path) -> Result<Plugin, PluginError> {
+        // An absolute path: dlopen would search the system's library paths for a bare name.
+        let path = &std::fs::canonicalize(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
         let bytes = std::fs::read(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
         // Checked before the dynamic loader sees the file: a truncated or altered
         // plugin is refused without running any of its code.
@@ -130,8 +132,8 @@ impl Plugin {
                 format!(
                     "this plugin was built for another version of `{}` (content hash {}, the runtime's body has {}); onboard the body again",
                     body.model.name,
-                    &self.meta().content_hash[..12],
-                    &body.content_hash[..12]
+                    super::runtime::short(&self.meta().content_hash),
+                    super::runtime::short(&body.content_hash)
                 ),
             ));
         }
@@ -182,7 +184,7 @@ fn read_string(mut f: impl FnMut(*mut u8, usize, *mut usize) -> Status) -> Resul
                 buf.truncate(len.min(cap));
                 return Ok(String::from_utf8_lossy(&buf).into_owned());
             }
-            STATUS_BUFFER_TOO_SMALL if len + 1 > cap && len < (1 << 26) => cap = len + 1,
+            STATUS_BUFFER_TOO_SMALL if len < (1 << 26) && len >= cap => cap = len + 1,
             s => return Err(s),
         }
     }

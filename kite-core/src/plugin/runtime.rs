@@ -20,18 +20,32 @@ use crate::synth::{CONTACT_FEATURES, K_MAX};
 
 /// One body's decoder, ready to run.
 pub struct RuntimeDecoder {
-    // Field order matters: `data` borrows `body` and `template` and is dropped first.
-    data: BodyData<'static>,
+    /// Borrows `*body` and `*template`; dropped first (see `Drop`).
+    data: std::mem::ManuallyDrop<BodyData<'static>>,
     model: LatentModel,
     device: Device,
-    _template: Box<Template>,
-    _body: Box<Embodiment>,
+    /// Owned, from `Box::into_raw`; freed in `Drop` after `data`.
+    template: *mut Template,
+    body: *mut Embodiment,
     pub meta: BundleMeta,
 }
 
-// SAFETY: the burn model and the body data are only used through `&self` from one
-// thread at a time by the plugin (a Mutex) and by the CLI; nothing is thread-bound.
-unsafe impl Send for RuntimeDecoder {}
+impl Drop for RuntimeDecoder {
+    fn drop(&mut self) {
+        // SAFETY: `data` is dropped once, before the allocations it borrows; the
+        // pointers came from `Box::into_raw` in `assemble` and are freed once.
+        unsafe {
+            std::mem::ManuallyDrop::drop(&mut self.data);
+            drop(Box::from_raw(self.template));
+            drop(Box::from_raw(self.body));
+        }
+    }
+}
+
+/// The first 12 characters of a hash (for messages), whatever its length.
+pub fn short(hash: &str) -> &str {
+    hash.get(..12).unwrap_or(hash)
+}
 
 fn err(m: impl std::fmt::Display) -> PluginError {
     PluginError::Invalid(m.to_string())
@@ -39,13 +53,13 @@ fn err(m: impl std::fmt::Display) -> PluginError {
 
 impl RuntimeDecoder {
     fn assemble(body: Embodiment, template: Template, model: LatentModel, meta: BundleMeta) -> RuntimeDecoder {
-        let body = Box::new(body);
-        let template = Box::new(template);
-        // SAFETY: both boxes live in the returned struct, are never moved out or
-        // mutated, and outlive `data` (declared first, so dropped first).
-        let (b, t): (&'static Embodiment, &'static Template) = unsafe { (&*(body.as_ref() as *const Embodiment), &*(template.as_ref() as *const Template)) };
-        let data = BodyData::new(b, t, &meta.model, meta.seed);
-        RuntimeDecoder { data, model, device: Device::flex(), _template: template, _body: body, meta }
+        let body = Box::into_raw(Box::new(body));
+        let template = Box::into_raw(Box::new(template));
+        // SAFETY: the allocations are never moved, mutated or freed while `data`
+        // lives (`Drop` drops `data` first); only shared references are made.
+        let (b, t): (&'static Embodiment, &'static Template) = unsafe { (&*body, &*template) };
+        let data = std::mem::ManuallyDrop::new(BodyData::new(b, t, &meta.model, meta.seed));
+        RuntimeDecoder { data, model, device: Device::flex(), template, body, meta }
     }
 
     /// The decoder of body `yaml` from a latent checkpoint directory (its family must contain the body).
@@ -66,8 +80,8 @@ impl RuntimeDecoder {
                 "{}: body `{}` changed since the checkpoint was trained (content hash {} there, {} now); retrain or onboard it again",
                 checkpoint.display(),
                 body.model.name,
-                &member.content_hash[..12],
-                &body.content_hash[..12]
+                short(&member.content_hash),
+                short(&body.content_hash)
             )));
         }
         let (template, _) = Template::load_or_build(&body, &crate::geometry::default_cache_dir()).map_err(err)?;
@@ -136,9 +150,16 @@ impl RuntimeDecoder {
     /// checked against the recorded content hash), then removed.
     pub fn from_bundle(bundle: Bundle) -> Result<RuntimeDecoder, PluginError> {
         let tmp = tempfile::tempdir().map_err(err)?;
+        let inside = |rel: &Path| !rel.is_absolute() && !rel.components().any(|c| matches!(c, std::path::Component::ParentDir | std::path::Component::Prefix(_)));
+        if !inside(Path::new(&bundle.meta.yaml)) {
+            return Err(err(format!("plugin payload: the body YAML path `{}` leaves the bundle", bundle.meta.yaml)));
+        }
+        if bundle.meta.z_dim != bundle.meta.model.z_dim {
+            return Err(err(format!("plugin payload: z_dim {} disagrees with the model's {}", bundle.meta.z_dim, bundle.meta.model.z_dim)));
+        }
         for (rel, bytes) in &bundle.files {
             let rel = Path::new(rel);
-            if rel.is_absolute() || rel.components().any(|c| matches!(c, std::path::Component::ParentDir)) {
+            if !inside(rel) {
                 return Err(err(format!("plugin payload: file path `{}` leaves the bundle", rel.display())));
             }
             let p = tmp.path().join(rel);
@@ -149,7 +170,10 @@ impl RuntimeDecoder {
         }
         let body = Embodiment::load(tmp.path().join(&bundle.meta.yaml)).map_err(|e| err(format!("plugin payload: the body does not load: {e}")))?;
         if body.content_hash != bundle.meta.content_hash {
-            return Err(err(format!("plugin payload: body content hash {} differs from the recorded {}", &body.content_hash[..12], &bundle.meta.content_hash[..12])));
+            return Err(err(format!("plugin payload: body content hash {} differs from the recorded {}", short(&body.content_hash), short(&bundle.meta.content_hash))));
+        }
+        if bundle.meta.slots.len() != body.model.dof() {
+            return Err(err(format!("plugin payload: {} slots recorded, the body has {}", bundle.meta.slots.len(), body.model.dof())));
         }
         let tp = tmp.path().join(".template.safetensors");
         std::fs::write(&tp, &bundle.template).map_err(err)?;
@@ -181,7 +205,8 @@ impl RuntimeDecoder {
         self.data.body
     }
 
-    pub fn body_data(&self) -> &BodyData<'static> {
+
+    pub fn body_data(&self) -> &BodyData<'_> {
         &self.data
     }
 

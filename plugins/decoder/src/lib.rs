@@ -121,7 +121,7 @@ unsafe extern "C" fn kite_close(h: *mut c_void) -> Status {
 unsafe extern "C" fn kite_info(h: *mut c_void, out: *mut KitePluginInfo) -> Status {
     guard(|| {
         let (Some(h), false) = (handle(h), out.is_null()) else { return STATUS_INVALID_ARGUMENT };
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         let info = KitePluginInfo {
             struct_size: std::mem::size_of::<KitePluginInfo>() as u32,
             abi_version: ABI_VERSION,
@@ -146,7 +146,7 @@ unsafe extern "C" fn kite_info(h: *mut c_void, out: *mut KitePluginInfo) -> Stat
 unsafe extern "C" fn kite_string(h: *mut c_void, key: u32, buf: *mut u8, cap: usize, len: *mut usize) -> Status {
     guard(|| {
         let Some(h) = handle(h) else { return STATUS_INVALID_ARGUMENT };
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         let s = match key {
             KEY_BODY_NAME => d.meta.body.clone(),
             KEY_CONTENT_HASH => d.meta.content_hash.clone(),
@@ -162,7 +162,7 @@ unsafe extern "C" fn kite_string(h: *mut c_void, key: u32, buf: *mut u8, cap: us
 unsafe extern "C" fn kite_slot_name(h: *mut c_void, slot: u32, buf: *mut u8, cap: usize, len: *mut usize) -> Status {
     guard(|| {
         let Some(h) = handle(h) else { return STATUS_INVALID_ARGUMENT };
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         match d.meta.slots.get(slot as usize) {
             Some(s) => write_str(&s.name, buf, cap, len),
             None => fail(h, STATUS_INVALID_ARGUMENT, format!("slot {slot}: the body has {} slots", d.meta.slots.len())),
@@ -176,7 +176,7 @@ unsafe extern "C" fn kite_slot_limits(h: *mut c_void, slot: u32, lower: *mut f64
         if lower.is_null() || upper.is_null() {
             return fail(h, STATUS_INVALID_ARGUMENT, "null output pointer".into());
         }
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         match d.meta.slots.get(slot as usize) {
             Some(s) => {
                 *lower = s.lower.unwrap_or(f64::NEG_INFINITY);
@@ -194,13 +194,14 @@ unsafe extern "C" fn kite_decode(h: *mut c_void, z: *const f32, z_len: usize, q_
         if z.is_null() || q_init.is_null() || q_out.is_null() {
             return fail(h, STATUS_INVALID_ARGUMENT, "null pointer".into());
         }
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         if z_len != d.z_dim() || q_len != d.dof() {
             return fail(h, STATUS_INVALID_ARGUMENT, format!("z_len {z_len} (expected {}), q_len {q_len} (expected {})", d.z_dim(), d.dof()));
         }
         let zs = std::slice::from_raw_parts(z, z_len);
         let qs = std::slice::from_raw_parts(q_init, q_len);
         match d.decode(zs, qs) {
+            Ok(q) if q.len() != q_len => fail(h, STATUS_DECODER_ERROR, format!("decoded {} values for {q_len} slots", q.len())),
             Ok(q) => {
                 std::ptr::copy_nonoverlapping(q.as_ptr(), q_out, q_len);
                 STATUS_OK
@@ -216,13 +217,14 @@ unsafe extern "C" fn kite_encode(h: *mut c_void, contacts: *const f64, k: usize,
         if contacts.is_null() || z_out.is_null() {
             return fail(h, STATUS_INVALID_ARGUMENT, "null pointer".into());
         }
-        let Ok(d) = h.decoder.lock() else { return STATUS_PANIC };
+        let d = h.decoder.lock().unwrap_or_else(|e| e.into_inner());
         if z_len != d.z_dim() || k == 0 || k > kite_core::synth::K_MAX {
             return fail(h, STATUS_INVALID_ARGUMENT, format!("z_len {z_len} (expected {}), {k} contacts (1 to {})", d.z_dim(), kite_core::synth::K_MAX));
         }
         let flat = std::slice::from_raw_parts(contacts, k * 6);
         let cs: Vec<[f64; 6]> = flat.chunks_exact(6).map(|c| c.try_into().expect("6 values")).collect();
         match d.encode(&cs) {
+            Ok(z) if z.len() != z_len => fail(h, STATUS_DECODER_ERROR, format!("psi gave {} values for dim(Z) = {z_len}", z.len())),
             Ok(z) => {
                 std::ptr::copy_nonoverlapping(z.as_ptr(), z_out, z_len);
                 STATUS_OK
