@@ -201,7 +201,16 @@ fn decoder_jacobian_matches_finite_differences() {
     let r = tiny();
     let f = fam(&["robotiq_2f85", "barrett"]);
     for x in &data(&f, &r) {
-        let e = x.batch(11, 0, 1).examples.remove(0);
+        // An example whose joints are off their limits (the decoded q is clamped to them,
+        // which would make a central difference one-sided).
+        let m = &x.body.model;
+        let margin = 1e-2;
+        let e = x
+            .batch(11, 0, 64)
+            .examples
+            .into_iter()
+            .find(|e| m.layout.slots.iter().zip(&e.q_init).skip(m.layout.joint_offset()).all(|(s, v)| *v > s.lower + margin && *v < s.upper - margin))
+            .expect("an example with every joint off its limits");
         let q = &e.q_init;
         let t = x.tokens.len();
         let od = x.coding.dim();
