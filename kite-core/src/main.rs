@@ -439,10 +439,7 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Bench { which: BenchCmd::Latent { recipe, steps, json } } => {
             use kite_core::latent::recipe::Recipe;
-            let (r, dir) = match &recipe {
-                Some(p) => Recipe::load(p)?,
-                None => (Recipe::from_yaml(std::path::Path::new("recipes/default.yaml (embedded)"), kite_core::latent::recipe::DEFAULT_RECIPE)?, PathBuf::from("recipes")),
-            };
+            let (r, dir) = Recipe::load_or_default(recipe.as_deref())?;
             let fam: Vec<PathBuf> = r.family.iter().map(|f| dir.join(f)).collect();
             let rep = bench::latent(&r, &fam, steps.max(1))?;
             if json {
@@ -763,10 +760,7 @@ fn load_family(paths: &[PathBuf]) -> Result<Family> {
 
 fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend: Option<PathBuf>, add: Vec<PathBuf>, steps: Option<u64>, no_eval: bool) -> Result<()> {
     use kite_core::latent::{data::BodyData, recipe::Recipe, train};
-    let (mut r, dir) = match &recipe {
-        Some(p) => Recipe::load(p)?,
-        None => (Recipe::from_yaml(std::path::Path::new("recipes/default.yaml (embedded)"), kite_core::latent::recipe::DEFAULT_RECIPE)?, PathBuf::from("recipes")),
-    };
+    let (mut r, dir) = Recipe::load_or_default(recipe.as_deref())?;
     if let Some(s) = steps {
         r.train.steps = s;
     }
@@ -919,10 +913,7 @@ fn cli_plugin_info(file: &PathBuf, body: Option<PathBuf>, json: bool) -> Result<
 fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, latent_root: PathBuf, json: bool) -> Result<()> {
     use kite_core::latent::recipe::Recipe;
     use kite_core::onboard::{onboard, Event, OnboardOptions};
-    let (r, dir) = match &recipe {
-        Some(p) => Recipe::load(p)?,
-        None => (Recipe::from_yaml(std::path::Path::new("recipes/default.yaml (embedded)"), kite_core::latent::recipe::DEFAULT_RECIPE)?, PathBuf::from("recipes")),
-    };
+    let (r, dir) = Recipe::load_or_default(recipe.as_deref())?;
     let body = Embodiment::load(yaml)?;
     let out = out.unwrap_or_else(|| PathBuf::from("out/onboard").join(&body.model.name));
     let library = kite_core::plugin::emit::generic_library()?;

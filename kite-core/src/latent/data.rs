@@ -32,8 +32,6 @@ use crate::synth::{Example, Sampler, Scratch, CONTACT_FEATURES, K_MAX, SD_JOINT_
 pub struct SlotNorm {
     pub centre: Vec<f64>,
     pub half_range: Vec<f64>,
-    /// Residual unit per slot.
-    pub residual: Vec<f64>,
 }
 
 impl SlotNorm {
@@ -41,25 +39,21 @@ impl SlotNorm {
         let m = &body.model;
         let mut centre = Vec::new();
         let mut half = Vec::new();
-        let mut res = Vec::new();
         for (s, slot) in m.layout.slots.iter().enumerate() {
             let floating = m.layout.base == BaseKind::Floating;
             if floating && s < 3 {
                 centre.push(0.0);
                 half.push(POSITION_SCALE_M as f64);
-                res.push(SD_TRANSLATION_M);
             } else if floating && s < FLOATING_BASE_DOF {
                 centre.push(0.0);
                 half.push(1.0);
-                res.push(SD_ROTATION_DEG.to_radians());
             } else {
                 let range = (slot.upper - slot.lower).max(1e-9);
                 centre.push(0.5 * (slot.upper + slot.lower));
                 half.push(0.5 * range);
-                res.push(SD_JOINT_FRACTION_OF_RANGE * range);
             }
         }
-        SlotNorm { centre, half_range: half, residual: res }
+        SlotNorm { centre, half_range: half }
     }
 
     pub fn normalise_into(&self, q: &[f64], out: &mut [f32]) {

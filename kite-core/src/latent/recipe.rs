@@ -100,6 +100,15 @@ impl Recipe {
         Ok((Self::from_yaml(path, &text)?, path.parent().unwrap_or(Path::new(".")).to_path_buf()))
     }
 
+    /// The recipe at `path`, or the embedded default recipe (family paths then
+    /// relative to `recipes/`), with the directory its family paths are relative to.
+    pub fn load_or_default(path: Option<&Path>) -> Result<(Recipe, PathBuf), LatentError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok((Self::from_yaml(Path::new("recipes/default.yaml (embedded)"), DEFAULT_RECIPE)?, PathBuf::from("recipes"))),
+        }
+    }
+
     /// Learning rate at `step` (0-based): linear warm-up, then cosine decay. A pure
     /// function of the step, so a resumed run follows the same schedule.
     pub fn lr_at(&self, step: u64) -> f64 {

@@ -90,7 +90,7 @@ impl RuntimeDecoder {
         let data = BodyData::new(&body, &template, &info.model, info.recipe.seed);
         let mut shapes = Vec::new();
         for (i, m) in info.family.iter().enumerate() {
-            shapes.push(if i == index { data.head_shape() } else { placeholder_shape(m) });
+            shapes.push(if i == index { data.head_shape() } else { checkpoint_head_shape(m) });
         }
         drop(data);
         let full = info.model.init(&shapes, &device);
@@ -259,7 +259,8 @@ impl RuntimeDecoder {
     }
 }
 
-/// Shape of another family member's projectors (only to load a checkpoint; discarded).
-fn placeholder_shape(m: &crate::latent::train::FamilyMember) -> crate::latent::model::HeadShape {
+/// Shape of another family member's projectors as the checkpoint stores them
+/// (needed to load the checkpoint by position; those heads are then dropped).
+fn checkpoint_head_shape(m: &crate::latent::train::FamilyMember) -> crate::latent::model::HeadShape {
     crate::latent::model::HeadShape { dof: m.dof, out_dim: m.out_dim }
 }
