@@ -9,6 +9,7 @@
 //!   object-only point clouds, scripted source demonstrations to MCAP.
 
 pub mod bench;
+pub mod contact;
 pub mod embodiment;
 pub mod geometry;
 pub mod ik;

@@ -245,18 +245,66 @@ impl RuntimeDecoder {
 
     /// z = psi(contacts): 1 to 6 contacts (world position, unit normal).
     pub fn encode(&self, contacts: &[[f64; CONTACT_FEATURES]]) -> Result<Vec<f32>, PluginError> {
+        let mut z = self.encode_batch(&[contacts.to_vec()])?;
+        Ok(z.swap_remove(0))
+    }
+
+    /// z = psi(c) for many contact sets at once.
+    pub fn encode_batch(&self, sets: &[Vec<[f64; CONTACT_FEATURES]>]) -> Result<Vec<Vec<f32>>, PluginError> {
+        encode_sets(&self.model, &self.device, self.z_dim(), sets)
+    }
+}
+
+/// psi alone, loaded from a latent checkpoint without any body: encodes the
+/// contacts of any body, in the family or not (psi is shared by all bodies).
+pub struct PsiEncoder {
+    model: LatentModel,
+    device: Device,
+    z_dim: usize,
+}
+
+impl PsiEncoder {
+    pub fn from_checkpoint(checkpoint: &Path) -> Result<PsiEncoder, PluginError> {
+        let info = Checkpoint::read_info(checkpoint).map_err(err)?;
+        let device = Device::flex();
+        let shapes: Vec<_> = info.family.iter().map(checkpoint_head_shape).collect();
+        let full = Checkpoint::load_model(checkpoint, info.model.init(&shapes, &device), false).map_err(err)?;
+        let model = LatentModel { encoder: full.encoder, decoder: full.decoder, heads: Vec::new() };
+        Ok(PsiEncoder { model, device, z_dim: info.model.z_dim })
+    }
+
+    pub fn z_dim(&self) -> usize {
+        self.z_dim
+    }
+
+    /// z = psi(c) for many contact sets (each 1 to 6 contacts: world position m, unit normal).
+    pub fn encode_batch(&self, sets: &[Vec<[f64; CONTACT_FEATURES]>]) -> Result<Vec<Vec<f32>>, PluginError> {
+        encode_sets(&self.model, &self.device, self.z_dim, sets)
+    }
+}
+
+/// psi over contact sets, validated, one forward pass per `CHUNK` sets.
+fn encode_sets(model: &LatentModel, device: &Device, z_dim: usize, sets: &[Vec<[f64; CONTACT_FEATURES]>]) -> Result<Vec<Vec<f32>>, PluginError> {
+    /// Sets per forward pass (bounds the activations' memory).
+    const CHUNK: usize = 256;
+    for (i, contacts) in sets.iter().enumerate() {
         if contacts.is_empty() || contacts.len() > K_MAX {
-            return Err(err(format!("{} contacts; psi takes 1 to {K_MAX}", contacts.len())));
+            return Err(err(format!("contact set {i}: {} contacts; psi takes 1 to {K_MAX}", contacts.len())));
         }
         if contacts.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(err("a contact value is not finite"));
+            return Err(err(format!("contact set {i}: a contact value is not finite")));
         }
-        let (c, p) = Batch::contacts_only(&[contacts.to_vec()]);
-        let ct = Tensor::<3>::from_data(TensorData::new(c, [1, K_MAX, CONTACT_FEATURES]), &self.device);
-        let pt = Tensor::<2, burn::tensor::Bool>::from_data(TensorData::new(p, [1, K_MAX]), &self.device);
-        let z = self.model.encode(ct, pt);
-        z.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))
     }
+    let mut out = Vec::with_capacity(sets.len());
+    for chunk in sets.chunks(CHUNK) {
+        let n = chunk.len();
+        let (c, p) = Batch::contacts_only(chunk);
+        let ct = Tensor::<3>::from_data(TensorData::new(c, [n, K_MAX, CONTACT_FEATURES]), device);
+        let pt = Tensor::<2, burn::tensor::Bool>::from_data(TensorData::new(p, [n, K_MAX]), device);
+        let z = model.encode(ct, pt).into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))?;
+        out.extend(z.chunks_exact(z_dim).map(<[f32]>::to_vec));
+    }
+    Ok(out)
 }
 
 /// Shape of another family member's projectors as the checkpoint stores them

@@ -253,3 +253,144 @@ pub fn bench_steps(task: &Task, body: &str, physics_steps: usize, observations: 
         observations_per_s: if observations > 0 { observations as f64 / obs_s.max(1e-12) } else { 0.0 },
     })
 }
+
+/// One frame of a recorded demonstration, as read back from its MCAP file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoFrame {
+    pub step: usize,
+    pub time_s: f64,
+    /// The measured source configuration q_t (the body's layout).
+    pub q: Vec<f64>,
+    /// The object-only point cloud o_t (world frame, metres).
+    pub cloud: Vec<[f64; 3]>,
+}
+
+/// One recorded demonstration episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoEpisode {
+    pub episode: usize,
+    pub seed: u64,
+    pub success: bool,
+    pub frames: Vec<DemoFrame>,
+}
+
+/// A demonstration file read back: task and source names, the layout's slot
+/// names, and the episodes in order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demos {
+    pub task: String,
+    pub source: String,
+    pub slot_names: Vec<String>,
+    pub episodes: Vec<DemoEpisode>,
+}
+
+fn demo_err(path: &Path, msg: impl std::fmt::Display) -> SimError {
+    SimError::in_file(path, msg.to_string())
+}
+
+/// Decodes a `foxglove.PointCloud` JSON message with float32 `x, y, z` fields.
+fn decode_point_cloud(path: &Path, v: &serde_json::Value) -> Result<Vec<[f64; 3]>> {
+    use base64::Engine;
+    let stride = v["point_stride"].as_u64().ok_or_else(|| demo_err(path, "a /object/points message has no `point_stride`"))? as usize;
+    let mut offsets = [usize::MAX; 3];
+    for f in v["fields"].as_array().ok_or_else(|| demo_err(path, "a /object/points message has no `fields`"))? {
+        let name = f["name"].as_str().unwrap_or("");
+        if let Some(k) = ["x", "y", "z"].iter().position(|n| *n == name) {
+            if f["type"].as_u64() != Some(crate::viz::mcap::numeric_type::FLOAT32 as u64) {
+                return Err(demo_err(path, format!("/object/points field `{name}` is not FLOAT32")));
+            }
+            offsets[k] = f["offset"].as_u64().unwrap_or(u64::MAX) as usize;
+        }
+    }
+    if offsets.iter().any(|&o| o == usize::MAX || o + 4 > stride) {
+        return Err(demo_err(path, "a /object/points message lacks float32 x, y, z fields within its stride"));
+    }
+    let data = base64::engine::general_purpose::STANDARD
+        .decode(v["data"].as_str().unwrap_or(""))
+        .map_err(|e| demo_err(path, format!("/object/points data is not base64: {e}")))?;
+    if stride == 0 || data.len() % stride != 0 {
+        return Err(demo_err(path, format!("/object/points holds {} bytes, not a multiple of its stride {stride}", data.len())));
+    }
+    let f = |b: &[u8], o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as f64;
+    Ok(data.chunks_exact(stride).map(|b| [f(b, offsets[0]), f(b, offsets[1]), f(b, offsets[2])]).collect())
+}
+
+/// Reads a demonstration file written by [`record`]. Errors name the file and
+/// what is missing or malformed.
+pub fn read_demos(path: &Path) -> Result<Demos> {
+    let bytes = std::fs::read(path).map_err(|e| SimError::io(path, "read the demonstrations", &e))?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| demo_err(path, format!("not a readable MCAP file: {e}")))?;
+    let parse = |data: &[u8], topic: &str| -> Result<serde_json::Value> {
+        serde_json::from_slice(data).map_err(|e| demo_err(path, format!("a {topic} message is not JSON: {e}")))
+    };
+    // (episode, step) -> frame under construction; clouds and configurations arrive as separate messages.
+    let mut frames: std::collections::BTreeMap<(usize, usize), (Option<f64>, Option<Vec<f64>>, Option<Vec<[f64; 3]>>)> = Default::default();
+    let mut clouds_by_time: std::collections::HashMap<u64, Vec<[f64; 3]>> = Default::default();
+    let mut q_time: Vec<((usize, usize), u64)> = Vec::new();
+    let mut episodes_meta: Vec<(usize, u64, bool, String, String)> = Vec::new();
+    let mut slot_names = Vec::new();
+    for m in stream {
+        let m = m.map_err(|e| demo_err(path, format!("corrupt MCAP record: {e}")))?;
+        match m.channel.topic.as_str() {
+            "/object/points" => {
+                let v = parse(&m.data, "/object/points")?;
+                clouds_by_time.insert(m.log_time, decode_point_cloud(path, &v)?);
+            }
+            "/source/q" => {
+                let v = parse(&m.data, "/source/q")?;
+                let (Some(e), Some(k)) = (v["episode"].as_u64(), v["step"].as_u64()) else {
+                    return Err(demo_err(path, "a /source/q message lacks `episode` or `step`"));
+                };
+                let q: Vec<f64> = serde_json::from_value(v["q"].clone()).map_err(|e| demo_err(path, format!("/source/q `q` is not a list of numbers: {e}")))?;
+                if let Some(names) = v.get("slot_names") {
+                    slot_names = serde_json::from_value(names.clone()).map_err(|e| demo_err(path, format!("/source/q `slot_names`: {e}")))?;
+                }
+                let key = (e as usize, k as usize);
+                let f = frames.entry(key).or_default();
+                f.0 = v["time_s"].as_f64();
+                f.1 = Some(q);
+                q_time.push((key, m.log_time));
+            }
+            "/episode" => {
+                let v = parse(&m.data, "/episode")?;
+                let (Some(e), Some(s), Some(ok)) = (v["episode"].as_u64(), v["seed"].as_u64(), v["success"].as_bool()) else {
+                    return Err(demo_err(path, "an /episode message lacks `episode`, `seed` or `success`"));
+                };
+                let task = v["task"].as_str().unwrap_or_default().to_string();
+                let source = v["source"].as_str().unwrap_or_default().to_string();
+                episodes_meta.push((e as usize, s, ok, task, source));
+            }
+            _ => {}
+        }
+    }
+    // A frame's cloud is the one logged at the same time as its configuration.
+    for (key, t) in q_time {
+        if let Some(c) = clouds_by_time.remove(&t) {
+            if let Some(f) = frames.get_mut(&key) {
+                f.2 = Some(c);
+            }
+        }
+    }
+    if episodes_meta.is_empty() {
+        return Err(demo_err(path, "no /episode messages: not a KITE demonstration file (record one with `kite demo`)"));
+    }
+    let (task, source) = (episodes_meta[0].3.clone(), episodes_meta[0].4.clone());
+    let mut episodes = Vec::with_capacity(episodes_meta.len());
+    for (e, seed, success, _, _) in episodes_meta {
+        let mut ep = DemoEpisode { episode: e, seed, success, frames: Vec::new() };
+        for (&(fe, k), (t, q, c)) in frames.range((e, 0)..(e + 1, 0)) {
+            debug_assert_eq!(fe, e);
+            let q = q.clone().ok_or_else(|| demo_err(path, format!("episode {e} step {k}: no configuration")))?;
+            let cloud = c.clone().ok_or_else(|| demo_err(path, format!("episode {e} step {k}: no point cloud logged with the configuration")))?;
+            if k != ep.frames.len() {
+                return Err(demo_err(path, format!("episode {e}: step {k} follows step {} (frames missing)", ep.frames.len().wrapping_sub(1))));
+            }
+            ep.frames.push(DemoFrame { step: k, time_s: t.unwrap_or(0.0), q, cloud });
+        }
+        if ep.frames.is_empty() {
+            return Err(demo_err(path, format!("episode {e} has no frames")));
+        }
+        episodes.push(ep);
+    }
+    Ok(Demos { task, source, slot_names, episodes })
+}

@@ -1,0 +1,333 @@
+//! Contact extraction from source demonstrations (paper appendix A.2.1): which
+//! template points of the source body touch the object, aggregated into a fixed
+//! set of trajectory-level contact points, then c_t at every frame.
+//!
+//! Per frame t and template point r (world position p, outward normal n after FK):
+//! - alignment gamma = (y - p).n / (|y - p| + eps) for every object point y;
+//! - aligned distance d = sqrt(min_y |p - y| exp(2 (1 - gamma))) (metres inside the root);
+//! - contact score s = 2 (1 - sigmoid(10 d)); a candidate when s >= eta = 0.4
+//!   (with distances in metres this is an aligned gap of up to 1.9 cm, and of
+//!   0.26 mm for a point facing away from the object).
+//!
+//! Trajectory level:
+//! - per frame, connected components of the candidates on the surface graph
+//!   ([`crate::geometry::SurfaceGraph`]); K_traj = the mean component count, rounded
+//!   and capped at 6. The mean runs over the frames that have at least one
+//!   candidate (the appendix says "across the trajectory"; counting the approach
+//!   frames without contact would halve K for a pick, so we read it as the
+//!   contact frames and say so here);
+//! - every index that is a candidate at some frame is pooled; K-means (K_traj
+//!   clusters, farthest-point initialisation from the best-scored index, Lloyd
+//!   iterations to convergence) in the canonical surface space
+//!   ([`crate::geometry::Template::canonical_positions`]);
+//! - each cluster's representative: the index with the largest trajectory-summed
+//!   thresholded score sum_t s_tr [s_tr >= eta] (ties: the lower index);
+//! - fewer than two clusters: two representatives from the one cluster, the best
+//!   one and the best-scored index at least half the cluster's extent away from it
+//!   in canonical space (the appendix does not say which two; two neighbouring
+//!   points a millimetre apart would carry no more information than one);
+//! - a trajectory without any candidate is discarded.
+
+pub mod labels;
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+use crate::embodiment::KinematicModel;
+use crate::geometry::{SurfaceGraph, Template};
+
+/// The candidate threshold eta on the contact score (appendix A.2.1).
+pub const CONTACT_THRESHOLD: f64 = 0.4;
+/// K_max: at most this many trajectory-level contact points (appendix A.2.1).
+pub const K_TRAJ_MAX: usize = 6;
+/// The weight of the misalignment in the aligned distance, exp(ALIGNMENT_WEIGHT (1 - gamma)) (appendix A.2.1).
+pub const ALIGNMENT_WEIGHT: f64 = 2.0;
+/// The slope of the sigmoid in the contact score, sigmoid(SCORE_SLOPE d) (appendix A.2.1).
+pub const SCORE_SLOPE: f64 = 10.0;
+/// epsilon in the alignment term's denominator (metres).
+pub const ALIGNMENT_EPS_M: f64 = 1e-9;
+/// Lloyd iterations are stopped after this many even if assignments still change.
+pub const KMEANS_MAX_ITERATIONS: usize = 100;
+
+/// The contact score s for an aligned distance d (appendix A.2.1).
+pub fn score_from_aligned_distance(d: f64) -> f64 {
+    2.0 * (1.0 - 1.0 / (1.0 + (-SCORE_SLOPE * d).exp()))
+}
+
+/// The largest squared aligned distance d^2 = min_y |p - y| exp(...) whose score reaches
+/// the threshold (metres): s >= eta iff 10 d <= ln((2 - eta) / eta).
+pub fn candidate_bound_m() -> f64 {
+    let d = ((2.0 - CONTACT_THRESHOLD) / CONTACT_THRESHOLD).ln() / SCORE_SLOPE;
+    d * d
+}
+
+/// Contact scores s_r of every template point at one frame: `points`/`normals`
+/// are the template in the world frame (metres; unit outward normals), `cloud`
+/// the object-only point cloud (world frame, metres). An empty cloud scores 0.
+pub fn frame_scores(points: &[Point3<f64>], normals: &[Vector3<f64>], cloud: &[[f64; 3]]) -> Vec<f64> {
+    points
+        .iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            // exp(.) >= 1 because gamma <= 1, so an object point no nearer than the
+            // best weighted distance so far cannot improve it: exact pruning.
+            let mut best = f64::INFINITY;
+            for y in cloud {
+                let v = Vector3::new(y[0] - p.x, y[1] - p.y, y[2] - p.z);
+                let dist = v.norm();
+                if dist >= best {
+                    continue;
+                }
+                let gamma = v.dot(n) / (dist + ALIGNMENT_EPS_M);
+                let w = dist * (ALIGNMENT_WEIGHT * (1.0 - gamma)).exp();
+                if w < best {
+                    best = w;
+                }
+            }
+            if best.is_finite() {
+                score_from_aligned_distance(best.sqrt())
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// What one trajectory's extraction found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Extraction {
+    /// The selected template indices, one per contact slot (2 to 6).
+    pub indices: Vec<usize>,
+    /// K_traj (before the two-representative fallback).
+    pub k_traj: usize,
+    /// The mean per-frame component count over the contact frames.
+    pub mean_components: f64,
+    /// Frames with at least one candidate.
+    pub contact_frames: usize,
+    /// Distinct candidate indices pooled over the trajectory.
+    pub pooled: usize,
+    /// True when fewer than two clusters emerged and two representatives came from one.
+    pub fallback: bool,
+    /// The trajectory-summed thresholded score of each selected index.
+    pub summed_scores: Vec<f64>,
+}
+
+/// Per-frame scores of a whole trajectory: frame t has the source configuration
+/// `qs[t]` and the object cloud `clouds[t]`. Runs frames in parallel.
+pub fn trajectory_scores(template: &Template, model: &KinematicModel, qs: &[Vec<f64>], clouds: &[Vec<[f64; 3]>]) -> Vec<Vec<f64>> {
+    qs.par_iter()
+        .zip(clouds.par_iter())
+        .map(|(q, cloud)| {
+            let poses = model.fk_plan::<f64>().poses(q);
+            let (p, n) = template.world_all(model, q, &poses);
+            frame_scores(&p, &n, cloud)
+        })
+        .collect()
+}
+
+/// The trajectory-level contact points from per-frame scores `scores[t][r]`
+/// (appendix A.2.1; the rules are in the module docs). `None`: no candidate at
+/// any frame (the trajectory is discarded).
+pub fn extract(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>]) -> Option<Extraction> {
+    let r = template.len();
+    let mut summed = vec![0.0; r];
+    let mut components = 0usize;
+    let mut contact_frames = 0usize;
+    for s in scores {
+        let cand: Vec<usize> = (0..r.min(s.len())).filter(|&i| s[i] >= CONTACT_THRESHOLD).collect();
+        if cand.is_empty() {
+            continue;
+        }
+        for &i in &cand {
+            summed[i] += s[i];
+        }
+        components += graph.components(&cand).len();
+        contact_frames += 1;
+    }
+    if contact_frames == 0 {
+        return None;
+    }
+    let mean_components = components as f64 / contact_frames as f64;
+    let k_traj = (mean_components.round() as usize).clamp(1, K_TRAJ_MAX);
+    let pooled: Vec<usize> = (0..r).filter(|&i| summed[i] > 0.0).collect();
+    let positions: Vec<Point3<f64>> = pooled.iter().map(|&i| template.canonical_positions[i]).collect();
+    let weights: Vec<f64> = pooled.iter().map(|&i| summed[i]).collect();
+    let clusters = kmeans(&positions, &weights, k_traj);
+    let best_in = |members: &[usize]| -> usize {
+        // Members are positions in `pooled`, ascending; strict > keeps the lower index on ties.
+        let mut b = members[0];
+        for &m in members {
+            if weights[m] > weights[b] {
+                b = m;
+            }
+        }
+        b
+    };
+    let mut reps: Vec<usize> = clusters.iter().map(|c| pooled[best_in(c)]).collect();
+    let fallback = clusters.len() < 2;
+    if fallback {
+        let members = &clusters[0];
+        let first = best_in(members);
+        let extent = members.iter().map(|&m| (positions[m] - positions[first]).norm()).fold(0.0, f64::max);
+        let far: Vec<usize> = members.iter().copied().filter(|&m| m != first && (positions[m] - positions[first]).norm() >= 0.5 * extent).collect();
+        let second = if far.is_empty() { first } else { best_in(&far) };
+        reps = vec![pooled[first], pooled[second]];
+    } else {
+        reps.sort_unstable();
+    }
+    Some(Extraction {
+        summed_scores: reps.iter().map(|&i| summed[i]).collect(),
+        indices: reps,
+        k_traj,
+        mean_components,
+        contact_frames,
+        pooled: pooled.len(),
+        fallback,
+    })
+}
+
+/// K-means of `points` into at most `k` clusters: farthest-point initialisation
+/// starting from the point of largest `weight`, then Lloyd iterations (unweighted
+/// means) until the assignment stops changing. Returns the non-empty clusters as
+/// ascending member lists, ordered by their smallest member.
+pub fn kmeans(points: &[Point3<f64>], weights: &[f64], k: usize) -> Vec<Vec<usize>> {
+    let n = points.len();
+    if n == 0 || k == 0 {
+        return Vec::new();
+    }
+    let k = k.min(n);
+    let mut start = 0;
+    for i in 1..n {
+        if weights[i] > weights[start] {
+            start = i;
+        }
+    }
+    let mut centres = vec![points[start]];
+    let mut nearest: Vec<f64> = points.iter().map(|p| (p - points[start]).norm_squared()).collect();
+    while centres.len() < k {
+        let mut far = 0;
+        for i in 1..n {
+            if nearest[i] > nearest[far] {
+                far = i;
+            }
+        }
+        if nearest[far] == 0.0 {
+            break; // fewer distinct positions than k
+        }
+        centres.push(points[far]);
+        for i in 0..n {
+            nearest[i] = nearest[i].min((points[i] - points[far]).norm_squared());
+        }
+    }
+    let assign = |centres: &[Point3<f64>]| -> Vec<usize> {
+        points
+            .iter()
+            .map(|p| {
+                let mut b = 0;
+                for (c, centre) in centres.iter().enumerate() {
+                    if (p - centre).norm_squared() < (p - centres[b]).norm_squared() {
+                        b = c;
+                    }
+                }
+                b
+            })
+            .collect()
+    };
+    let mut labels = assign(&centres);
+    for _ in 0..KMEANS_MAX_ITERATIONS {
+        for (c, centre) in centres.iter_mut().enumerate() {
+            let (mut sum, mut count) = (Vector3::zeros(), 0usize);
+            for i in 0..n {
+                if labels[i] == c {
+                    sum += points[i].coords;
+                    count += 1;
+                }
+            }
+            if count > 0 {
+                *centre = Point3::from(sum / count as f64);
+            }
+        }
+        let next = assign(&centres);
+        if next == labels {
+            break;
+        }
+        labels = next;
+    }
+    let mut clusters: Vec<Vec<usize>> = vec![Vec::new(); centres.len()];
+    for (i, &l) in labels.iter().enumerate() {
+        clusters[l].push(i);
+    }
+    clusters.retain(|c| !c.is_empty());
+    clusters.sort_by_key(|c| c[0]);
+    clusters
+}
+
+/// c_t: the selected template points at configuration `q` in the world frame,
+/// each as (position in metres, unit outward normal).
+pub fn contacts_at(template: &Template, model: &KinematicModel, q: &[f64], indices: &[usize]) -> Vec<[f64; 6]> {
+    let poses = model.fk_plan::<f64>().poses(q);
+    let skin = template.skin_state(model, q, &poses);
+    indices
+        .iter()
+        .map(|&i| {
+            let (p, n) = template.world_point(model, &poses, skin.as_ref(), i);
+            [p.x, p.y, p.z, n.x, n.y, n.z]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn score_matches_the_formula_and_the_threshold_bound() {
+        // s(0) = 2 (1 - 1/2) = 1; the bound is where s crosses eta.
+        assert!((score_from_aligned_distance(0.0) - 1.0).abs() < 1e-12);
+        let d = candidate_bound_m().sqrt();
+        assert!((score_from_aligned_distance(d) - CONTACT_THRESHOLD).abs() < 1e-9);
+        assert!(score_from_aligned_distance(d * 0.99) > CONTACT_THRESHOLD);
+        assert!(score_from_aligned_distance(d * 1.01) < CONTACT_THRESHOLD);
+    }
+
+    #[test]
+    fn frame_scores_prefer_facing_points_and_match_brute_force() {
+        // A surface point at the origin with its normal along +z; the object 5 mm above (facing) or below (behind).
+        let p = [Point3::origin(), Point3::origin()];
+        let n = [Vector3::z(), -Vector3::z()];
+        let cloud = vec![[0.0, 0.0, 0.005], [0.03, 0.0, 0.02]];
+        let s = frame_scores(&p, &n, &cloud);
+        // Facing: gamma = 1, d = sqrt(0.005).
+        assert!((s[0] - score_from_aligned_distance(0.005f64.sqrt())).abs() < 1e-9);
+        assert!(s[0] >= CONTACT_THRESHOLD);
+        // Behind: the facing-away point's best is exp(4) x 5 mm or the other point's weighted distance.
+        let brute = cloud
+            .iter()
+            .map(|y| {
+                let v = Vector3::new(y[0], y[1], y[2]);
+                let g = v.dot(&n[1]) / (v.norm() + ALIGNMENT_EPS_M);
+                v.norm() * (2.0 * (1.0 - g)).exp()
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!((s[1] - score_from_aligned_distance(brute.sqrt())).abs() < 1e-12);
+        assert!(s[1] < CONTACT_THRESHOLD);
+        assert_eq!(frame_scores(&p, &n, &[]), vec![0.0, 0.0]);
+    }
+
+    #[test]
+    fn kmeans_separates_two_blobs_and_is_deterministic() {
+        let mut pts = Vec::new();
+        for i in 0..10 {
+            pts.push(Point3::new(0.001 * i as f64, 0.0, 0.0));
+            pts.push(Point3::new(0.1 + 0.001 * i as f64, 0.0, 0.0));
+        }
+        let w = vec![1.0; pts.len()];
+        let c = kmeans(&pts, &w, 2);
+        assert_eq!(c.len(), 2);
+        assert!(c[0].iter().all(|&i| i % 2 == 0) && c[1].iter().all(|&i| i % 2 == 1), "{c:?}");
+        assert_eq!(c, kmeans(&pts, &w, 2));
+        // More clusters than distinct positions: as many as there are.
+        let same = vec![Point3::origin(); 4];
+        assert_eq!(kmeans(&same, &[1.0; 4], 3).len(), 1);
+    }
+}

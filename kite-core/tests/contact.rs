@@ -1,0 +1,148 @@
+//! Contact extraction (paper appendix A.2.1) on constructed cases and on real
+//! recorded demonstrations: a two-finger pinch gives two clusters at the pads,
+//! a contact-free trajectory is discarded, one touched pad takes the fallback.
+
+use std::path::{Path, PathBuf};
+
+use kite_core::contact::{contacts_at, extract, trajectory_scores, Extraction};
+use kite_core::embodiment::Embodiment;
+use kite_core::geometry::{default_cache_dir, SurfaceGraph, Template};
+use kite_core::sim::demos::{read_demos, record};
+use nalgebra::Vector3;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+struct Gripper {
+    body: Embodiment,
+    template: Template,
+    graph: SurfaceGraph,
+}
+
+fn gripper() -> Gripper {
+    let body = Embodiment::load(root().join("embodiments/robotiq_2f85.yaml")).unwrap();
+    let (template, _) = Template::load_or_build(&body, &default_cache_dir()).unwrap();
+    let graph = SurfaceGraph::build(&template, &body.model);
+    Gripper { body, template, graph }
+}
+
+fn link_of(g: &Gripper, i: usize) -> &str {
+    &g.body.model.links[g.template.points[i].link].name
+}
+
+/// The gripper half closed at the identity base.
+fn half_closed(g: &Gripper) -> Vec<f64> {
+    let mut q = g.template.canonical_q.clone();
+    let layout = &g.body.model.layout;
+    let s = layout.slots.iter().position(|s| s.joint.is_some()).unwrap();
+    q[s] = 0.5 * (layout.slots[s].lower + layout.slots[s].upper);
+    q
+}
+
+/// Radius of the patch a small pinched object touches on each pad (metres).
+const PATCH_RADIUS_M: f64 = 0.006;
+
+/// A small object pinched at the given pads at `q`: its surface 1 mm in front of
+/// the pads' inner faces (the template points of those links whose normals face
+/// the other pad) within [`PATCH_RADIUS_M`] of each face's centre.
+fn object_at_pads(g: &Gripper, q: &[f64], pads: &[&str]) -> Vec<[f64; 3]> {
+    let poses = g.body.model.fk_plan::<f64>().poses(q);
+    let (p, n) = g.template.world_all(&g.body.model, q, &poses);
+    let centre = |name: &str| {
+        let idx: Vec<usize> = (0..p.len()).filter(|&i| link_of(g, i) == name).collect();
+        idx.iter().map(|&i| p[i].coords).sum::<Vector3<f64>>() / idx.len() as f64
+    };
+    let (l, r) = (centre("left_pad"), centre("right_pad"));
+    let mut cloud = Vec::new();
+    for &pad in pads {
+        let towards = if pad == "left_pad" { (r - l).normalize() } else { (l - r).normalize() };
+        let face: Vec<usize> = (0..p.len()).filter(|&i| link_of(g, i) == pad && n[i].dot(&towards) > 0.9).collect();
+        let mid = face.iter().map(|&i| p[i].coords).sum::<Vector3<f64>>() / face.len() as f64;
+        for &i in &face {
+            if (p[i].coords - mid).norm() <= PATCH_RADIUS_M {
+                let y = p[i] + n[i] * 0.001;
+                cloud.push([y.x, y.y, y.z]);
+            }
+        }
+    }
+    assert!(cloud.len() >= 4, "constructed object has {} points", cloud.len());
+    cloud
+}
+
+fn run(g: &Gripper, q: &[f64], clouds: Vec<Vec<[f64; 3]>>) -> Option<Extraction> {
+    let qs = vec![q.to_vec(); clouds.len()];
+    let scores = trajectory_scores(&g.template, &g.body.model, &qs, &clouds);
+    extract(&g.template, &g.graph, &scores)
+}
+
+#[test]
+fn a_two_finger_pinch_gives_two_clusters_at_the_pads() {
+    let g = gripper();
+    let q = half_closed(&g);
+    let cloud = object_at_pads(&g, &q, &["left_pad", "right_pad"]);
+    // Two approach frames without the object in reach, then three in contact.
+    let far: Vec<[f64; 3]> = cloud.iter().map(|y| [y[0], y[1], y[2] + 0.5]).collect();
+    let x = run(&g, &q, vec![far.clone(), far, cloud.clone(), cloud.clone(), cloud]).expect("contact found");
+    assert_eq!(x.k_traj, 2, "{x:?}");
+    assert!(!x.fallback);
+    assert_eq!(x.contact_frames, 3);
+    let mut links: Vec<&str> = x.indices.iter().map(|&i| link_of(&g, i)).collect();
+    links.sort();
+    assert_eq!(links, ["left_pad", "right_pad"], "{x:?}");
+    // c_t is FK of the selected points: on the pads, their normals facing each other.
+    let c = contacts_at(&g.template, &g.body.model, &q, &x.indices);
+    let n0 = Vector3::new(c[0][3], c[0][4], c[0][5]);
+    let n1 = Vector3::new(c[1][3], c[1][4], c[1][5]);
+    assert!(n0.dot(&n1) < -0.8, "pad normals {n0:?} {n1:?}");
+    assert!((n0.norm() - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn a_contact_free_trajectory_is_discarded() {
+    let g = gripper();
+    let q = half_closed(&g);
+    let far: Vec<[f64; 3]> = object_at_pads(&g, &q, &["left_pad"]).iter().map(|y| [y[0] + 0.3, y[1], y[2]]).collect();
+    assert!(run(&g, &q, vec![far.clone(), far, Vec::new()]).is_none());
+}
+
+#[test]
+fn one_touched_pad_takes_the_two_representative_fallback() {
+    let g = gripper();
+    let q = half_closed(&g);
+    let cloud = object_at_pads(&g, &q, &["left_pad"]);
+    let x = run(&g, &q, vec![cloud.clone(), cloud]).expect("contact found");
+    assert_eq!(x.k_traj, 1);
+    assert!(x.fallback);
+    assert_eq!(x.indices.len(), 2);
+    assert_ne!(x.indices[0], x.indices[1]);
+    assert!(x.indices.iter().all(|&i| link_of(&g, i) == "left_pad"), "{x:?}");
+    // The two are spread over the pad, not neighbours.
+    let d = (g.template.canonical_positions[x.indices[0]] - g.template.canonical_positions[x.indices[1]]).norm();
+    assert!(d > PATCH_RADIUS_M, "representatives {d} m apart on a patch of radius {PATCH_RADIUS_M} m");
+}
+
+#[test]
+fn recorded_robotiq_picks_contact_the_object_with_both_fingers() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cube.mcap");
+    let stats = record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 5, &out, None, &mut |_, _, _| {}).unwrap();
+    assert_eq!(stats.successes, 2);
+    let demos = read_demos(&out).unwrap();
+    assert_eq!((demos.task.as_str(), demos.source.as_str(), demos.episodes.len()), ("cube_pick", "robotiq_2f85", 2));
+    let g = gripper();
+    for ep in &demos.episodes {
+        assert!(ep.success);
+        assert!(ep.frames.iter().all(|f| f.cloud.len() == 256 && f.q.len() == g.body.model.layout.dim()));
+        let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
+        let clouds: Vec<Vec<[f64; 3]>> = ep.frames.iter().map(|f| f.cloud.clone()).collect();
+        let scores = trajectory_scores(&g.template, &g.body.model, &qs, &clouds);
+        let x = extract(&g.template, &g.graph, &scores).expect("the pick touches the cube");
+        // No contact before the fingers close, contact while holding.
+        assert!(x.contact_frames < ep.frames.len() && x.contact_frames > 5, "{x:?}");
+        assert!(x.indices.len() >= 2, "{x:?}");
+        let left = x.indices.iter().any(|&i| link_of(&g, i).starts_with("left"));
+        let right = x.indices.iter().any(|&i| link_of(&g, i).starts_with("right"));
+        assert!(left && right, "contacts on {:?}", x.indices.iter().map(|&i| link_of(&g, i)).collect::<Vec<_>>());
+    }
+}
