@@ -298,7 +298,8 @@ mod tests {
         let cloud = vec![[0.0, 0.0, 0.005], [0.03, 0.0, 0.02]];
         let s = frame_scores(&p, &n, &cloud);
         // Facing: gamma = 1, d = sqrt(0.005).
-        assert!((s[0] - score_from_aligned_distance(0.005f64.sqrt())).abs() < 1e-9);
+        // (epsilon in gamma changes d by about 1e-7 relative)
+        assert!((s[0] - score_from_aligned_distance(0.005f64.sqrt())).abs() < 1e-6);
         assert!(s[0] >= CONTACT_THRESHOLD);
         // Behind: the facing-away point's best is exp(4) x 5 mm or the other point's weighted distance.
         let brute = cloud
