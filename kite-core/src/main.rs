@@ -173,6 +173,21 @@ enum Cmd {
         #[arg(short, long)]
         out: PathBuf,
     },
+    /// Label demonstrations with latent intents: contact extraction (appendix A.2.1), then z_t = psi(c_t).
+    Label {
+        /// Demonstrations recorded by `kite demo` (MCAP).
+        #[arg(long)]
+        demos: PathBuf,
+        /// The latent checkpoint directory whose psi labels them (e.g. out/latent/default/checkpoint).
+        #[arg(long)]
+        latent: PathBuf,
+        /// The task YAML (default: tasks/<the demonstrations' task>.yaml).
+        #[arg(long)]
+        task: Option<PathBuf>,
+        /// Output file (default: beside the demonstrations, <demos>.labels.safetensors).
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+    },
     /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
     DemoRates {
         #[arg(long, default_value_t = 800)]
@@ -357,6 +372,7 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}", task.display(), st.episodes, st.successes, 100.0 * st.successes as f64 / st.episodes.max(1) as f64, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, out.display());
             Ok(())
         }
+        Cmd::Label { demos, latent, task, out } => cli_label(&demos, &latent, task.as_deref(), out),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 if task.as_deref().is_some_and(|x| x != *t) {
@@ -630,6 +646,32 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
             f(&e[2])
         );
     }
+    Ok(())
+}
+
+fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>) -> Result<()> {
+    use kite_core::contact::labels::{default_labels_path, label_demos};
+    let start = std::time::Instant::now();
+    let pb = progress_bar(0, "episodes");
+    let labels = label_demos(demos, latent, task, &mut |done, total| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    })?;
+    pb.finish_and_clear();
+    let out = out.unwrap_or_else(|| default_labels_path(demos));
+    labels.save(&out)?;
+    let m = &labels.meta;
+    let frames: usize = m.episodes.iter().map(|e| e.frames).sum();
+    let mut per_k = [0usize; kite_core::contact::K_TRAJ_MAX + 1];
+    for e in &m.episodes {
+        per_k[e.indices.len()] += 1;
+    }
+    let fallback = m.episodes.iter().filter(|e| e.fallback).count();
+    let mean_comp = m.episodes.iter().map(|e| e.mean_components).sum::<f64>() / m.episodes.len().max(1) as f64;
+    println!("{}: {} of {} ({}), {} episodes labelled, {} discarded (no contact), {frames} frames, dim Z {}", demos.display(), m.task, m.source, kite_core::plugin::runtime::short(&m.source_hash), m.episodes.len(), m.discarded.len(), m.z_dim);
+    let ks: Vec<String> = (2..=kite_core::contact::K_TRAJ_MAX).filter(|&k| per_k[k] > 0).map(|k| format!("K={k}: {}", per_k[k])).collect();
+    println!("  contact slots per trajectory: {}; mean components per contact frame {mean_comp:.2}; two-from-one-cluster fallback {fallback}", ks.join(", "));
+    println!("  latent {} ({}) -> {} in {:.1} s", latent.display(), kite_core::plugin::runtime::short(&m.latent_id), out.display(), start.elapsed().as_secs_f64());
     Ok(())
 }
 

@@ -10,6 +10,7 @@
 //! destination directory, which is renamed into place only once complete.
 
 pub mod mcap;
+pub mod bars;
 pub mod plot;
 pub mod png;
 
