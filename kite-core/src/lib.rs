@@ -7,6 +7,8 @@
 //! - [`bench`]: benchmark harnesses behind `kite bench ...`.
 //! - [`sim`]: MuJoCo task scenes, bodies in the simulator, the runtime [`sim::Backend`],
 //!   object-only point clouds, scripted source demonstrations to MCAP.
+//! - [`runtime`]: the closed loop (intent source -> decoder -> backend), shared by
+//!   MuJoCo and the physical Wuji hand; `kite run`.
 
 pub mod bench;
 pub mod embodiment;
@@ -17,6 +19,7 @@ pub mod latent;
 pub mod npz;
 pub mod onboard;
 pub mod plugin;
+pub mod runtime;
 pub mod synth;
 pub mod viz;
 pub mod sim;

@@ -1,0 +1,369 @@
+//! Stage: runtime. The closed loop of DESIGN.md ("Runtime") and paper Sec. 4.5:
+//!
+//! ```text
+//! observation --> pi (an IntentSource) --> z_t --> g^e(z_t, q_t) (a Decoder) --> q_{t+1} --> backend
+//! ```
+//!
+//! shared by every [`Backend`]: [`crate::sim::MujocoBackend`] and the physical
+//! Wuji hand ([`wuji::WujiBackend`]).
+//!
+//! - [`run_episode`]: one episode of the loop, with an `on_step` callback (success
+//!   detection, recording, early stop);
+//! - [`IntentSource`]: where the intents come from (a policy, recorded oracle
+//!   labels, or the fixed/replayed intents of [`FixedIntent`] and [`ReplayIntents`]);
+//! - [`Decoder`]: a body's decoder, implemented for the in-process
+//!   [`RuntimeDecoder`] and for a loaded plugin file ([`Plugin`]);
+//! - [`run`]: episodes, success and MCAP recording over any backend (`kite run`);
+//! - [`wuji`]: the physical Wuji hand as a [`Backend`].
+//!
+//! Safety in the loop itself (the hardware safety layer guards again): a command
+//! with a non-finite value, an intent with a non-finite value, or a decoder
+//! error is never sent; the loop re-sends the last command instead ("hold") and
+//! counts it. [`MAX_CONSECUTIVE_HOLDS`] holds in a row end the episode with
+//! [`RuntimeError::Stalled`]: a decoder that keeps failing is an error, not a
+//! quietly frozen body.
+//!
+//! Units and frames are the backend's ([`Backend`]): configurations in the body's
+//! layout (floating base: world translation in metres, 6D rotation; then joints
+//! in radians or metres), time in seconds since reset.
+
+use crate::plugin::loader::Plugin;
+use crate::plugin::runtime::RuntimeDecoder;
+use crate::plugin::PluginError;
+use crate::sim::{Backend, Observation, SimError};
+
+/// Holds in a row after which [`run_episode`] gives up ([`RuntimeError::Stalled`]).
+/// At the tasks' 50 ms control period this is half a second of holding.
+pub const MAX_CONSECUTIVE_HOLDS: usize = 10;
+
+/// Errors of the runtime. Each names the step, the part (source, decoder,
+/// backend) and what was wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// The parts do not fit together (decoder vs backend, source vs decoder).
+    #[error("dimension mismatch: {0}")]
+    Dimension(String),
+    /// Bad configuration (arguments, calibration files, missing devices).
+    #[error("{0}")]
+    Config(String),
+    /// The backend failed (simulation diverged, hand fault, camera error).
+    #[error("backend, {during}: {error}")]
+    Backend { during: String, error: SimError },
+    /// The intent source failed.
+    #[error("intent source, step {step}: {message}")]
+    Source { step: usize, message: String },
+    /// The decoder failed (outside the loop's hold-and-count handling).
+    #[error("decoder: {0}")]
+    Decoder(String),
+    /// [`MAX_CONSECUTIVE_HOLDS`] steps in a row had nothing safe to command.
+    #[error("no valid command for {holds} consecutive steps (steps {first}..={last}); last cause: {cause}")]
+    Stalled { holds: usize, first: usize, last: usize, cause: HoldCause },
+    /// The `on_step` callback or the recorder failed.
+    #[error("{0}")]
+    Callback(String),
+    #[error(transparent)]
+    Plugin(#[from] PluginError),
+}
+
+impl RuntimeError {
+    fn backend(during: impl Into<String>) -> impl FnOnce(SimError) -> RuntimeError {
+        let during = during.into();
+        move |error| RuntimeError::Backend { during, error }
+    }
+}
+
+/// Where the intents come from: a policy (pi), or recorded oracle labels.
+pub trait IntentSource {
+    /// Starts an episode (the same seed the backend was reset with).
+    fn reset(&mut self, episode_seed: u64) -> Result<(), RuntimeError>;
+    /// z_t for decision step `step` given the current observation; Ok(None) = the
+    /// source has no more intents (the episode ends).
+    fn next(&mut self, obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError>;
+    /// dim(Z) of the intents, when the source knows it (checked against the decoder
+    /// before the episode starts; every intent's length is checked anyway).
+    fn z_dim(&self) -> Option<usize> {
+        None
+    }
+    /// A short description for logs and recordings (e.g. `policy ckpt/`, `labels file.json`).
+    fn describe(&self) -> String {
+        "intent source".into()
+    }
+}
+
+/// The target body's decoder g^e(z, q_t) -> q_{t+1}.
+pub trait Decoder {
+    /// Length of q (the body's configuration layout).
+    fn dof(&self) -> usize;
+    /// dim(Z).
+    fn z_dim(&self) -> usize;
+    /// q_{t+1} = g(z, q_t) in the body's layout. May return non-finite values:
+    /// the loop does not command them.
+    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError>;
+}
+
+impl Decoder for RuntimeDecoder {
+    fn dof(&self) -> usize {
+        RuntimeDecoder::dof(self)
+    }
+    fn z_dim(&self) -> usize {
+        RuntimeDecoder::z_dim(self)
+    }
+    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError> {
+        RuntimeDecoder::decode(self, z, q).map_err(|e| RuntimeError::Decoder(e.to_string()))
+    }
+}
+
+impl Decoder for Plugin {
+    fn dof(&self) -> usize {
+        self.info.dof as usize
+    }
+    fn z_dim(&self) -> usize {
+        self.info.z_dim as usize
+    }
+    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError> {
+        Plugin::decode(self, z, q).map_err(|e| RuntimeError::Decoder(e.to_string()))
+    }
+}
+
+/// Why a step held the last command instead of sending a new one.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HoldCause {
+    /// The intent had a non-finite value at this index.
+    NonFiniteIntent { index: usize },
+    /// The decoded command had a non-finite value in this slot.
+    NonFiniteCommand { slot: usize },
+    /// The decoder returned an error (message).
+    DecoderError(String),
+}
+
+impl std::fmt::Display for HoldCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HoldCause::NonFiniteIntent { index } => write!(f, "intent value {index} is not finite"),
+            HoldCause::NonFiniteCommand { slot } => write!(f, "decoded command slot {slot} is not finite"),
+            HoldCause::DecoderError(m) => write!(f, "decoder error: {m}"),
+        }
+    }
+}
+
+/// One decision step of the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    pub step: usize,
+    /// Backend time of the observation and of `q` (seconds since reset).
+    pub time_s: f64,
+    /// Measured configuration q_t (before the command).
+    pub q: Vec<f64>,
+    /// What was sent to the backend (the decoded q_{t+1}, or the held last command).
+    pub q_command: Vec<f64>,
+    /// The intent z_t.
+    pub z: Vec<f32>,
+    /// `Some` when this step held the last command instead of a new one.
+    pub held: Option<HoldCause>,
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopCause {
+    /// The intent source returned `None`.
+    SourceExhausted,
+    /// `max_steps` decision steps were run.
+    MaxSteps,
+    /// `on_step` returned false (e.g. success detected).
+    Callback,
+}
+
+impl StopCause {
+    pub fn name(&self) -> &'static str {
+        match self {
+            StopCause::SourceExhausted => "source_exhausted",
+            StopCause::MaxSteps => "max_steps",
+            StopCause::Callback => "callback",
+        }
+    }
+}
+
+/// What [`run_episode`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeOutcome {
+    /// Decision steps run (commands sent, including holds).
+    pub steps: usize,
+    pub records: Vec<StepRecord>,
+    pub stopped: StopCause,
+    /// Steps that held the last command (non-finite intent or command, decoder error).
+    pub holds: usize,
+}
+
+/// Checks that `decoder` fits `backend` (and `source`, when it knows its dim(Z)).
+pub fn check_dimensions(backend: &dyn Backend, source: &dyn IntentSource, decoder: &dyn Decoder) -> Result<(), RuntimeError> {
+    let dim = backend.layout().dim();
+    if decoder.dof() != dim {
+        return Err(RuntimeError::Dimension(format!(
+            "the decoder's body has {} configuration slots, the backend's body has {dim}; use the plugin emitted for the driven body",
+            decoder.dof()
+        )));
+    }
+    if let Some(z) = source.z_dim() {
+        if z != decoder.z_dim() {
+            return Err(RuntimeError::Dimension(format!(
+                "{} produces intents of dimension {z}, the decoder's latent space has {}; the policy and the plugin must come from the same latent space",
+                source.describe(),
+                decoder.z_dim()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// One episode of the closed loop: reset the backend and the source with
+/// `episode_seed`, then for each decision step `t < max_steps`:
+/// observation -> intent z_t -> decode(z_t, measured q_t) -> command -> step.
+///
+/// A non-finite intent, a decoded command with a non-finite value or a decoder
+/// error is not commanded: the last command is re-sent (a hold; counted, and
+/// marked in the step's record). The first last command is the measured
+/// configuration after reset. [`MAX_CONSECUTIVE_HOLDS`] holds in a row are an
+/// error. An intent of the wrong length or a command of the wrong length is a
+/// [`RuntimeError::Dimension`].
+///
+/// `on_step` is called after each step with the backend (already advanced) and
+/// the step's record; it returns false to stop the episode.
+pub fn run_episode(
+    backend: &mut dyn Backend,
+    source: &mut dyn IntentSource,
+    decoder: &dyn Decoder,
+    episode_seed: u64,
+    max_steps: usize,
+    on_step: &mut dyn FnMut(&mut dyn Backend, &StepRecord) -> Result<bool, RuntimeError>,
+) -> Result<EpisodeOutcome, RuntimeError> {
+    check_dimensions(backend, source, decoder)?;
+    backend.reset(episode_seed).map_err(RuntimeError::backend(format!("reset (episode seed {episode_seed})")))?;
+    source.reset(episode_seed)?;
+    let z_dim = decoder.z_dim();
+    let dim = backend.layout().dim();
+    let mut last_command = backend.q();
+    if last_command.len() != dim || last_command.iter().any(|v| !v.is_finite()) {
+        return Err(RuntimeError::Backend {
+            during: "reset".into(),
+            error: SimError::new(format!("the measured configuration after reset is not {dim} finite values: {last_command:?}")),
+        });
+    }
+    let mut records = Vec::new();
+    let mut holds = 0;
+    let mut run_of_holds = 0;
+    for step in 0..max_steps {
+        let obs = backend.observe().map_err(RuntimeError::backend(format!("step {step}, observe")))?;
+        let q = backend.q();
+        let Some(z) = source.next(&obs, step)? else {
+            return Ok(EpisodeOutcome { steps: step, records, stopped: StopCause::SourceExhausted, holds });
+        };
+        if z.len() != z_dim {
+            return Err(RuntimeError::Dimension(format!("{}, step {step}: an intent of {} values; the decoder's latent space has {z_dim}", source.describe(), z.len())));
+        }
+        let held = match z.iter().position(|v| !v.is_finite()) {
+            Some(index) => Some(HoldCause::NonFiniteIntent { index }),
+            None => match decoder.decode(&z, &q) {
+                Ok(cmd) if cmd.len() != dim => {
+                    return Err(RuntimeError::Dimension(format!("step {step}: the decoder returned {} values; the backend's body has {dim} slots", cmd.len())));
+                }
+                Ok(cmd) => match cmd.iter().position(|v| !v.is_finite()) {
+                    Some(slot) => Some(HoldCause::NonFiniteCommand { slot }),
+                    None => {
+                        last_command = cmd;
+                        None
+                    }
+                },
+                Err(e) => Some(HoldCause::DecoderError(e.to_string())),
+            },
+        };
+        if let Some(cause) = &held {
+            holds += 1;
+            run_of_holds += 1;
+            tracing::warn!("step {step}: holding the last command ({cause})");
+            if run_of_holds >= MAX_CONSECUTIVE_HOLDS {
+                return Err(RuntimeError::Stalled { holds: run_of_holds, first: step + 1 - run_of_holds, last: step, cause: cause.clone() });
+            }
+        } else {
+            run_of_holds = 0;
+        }
+        backend.command(&last_command).map_err(RuntimeError::backend(format!("step {step}, command")))?;
+        backend.step().map_err(RuntimeError::backend(format!("step {step}, step")))?;
+        let rec = StepRecord { step, time_s: obs.time_s, q, q_command: last_command.clone(), z, held };
+        let go_on = on_step(backend, &rec)?;
+        records.push(rec);
+        if !go_on {
+            return Ok(EpisodeOutcome { steps: step + 1, records, stopped: StopCause::Callback, holds });
+        }
+    }
+    Ok(EpisodeOutcome { steps: max_steps, records, stopped: StopCause::MaxSteps, holds })
+}
+
+/// The same intent at every step, for `steps` steps (then exhausted): a dev and
+/// test source (`kite run --dev-intent`), and the simplest [`IntentSource`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedIntent {
+    pub z: Vec<f32>,
+    pub steps: usize,
+}
+
+impl IntentSource for FixedIntent {
+    fn reset(&mut self, _episode_seed: u64) -> Result<(), RuntimeError> {
+        Ok(())
+    }
+    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
+        Ok((step < self.steps).then(|| self.z.clone()))
+    }
+    fn z_dim(&self) -> Option<usize> {
+        Some(self.z.len())
+    }
+    fn describe(&self) -> String {
+        format!("fixed intent ({} values, {} steps)", self.z.len(), self.steps)
+    }
+}
+
+/// A recorded sequence of intents per episode (e.g. oracle labels), replayed
+/// open-loop: episode `e` of a run uses `episodes[e % len]`; step `t` its `t`-th
+/// intent, then the source is exhausted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayIntents {
+    pub name: String,
+    pub z_dim: usize,
+    pub episodes: Vec<Vec<Vec<f32>>>,
+    current: usize,
+    started: bool,
+}
+
+impl ReplayIntents {
+    /// Checks that there is at least one episode and that every intent has `z_dim` values.
+    pub fn new(name: impl Into<String>, z_dim: usize, episodes: Vec<Vec<Vec<f32>>>) -> Result<Self, RuntimeError> {
+        let name = name.into();
+        if episodes.is_empty() {
+            return Err(RuntimeError::Config(format!("{name}: no episodes of intents")));
+        }
+        for (e, ep) in episodes.iter().enumerate() {
+            if let Some((t, z)) = ep.iter().enumerate().find(|(_, z)| z.len() != z_dim) {
+                return Err(RuntimeError::Dimension(format!("{name}: episode {e}, step {t}: an intent of {} values, expected {z_dim}", z.len())));
+            }
+        }
+        Ok(Self { name, z_dim, episodes, current: 0, started: false })
+    }
+}
+
+impl IntentSource for ReplayIntents {
+    fn reset(&mut self, _episode_seed: u64) -> Result<(), RuntimeError> {
+        if self.started {
+            self.current = (self.current + 1) % self.episodes.len();
+        }
+        self.started = true;
+        Ok(())
+    }
+    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
+        Ok(self.episodes[self.current].get(step).cloned())
+    }
+    fn z_dim(&self) -> Option<usize> {
+        Some(self.z_dim)
+    }
+    fn describe(&self) -> String {
+        format!("recorded intents {}", self.name)
+    }
+}
