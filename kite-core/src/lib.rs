@@ -13,6 +13,7 @@
 pub mod bench;
 pub mod contact;
 pub mod embodiment;
+pub mod eval;
 pub mod geometry;
 pub mod ik;
 pub mod io;

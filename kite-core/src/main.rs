@@ -188,6 +188,44 @@ enum Cmd {
         #[arg(short, long)]
         out: Option<PathBuf>,
     },
+    /// Transfer evaluation in MuJoCo (paper Table 1): held-out source demonstrations drive a target body.
+    ///
+    /// One cell (--task, --source, --target) or the nine cells of Table 1 (--table).
+    /// Writes <out>/<mode>/<table>.md, .csv, .png and one JSON per cell.
+    Eval {
+        /// oracle: the source demonstration's own latent intents drive the target's decoder.
+        #[arg(long, default_value = "oracle")]
+        mode: String,
+        /// Task name (cube_pick, keyboard_press, bottle_pump) for one cell.
+        #[arg(long, requires_all = ["source", "target"])]
+        task: Option<String>,
+        #[arg(long)]
+        source: Option<String>,
+        #[arg(long)]
+        target: Option<String>,
+        /// All nine cells of Table 1.
+        #[arg(long, conflicts_with = "task")]
+        table: bool,
+        /// Also each source as its own target (the sanity ceiling).
+        #[arg(long = "self")]
+        self_cells: bool,
+        /// Held-out source episodes per cell.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// The latent checkpoint directory (its family must hold every target).
+        #[arg(long, default_value = "out/latent/default/checkpoint")]
+        latent: PathBuf,
+        #[arg(long, default_value = "tasks")]
+        tasks: PathBuf,
+        #[arg(long, default_value = "out/eval")]
+        out: PathBuf,
+        /// Record every rollout to MCAP beside the table.
+        #[arg(long)]
+        record: bool,
+        /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
+        #[arg(long, default_value_t = 1)]
+        decoder_iterations: usize,
+    },
     /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
     DemoRates {
         #[arg(long, default_value_t = 800)]
@@ -373,6 +411,7 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Label { demos, latent, task, out } => cli_label(&demos, &latent, task.as_deref(), out),
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 if task.as_deref().is_some_and(|x| x != *t) {
@@ -672,6 +711,34 @@ fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&st
     let ks: Vec<String> = (2..=kite_core::contact::K_TRAJ_MAX).filter(|&k| per_k[k] > 0).map(|k| format!("K={k}: {}", per_k[k])).collect();
     println!("  contact slots per trajectory: {}; mean components per contact frame {mean_comp:.2}; two-from-one-cluster fallback {fallback}", ks.join(", "));
     println!("  latent {} ({}) -> {} in {:.1} s", latent.display(), kite_core::plugin::runtime::short(&m.latent_id), out.display(), start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, decoder_iterations: usize) -> Result<()> {
+    use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
+    let mut cells: Vec<Cell> = match (task, source, target) {
+        (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
+        _ if table => cell_list(&TABLE1),
+        _ if self_cells => Vec::new(),
+        _ => anyhow::bail!("name one cell (--task T --source S --target E) or pass --table (or --self)"),
+    };
+    if self_cells {
+        cells.extend(cell_list(&SELF_CELLS));
+    }
+    let stem = if cells.len() == 1 { format!("{}_{}_{}", cells[0].task, cells[0].source, cells[0].target) } else { "table".to_string() };
+    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations };
+    let pb = progress_bar(episodes as u64, "episodes");
+    let start = std::time::Instant::now();
+    let results = kite_core::eval::run_plan(&plan, &mut |i, n, what, done, total, ok| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+        pb.set_message(format!("[{}/{n}] {what}: {ok} ok", i + 1));
+    })?;
+    pb.finish_and_clear();
+    print!("{}", kite_core::eval::table::markdown(mode, &results));
+    let dir = out.join(mode);
+    println!("{} cells, {} episodes in {:.1} s -> {}/{stem}.md, .csv, .png", results.len(), results.iter().map(|r| r.episodes.len()).sum::<usize>(), start.elapsed().as_secs_f64(), dir.display());
     Ok(())
 }
 

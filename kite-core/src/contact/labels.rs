@@ -2,6 +2,12 @@
 //! intent labels"): per trajectory the selected template indices, per frame c_t
 //! and z_t = psi(c_t) from a frozen latent checkpoint.
 //!
+//! c_t is FK of the selected points at the measured source configuration q_t
+//! (the appendix's "after applying forward kinematics"). The commanded
+//! configuration (recorded too) was tried instead, to carry a position-controlled
+//! grasp's squeeze; on 10-episode checks it did worse (cube, Robotiq -> Wuji: 2/10
+//! against 7/10), so the measured one stays.
+//!
 //! File (`kite label` writes `<demos>.labels.safetensors` beside the MCAP file):
 //! one safetensors file, written atomically, with
 //! - `z` f32 [F, dim Z]: z_t for every kept frame, episodes concatenated in order;
@@ -24,7 +30,7 @@ use crate::plugin::runtime::PsiEncoder;
 use crate::sim::demos::{read_demos, DemoEpisode, Demos};
 use crate::sim::Task;
 
-pub const LABELS_FORMAT: u32 = 1;
+pub const LABELS_FORMAT: u32 = 2;
 /// Rows per frame in the `contacts` tensor (K_max) and features per row.
 const ROW: usize = 6;
 
@@ -150,8 +156,8 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &P
     let total = demos.episodes.len();
     for (k, ep) in demos.episodes.iter().enumerate() {
         for f in &ep.frames {
-            if f.q.len() != body.model.layout.dim() {
-                return Err(input(format!("{}: episode {} step {}: q has {} values, {} has {}", demos_path.display(), ep.episode, f.step, f.q.len(), body_path.display(), body.model.layout.dim())));
+            if f.q.len() != body.model.layout.dim() || f.q_target.as_ref().is_some_and(|t| t.len() != f.q.len()) {
+                return Err(input(format!("{}: episode {} step {}: q (or q_target) has {} values, {} has {}", demos_path.display(), ep.episode, f.step, f.q.len(), body_path.display(), body.model.layout.dim())));
             }
         }
         match extract_episode(&template, &body, &graph, ep) {

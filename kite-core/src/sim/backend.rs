@@ -5,6 +5,8 @@
 
 use crate::embodiment::ConfigLayout;
 
+use super::env::ObjectState;
+
 use super::error::Result;
 
 /// One observation: the object-only point cloud (paper appendix B.1).
@@ -39,4 +41,9 @@ pub trait Backend {
     fn step(&mut self) -> Result<()>;
     /// The current observation.
     fn observe(&mut self) -> Result<Observation>;
+    /// The object's true state, where the backend knows it (simulation: for
+    /// success detection and diagnostics; hardware: None).
+    fn object_state(&self) -> Option<ObjectState> {
+        None
+    }
 }

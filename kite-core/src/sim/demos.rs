@@ -261,6 +261,9 @@ pub struct DemoFrame {
     pub time_s: f64,
     /// The measured source configuration q_t (the body's layout).
     pub q: Vec<f64>,
+    /// The configuration the source commanded at this step (physics sources; None
+    /// for the first frame and for kinematic sources).
+    pub q_target: Option<Vec<f64>>,
     /// The object-only point cloud o_t (world frame, metres).
     pub cloud: Vec<[f64; 3]>,
 }
@@ -324,7 +327,8 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
         serde_json::from_slice(data).map_err(|e| demo_err(path, format!("a {topic} message is not JSON: {e}")))
     };
     // (episode, step) -> frame under construction; clouds and configurations arrive as separate messages.
-    let mut frames: std::collections::BTreeMap<(usize, usize), (Option<f64>, Option<Vec<f64>>, Option<Vec<[f64; 3]>>)> = Default::default();
+    type Partial = (Option<f64>, Option<Vec<f64>>, Option<Vec<f64>>, Option<Vec<[f64; 3]>>);
+    let mut frames: std::collections::BTreeMap<(usize, usize), Partial> = Default::default();
     let mut clouds_by_time: std::collections::HashMap<u64, Vec<[f64; 3]>> = Default::default();
     let mut q_time: Vec<((usize, usize), u64)> = Vec::new();
     let mut episodes_meta: Vec<(usize, u64, bool, String, String)> = Vec::new();
@@ -345,10 +349,15 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
                 if let Some(names) = v.get("slot_names") {
                     slot_names = serde_json::from_value(names.clone()).map_err(|e| demo_err(path, format!("/source/q `slot_names`: {e}")))?;
                 }
+                let q_target: Option<Vec<f64>> = match v.get("q_target") {
+                    Some(t) => Some(serde_json::from_value(t.clone()).map_err(|e| demo_err(path, format!("/source/q `q_target` is not a list of numbers: {e}")))?),
+                    None => None,
+                };
                 let key = (e as usize, k as usize);
                 let f = frames.entry(key).or_default();
                 f.0 = v["time_s"].as_f64();
                 f.1 = Some(q);
+                f.2 = q_target;
                 q_time.push((key, m.log_time));
             }
             "/episode" => {
@@ -367,7 +376,7 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
     for (key, t) in q_time {
         if let Some(c) = clouds_by_time.remove(&t) {
             if let Some(f) = frames.get_mut(&key) {
-                f.2 = Some(c);
+                f.3 = Some(c);
             }
         }
     }
@@ -378,14 +387,14 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
     let mut episodes = Vec::with_capacity(episodes_meta.len());
     for (e, seed, success, _, _) in episodes_meta {
         let mut ep = DemoEpisode { episode: e, seed, success, frames: Vec::new() };
-        for (&(fe, k), (t, q, c)) in frames.range((e, 0)..(e + 1, 0)) {
+        for (&(fe, k), (t, q, q_target, c)) in frames.range((e, 0)..(e + 1, 0)) {
             debug_assert_eq!(fe, e);
             let q = q.clone().ok_or_else(|| demo_err(path, format!("episode {e} step {k}: no configuration")))?;
             let cloud = c.clone().ok_or_else(|| demo_err(path, format!("episode {e} step {k}: no point cloud logged with the configuration")))?;
             if k != ep.frames.len() {
                 return Err(demo_err(path, format!("episode {e}: step {k} follows step {} (frames missing)", ep.frames.len().wrapping_sub(1))));
             }
-            ep.frames.push(DemoFrame { step: k, time_s: t.unwrap_or(0.0), q, cloud });
+            ep.frames.push(DemoFrame { step: k, time_s: t.unwrap_or(0.0), q, q_target: q_target.clone(), cloud });
         }
         if ep.frames.is_empty() {
             return Err(demo_err(path, format!("episode {e} has no frames")));

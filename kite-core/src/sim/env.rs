@@ -560,6 +560,10 @@ impl Backend for MujocoBackend {
         Ok(())
     }
 
+    fn object_state(&self) -> Option<ObjectState> {
+        Some(MujocoBackend::object_state(self))
+    }
+
     fn observe(&mut self) -> Result<Observation> {
         let (points, _) = self.point_cloud()?;
         Ok(Observation { time_s: self.data.time(), points })

@@ -1,0 +1,381 @@
+//! Transfer evaluation (paper Sec. 4.2, Table 1): a source body's demonstrations
+//! drive a structurally different target body in MuJoCo through the shared
+//! latent space, and the task's detector says whether it worked.
+//!
+//! Oracle Intent (`kite eval --mode oracle`): the ground-truth intents of a
+//! held-out source demonstration, z_t = psi(c_t) from contact extraction
+//! ([`crate::contact`]), drive the target's decoder in closed loop: at decision
+//! step k the target's measured q_k is read from MuJoCo, q_{k+1} = g(z_{k+1}, q_k)
+//! is commanded and tracked (the intent of the source's next frame: the source
+//! reached frame k+1 by executing its command of step k). When the source's
+//! demonstration ends (it is recorded until its own success), its last intent is
+//! held until the task's step limit or the target's success.
+//!
+//! The target starts from its own initial configuration (task YAML) in the same
+//! randomized scene as the source episode (the same episode seed).
+//!
+//! Held-out demonstrations: recorded with base seed [`HELD_OUT_DEMO_SEED`],
+//! disjoint from `kite demo`'s default seed 0 used for training demonstrations
+//! (episode seeds are `seed * 1000003 + i`, so the two sets do not overlap for
+//! fewer than a million episodes).
+
+pub mod table;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::contact::labels::{checkpoint_id, label_demos, LabeledEpisode, Labels};
+use crate::embodiment::Embodiment;
+use crate::geometry::surface::SurfaceProbe;
+use crate::plugin::runtime::RuntimeDecoder;
+use crate::runtime::{run_episode, Decoder, IntentSource, RuntimeError, StepRecord};
+use crate::sim::success::SuccessDetector;
+use crate::sim::{Backend, MujocoBackend, Observation, Task};
+use crate::viz::mcap::McapWriter;
+
+/// Base seed of the held-out source demonstrations (see the module docs).
+pub const HELD_OUT_DEMO_SEED: u64 = 1_000;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{0}")]
+    Input(String),
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+fn input(m: impl std::fmt::Display) -> EvalError {
+    EvalError::Input(m.to_string())
+}
+
+/// The intents of one labelled source episode, replayed against the step
+/// index (step k uses the source's frame k + 1), the last one held at the end.
+pub struct OracleIntents<'a> {
+    episode: &'a LabeledEpisode,
+}
+
+impl<'a> OracleIntents<'a> {
+    pub fn new(episode: &'a LabeledEpisode) -> Self {
+        OracleIntents { episode }
+    }
+    /// The source frame whose intent drives step `step`.
+    pub fn frame_for(&self, step: usize) -> usize {
+        (step + 1).min(self.episode.z.len() - 1)
+    }
+}
+
+impl IntentSource for OracleIntents<'_> {
+    fn reset(&mut self, _episode_seed: u64) -> Result<(), RuntimeError> {
+        Ok(())
+    }
+    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
+        Ok(Some(self.episode.z[self.frame_for(step)].clone()))
+    }
+    fn z_dim(&self) -> Option<usize> {
+        self.episode.z.first().map(Vec::len)
+    }
+    fn describe(&self) -> String {
+        format!("oracle intents of source episode {}", self.episode.meta.episode)
+    }
+}
+
+/// g applied `iterations` times per control step, q <- g(z, q), before the result
+/// is commanded: a fixed-point refinement toward the intent. 1 is the paper's
+/// q_{t+1} = g(z_t, q_t); more help a decoder that removes only part of the
+/// contact error per application keep up with a moving source (the CPU-trained
+/// decoders here remove 26-54% per application; see `kite eval-decoder`).
+pub struct IteratedDecoder<'a> {
+    pub inner: &'a dyn Decoder,
+    pub iterations: usize,
+}
+
+impl Decoder for IteratedDecoder<'_> {
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+    fn z_dim(&self) -> usize {
+        self.inner.z_dim()
+    }
+    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError> {
+        let mut q = self.inner.decode(z, q)?;
+        for _ in 1..self.iterations {
+            if q.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+            q = self.inner.decode(z, &q)?;
+        }
+        Ok(q)
+    }
+}
+
+/// One rollout's outcome and diagnostics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    pub episode: usize,
+    pub seed: u64,
+    pub success: bool,
+    /// Decision steps run (up to the success step, or the task's limit).
+    pub steps: usize,
+    pub source_frames: usize,
+    /// Mean over steps of the mean distance (mm) from the requested contacts to the
+    /// target's surface at the decoded (commanded) q: the decoder's share of the error.
+    pub decoder_contact_mm: f64,
+    /// The same at the measured q after the step: decoder and tracking together.
+    pub measured_contact_mm: f64,
+    /// Mean over steps of |base translation measured - commanded| (mm), floating bases only.
+    pub tracking_base_mm: f64,
+    /// Mean over steps of the largest |joint measured - commanded| (rad or m).
+    pub tracking_joint: f64,
+    /// Steps that held the last command (non-finite or failed decoder output).
+    pub holds: usize,
+}
+
+/// One cell of a transfer table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    pub mode: String,
+    pub task: String,
+    pub source: String,
+    pub target: String,
+    pub episodes: Vec<EpisodeResult>,
+    /// Held-out source episodes without contact (discarded by the extraction; not rolled out).
+    pub discarded: usize,
+    pub wall_s: f64,
+    pub latent_id: String,
+    pub decoder_iterations: usize,
+}
+
+impl CellResult {
+    pub fn successes(&self) -> usize {
+        self.episodes.iter().filter(|e| e.success).count()
+    }
+    /// Success rate in percent over the rolled-out episodes.
+    pub fn success_pct(&self) -> f64 {
+        100.0 * self.successes() as f64 / self.episodes.len().max(1) as f64
+    }
+    pub fn episodes_per_min(&self) -> f64 {
+        60.0 * self.episodes.len() as f64 / self.wall_s.max(1e-9)
+    }
+    fn mean(&self, f: impl Fn(&EpisodeResult) -> f64) -> f64 {
+        self.episodes.iter().map(f).sum::<f64>() / self.episodes.len().max(1) as f64
+    }
+    pub fn mean_decoder_contact_mm(&self) -> f64 {
+        self.mean(|e| e.decoder_contact_mm)
+    }
+    pub fn mean_measured_contact_mm(&self) -> f64 {
+        self.mean(|e| e.measured_contact_mm)
+    }
+    pub fn mean_tracking_base_mm(&self) -> f64 {
+        self.mean(|e| e.tracking_base_mm)
+    }
+}
+
+/// Progress of an evaluation: (episodes done, total, successes so far).
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
+
+/// The held-out source demonstrations of `task`/`source` and their labels under
+/// `latent`, in `work_dir/demos/`: recorded and labelled when missing; reused when
+/// the files exist, hold `episodes` episodes and were labelled by the same checkpoint.
+pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: &Path, work_dir: &Path, progress: Progress<'_>) -> Result<(Labels, PathBuf), EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    let dir = work_dir.join("demos");
+    std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+    let demos = dir.join(format!("{}_{source}_seed{HELD_OUT_DEMO_SEED}_n{episodes}.mcap", task.name()));
+    let labels_path = demos.with_extension("labels.safetensors");
+    let latent_id = checkpoint_id(latent).map_err(input)?;
+    if labels_path.exists() && demos.exists() {
+        if let Ok(l) = Labels::load(&labels_path) {
+            if l.meta.latent_id == latent_id && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
+                return Ok((l, demos));
+            }
+        }
+    }
+    if !demos.exists() {
+        crate::sim::demos::record(task_path, source, episodes, HELD_OUT_DEMO_SEED, &demos, None, progress).map_err(input)?;
+    }
+    let labels = label_demos(&demos, latent, Some(task_path), &mut |_, _| {}).map_err(input)?;
+    labels.save(&labels_path).map_err(input)?;
+    Ok((labels, demos))
+}
+
+/// Per-step diagnostics accumulated over one rollout.
+#[derive(Default)]
+struct Diagnostics {
+    steps: usize,
+    decoder_mm: f64,
+    measured_mm: f64,
+    base_mm: f64,
+    joint: f64,
+}
+
+/// Mean distance (mm) from `contacts` (world positions) to the surface of `body` at `q`.
+fn contact_distance_mm(body: &Embodiment, probe: &SurfaceProbe, q: &[f64], contacts: &[[f64; 6]]) -> f64 {
+    let poses = body.model.fk_plan::<f64>().poses(q);
+    let sum: f64 = contacts.iter().map(|c| probe.distance(&nalgebra::Point3::new(c[0], c[1], c[2]), &poses, &[])).sum();
+    1000.0 * sum / contacts.len().max(1) as f64
+}
+
+/// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
+/// (decoder from the latent checkpoint `latent`), recording to `record` when given.
+pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Path, decoder_iterations: usize, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    if labels.meta.task != task.name() {
+        return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
+    }
+    let latent_id = checkpoint_id(latent).map_err(input)?;
+    if labels.meta.latent_id != latent_id {
+        return Err(input(format!(
+            "the labels were made with latent checkpoint {} ({}), not {} ({}): label the demonstrations again with this checkpoint",
+            labels.meta.latent_checkpoint,
+            crate::plugin::runtime::short(&labels.meta.latent_id),
+            latent.display(),
+            crate::plugin::runtime::short(&latent_id)
+        )));
+    }
+    let target_yaml = task.body_path(target).map_err(input)?;
+    if decoder_iterations == 0 {
+        return Err(input("decoder iterations must be at least 1"));
+    }
+    let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
+    let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations };
+    let body = Embodiment::load(&target_yaml).map_err(input)?;
+    let probe = SurfaceProbe::new(&body);
+    let mut env = MujocoBackend::with_body(&task, body.clone()).map_err(input)?;
+    let mut writer = match record {
+        Some(p) => Some(McapWriter::create(p).map_err(input)?),
+        None => None,
+    };
+    let start = Instant::now();
+    let max_steps = task.spec.max_steps;
+    let base = body.model.layout.base == crate::embodiment::BaseKind::Floating;
+    let joint_slots: Vec<usize> = body.model.layout.slots.iter().enumerate().filter(|(_, s)| s.joint.is_some()).map(|(i, _)| i).collect();
+    let mut results = Vec::with_capacity(labels.episodes.len());
+    let mut successes = 0;
+    for (n, ep) in labels.episodes.iter().enumerate() {
+        let seed = ep.meta.seed;
+        // The detector needs the object's state at reset; reset is deterministic in
+        // the seed, and run_episode resets again to exactly this state.
+        env.reset(seed).map_err(input)?;
+        let initial = MujocoBackend::object_state(&env);
+        let mut detector = SuccessDetector::new(&task, &initial);
+        let mut source = OracleIntents::new(ep);
+        let mut diag = Diagnostics::default();
+        let stride = max_steps + 1;
+        let mut on_step = |b: &mut dyn Backend, r: &StepRecord| -> Result<bool, RuntimeError> {
+            let frame = (r.step + 1).min(ep.z.len() - 1);
+            let contacts = &ep.contacts[frame];
+            let q_after = b.q();
+            diag.steps += 1;
+            diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
+            diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
+            if base {
+                diag.base_mm += 1000.0 * (0..3).map(|i| (q_after[i] - r.q_command[i]).powi(2)).sum::<f64>().sqrt();
+            }
+            diag.joint += joint_slots.iter().map(|&s| (q_after[s] - r.q_command[s]).abs()).fold(0.0, f64::max);
+            let state = b.object_state().ok_or_else(|| RuntimeError::Callback("the backend reports no object state".into()))?;
+            let done = detector.update(&state);
+            if std::env::var_os("KITE_EVAL_TRACE").is_some() && n == 0 {
+                let c0 = &contacts[0];
+                eprintln!("step {:3} frame {frame:3} base {:?} cmd {:?} joints {:?} contact0 {:?} dec_mm {:.1} obj {:?}", r.step, &q_after[..3].iter().map(|v| (v * 1000.0).round()).collect::<Vec<_>>(), &r.q_command[..3].iter().map(|v| (v * 1000.0).round()).collect::<Vec<_>>(), r.q_command[9..].iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>(), [c0[0], c0[1], c0[2]].map(|v| (v * 1000.0).round()), contact_distance_mm(&body, &probe, &r.q_command, contacts), state.pos_m.map(|v| (v * 1000.0).round()));
+            }
+            if let Some(w) = writer.as_mut() {
+                let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
+                let pts: Vec<[f32; 3]> = contacts.iter().map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
+                w.point_cloud("/intent/contacts", t, "world", &pts, None).map_err(|e| RuntimeError::Callback(e.to_string()))?;
+                let msg = serde_json::json!({"episode": n, "step": r.step, "q": q_after, "q_command": r.q_command, "source_frame": frame, "object_pos_m": state.pos_m});
+                w.json("/target/q", "kite.TargetRollout", ROLLOUT_SCHEMA, t, &msg).map_err(|e| RuntimeError::Callback(e.to_string()))?;
+            }
+            Ok(!done)
+        };
+        let outcome = run_episode(&mut env, &mut source, &decoder, seed, max_steps, &mut on_step)?;
+        let k = diag.steps.max(1) as f64;
+        let success = detector.succeeded();
+        successes += success as usize;
+        results.push(EpisodeResult {
+            episode: ep.meta.episode,
+            seed,
+            success,
+            steps: outcome.steps,
+            source_frames: ep.z.len(),
+            decoder_contact_mm: diag.decoder_mm / k,
+            measured_contact_mm: diag.measured_mm / k,
+            tracking_base_mm: diag.base_mm / k,
+            tracking_joint: diag.joint / k,
+            holds: outcome.holds,
+        });
+        if let Some(w) = writer.as_mut() {
+            let t = (((n * stride + outcome.steps) as f64) * task.spec.control_period_s * 1e9).round() as u64;
+            let msg = serde_json::json!({"task": task.name(), "source": labels.meta.source, "target": target, "episode": n, "seed": seed, "success": success, "steps": outcome.steps});
+            w.json("/episode", "kite.RolloutEpisode", EPISODE_SCHEMA, t, &msg).map_err(input)?;
+        }
+        progress(n + 1, labels.episodes.len(), successes);
+    }
+    if let Some(w) = writer {
+        w.finish().map_err(input)?;
+    }
+    Ok(CellResult {
+        mode: "oracle".into(),
+        task: task.name().to_string(),
+        source: labels.meta.source.clone(),
+        target: target.to_string(),
+        episodes: results,
+        discarded: labels.meta.discarded.len(),
+        wall_s: start.elapsed().as_secs_f64(),
+        latent_id,
+        decoder_iterations,
+    })
+}
+
+const ROLLOUT_SCHEMA: &str = r#"{"title":"kite.TargetRollout","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"q":{"type":"array","items":{"type":"number"}},"q_command":{"type":"array","items":{"type":"number"}},"source_frame":{"type":"integer"},"object_pos_m":{"type":"array","items":{"type":"number"}}},"required":["episode","step","q","q_command"]}"#;
+const EPISODE_SCHEMA: &str = r#"{"title":"kite.RolloutEpisode","type":"object","properties":{"task":{"type":"string"},"source":{"type":"string"},"target":{"type":"string"},"episode":{"type":"integer"},"seed":{"type":"integer"},"success":{"type":"boolean"},"steps":{"type":"integer"}},"required":["task","source","target","episode","seed","success"]}"#;
+
+/// What to evaluate: mode, cells, and where things are.
+pub struct EvalPlan<'a> {
+    /// `oracle` (policy modes come with the policy).
+    pub mode: &'a str,
+    pub cells: Vec<table::Cell>,
+    /// Held-out source episodes per cell.
+    pub episodes: usize,
+    pub latent: &'a Path,
+    /// Task YAMLs are `<tasks_dir>/<task>.yaml`.
+    pub tasks_dir: &'a Path,
+    /// Demonstrations, labels, rollouts and tables go here.
+    pub out_dir: &'a Path,
+    /// Record every rollout to `<out_dir>/<mode>/<task>_<source>_<target>.mcap`.
+    pub record: bool,
+    /// Table file stem in `<out_dir>/<mode>/`.
+    pub table_stem: &'a str,
+    /// Decoder applications per control step ([`IteratedDecoder`]).
+    pub decoder_iterations: usize,
+}
+
+/// Progress of a plan: (cell index, cells, what is happening, episodes done, episodes total, successes).
+pub type PlanProgress<'a> = &'a mut dyn FnMut(usize, usize, &str, usize, usize, usize);
+
+/// Runs every cell of `plan` (held-out demonstrations and labels first, reused
+/// when present), writes `<cell>.json` per cell and the table files, and returns the cells.
+pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<CellResult>, EvalError> {
+    if plan.mode != "oracle" {
+        return Err(input(format!("mode `{}`: this build evaluates `oracle`; `full` and `no-latent` need the policy (kite retarget-policy)", plan.mode)));
+    }
+    let dir = plan.out_dir.join(plan.mode);
+    std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+    let mut results = Vec::new();
+    let n = plan.cells.len();
+    for (i, c) in plan.cells.iter().enumerate() {
+        let task_path = plan.tasks_dir.join(format!("{}.yaml", c.task));
+        let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
+        let (labels, _) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+        let stem = format!("{}_{}_{}", c.task, c.source, c.target);
+        let record = plan.record.then(|| dir.join(format!("{stem}.mcap")));
+        let what = format!("{} {} -> {}: rollouts", c.task, c.source, c.target);
+        let r = eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+        let json = serde_json::to_string_pretty(&r).map_err(input)?;
+        crate::io::write_atomic(&dir.join(format!("{stem}.json")), json.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+        results.push(r);
+        table::write_table(&dir, plan.table_stem, plan.mode, &results)?;
+    }
+    Ok(results)
+}

@@ -1,0 +1,167 @@
+//! The nine cells of the paper's Table 1 and the table files: Markdown, CSV and
+//! a PNG of our success rates beside the paper's row.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{input, CellResult, EvalError};
+use crate::io::write_atomic;
+use crate::viz::bars::{bar_chart, BarChart, BarGroup};
+
+/// One cell: task, source body, target body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    pub task: String,
+    pub source: String,
+    pub target: String,
+}
+
+impl Cell {
+    pub fn new(task: &str, source: &str, target: &str) -> Cell {
+        Cell { task: task.into(), source: source.into(), target: target.into() }
+    }
+}
+
+/// Table 1's cells (task, source, target) in the paper's order (cube: Robotiq ->
+/// Barrett, Allegro, Wuji; keyboard and bottle: Wuji -> Barrett, Allegro, Robotiq+Stick).
+pub const TABLE1: [(&str, &str, &str); 9] = [
+    ("cube_pick", "robotiq_2f85", "barrett"),
+    ("cube_pick", "robotiq_2f85", "allegro"),
+    ("cube_pick", "robotiq_2f85", "wuji"),
+    ("keyboard_press", "wuji", "barrett"),
+    ("keyboard_press", "wuji", "allegro"),
+    ("keyboard_press", "wuji", "robotiq_stick"),
+    ("bottle_pump", "wuji", "barrett"),
+    ("bottle_pump", "wuji", "allegro"),
+    ("bottle_pump", "wuji", "robotiq_stick"),
+];
+
+/// The sanity ceilings: each source as its own target.
+pub const SELF_CELLS: [(&str, &str, &str); 3] = [
+    ("cube_pick", "robotiq_2f85", "robotiq_2f85"),
+    ("keyboard_press", "wuji", "wuji"),
+    ("bottle_pump", "wuji", "wuji"),
+];
+
+pub fn cells(list: &[(&str, &str, &str)]) -> Vec<Cell> {
+    list.iter().map(|(t, s, g)| Cell::new(t, s, g)).collect()
+}
+
+/// The paper's Table 1 rows (success %, cells in [`TABLE1`] order).
+pub const PAPER_ORACLE: [f64; 9] = [100.0, 100.0, 100.0, 95.0, 98.0, 100.0, 95.0, 89.0, 100.0];
+pub const PAPER_FULL: [f64; 9] = [100.0, 100.0, 100.0, 90.0, 90.0, 100.0, 96.0, 93.0, 100.0];
+pub const PAPER_NO_LATENT: [f64; 9] = [88.0, 82.0, 93.0, 76.0, 74.0, 80.0, 77.0, 67.0, 72.0];
+
+/// The paper's row for a mode (`oracle`, `full`, `no-latent`).
+pub fn paper_row(mode: &str) -> Option<&'static [f64; 9]> {
+    match mode {
+        "oracle" => Some(&PAPER_ORACLE),
+        "full" => Some(&PAPER_FULL),
+        "no-latent" => Some(&PAPER_NO_LATENT),
+        _ => None,
+    }
+}
+
+fn short_body(b: &str) -> &str {
+    match b {
+        "robotiq_2f85" => "Robotiq",
+        "robotiq_stick" => "Robotiq+Stick",
+        "barrett" => "Barrett",
+        "allegro" => "Allegro",
+        "wuji" => "Wuji",
+        other => other,
+    }
+}
+
+fn short_task(t: &str) -> &str {
+    match t {
+        "cube_pick" => "cube",
+        "keyboard_press" => "keyboard",
+        "bottle_pump" => "bottle",
+        other => other,
+    }
+}
+
+/// The paper's figure for a cell of `mode`, if the cell is one of Table 1's.
+fn paper_for(mode: &str, r: &CellResult) -> Option<f64> {
+    let row = paper_row(mode)?;
+    TABLE1.iter().position(|&(t, s, g)| t == r.task && s == r.source && g == r.target).map(|i| row[i])
+}
+
+/// Markdown of the cells (Table 1 cells first, then any others) with the paper's figure beside ours.
+pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "| task | source -> target | ours: success | episodes | paper ({mode}) | decoder contact error (mm) | measured contact error (mm) | base tracking (mm) | episodes/min |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for r in cells {
+        let paper = paper_for(mode, r).map(|p| format!("{p:.0}%")).unwrap_or_else(|| "-".into());
+        let _ = writeln!(
+            s,
+            "| {} | {} -> {} | **{:.0}%** ({}/{}) | {} | {} | {:.1} | {:.1} | {:.2} | {:.0} |",
+            short_task(&r.task),
+            short_body(&r.source),
+            short_body(&r.target),
+            r.success_pct(),
+            r.successes(),
+            r.episodes.len(),
+            r.episodes.len(),
+            paper,
+            r.mean_decoder_contact_mm(),
+            r.mean_measured_contact_mm(),
+            r.mean_tracking_base_mm(),
+            r.episodes_per_min()
+        );
+    }
+    s
+}
+
+/// CSV of the same (one header line; plain numbers).
+pub fn csv(mode: &str, cells: &[CellResult]) -> String {
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded\n");
+    for r in cells {
+        let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{mode},{},{},{},{},{},{:.2},{paper},{:.3},{:.3},{:.3},{:.2},{}",
+            r.task,
+            r.source,
+            r.target,
+            r.episodes.len(),
+            r.successes(),
+            r.success_pct(),
+            r.mean_decoder_contact_mm(),
+            r.mean_measured_contact_mm(),
+            r.mean_tracking_base_mm(),
+            r.episodes_per_min(),
+            r.discarded
+        );
+    }
+    s
+}
+
+/// Colours of our bars and the paper's.
+const OURS_RGB: [u8; 3] = [214, 96, 40];
+const PAPER_RGB: [u8; 3] = [130, 130, 130];
+
+/// Writes `<stem>.md`, `<stem>.csv` and `<stem>.png` into `dir` (each atomically).
+pub fn write_table(dir: &Path, stem: &str, mode: &str, cells: &[CellResult]) -> Result<(), EvalError> {
+    std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+    let md = format!("# Transfer success, mode `{mode}`\n\n{}", markdown(mode, cells));
+    write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    write_atomic(&dir.join(format!("{stem}.csv")), csv(mode, cells).as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    let chart = BarChart {
+        title: format!("KITE transfer success ({mode}): ours vs the paper's Table 1"),
+        y_label: "success (%)".into(),
+        series: vec![("ours (this machine)".into(), OURS_RGB), (format!("paper ({mode})"), PAPER_RGB)],
+        groups: cells
+            .iter()
+            .map(|r| BarGroup {
+                label: format!("{}\n{}\n-> {}", short_task(&r.task), short_body(&r.source), short_body(&r.target)),
+                values: vec![Some(r.success_pct()), paper_for(mode, r)],
+            })
+            .collect(),
+        y_max: 100.0,
+        y_step: 20.0,
+    };
+    bar_chart(&chart, 160 + 110 * cells.len() as u32, 440, &dir.join(format!("{stem}.png"))).map_err(input)
+}
