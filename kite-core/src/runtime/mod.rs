@@ -27,6 +27,8 @@
 //! layout (floating base: world translation in metres, 6D rotation; then joints
 //! in radians or metres), time in seconds since reset.
 
+pub mod wuji;
+
 use crate::plugin::loader::Plugin;
 use crate::plugin::runtime::RuntimeDecoder;
 use crate::plugin::PluginError;
