@@ -183,6 +183,52 @@ enum Cmd {
         #[arg(long)]
         task: Option<String>,
     },
+    /// Run the closed loop (intent source -> decoder plugin -> body) on MuJoCo or the Wuji hand.
+    Run {
+        /// The body to drive: a MuJoCo task scene, or the physical Wuji hand.
+        #[arg(long, value_enum)]
+        backend: RunBackend,
+        /// The driven body's decoder plugin (`kite onboard`'s output).
+        #[arg(long)]
+        plugin: PathBuf,
+        /// Task file (required for mujoco; for wuji: control period, points, default mount pose).
+        #[arg(long)]
+        task: Option<PathBuf>,
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Decision steps per episode at most (default: the task's max_steps, else 120).
+        #[arg(long)]
+        max_steps: Option<usize>,
+        /// Record every step to an MCAP file (Foxglove).
+        #[arg(long, value_name = "OUT.mcap")]
+        record: Option<PathBuf>,
+        /// A trained policy checkpoint.
+        #[arg(long, value_name = "CHECKPOINT", conflicts_with_all = ["intents", "dev_zero_intent"])]
+        policy: Option<PathBuf>,
+        /// Recorded oracle intent labels (replayed open-loop).
+        #[arg(long, value_name = "LABELS", conflicts_with = "dev_zero_intent")]
+        intents: Option<PathBuf>,
+        /// Development: the zero intent at every step (exercises the loop without a policy).
+        #[arg(long, hide = true)]
+        dev_zero_intent: bool,
+        /// Wuji: use the in-process simulated hand instead of USB.
+        #[arg(long)]
+        fake: bool,
+        /// Wuji: USB serial number of the hand (when several are plugged in).
+        #[arg(long)]
+        serial: Option<String>,
+        /// Wuji: the body YAML.
+        #[arg(long, default_value = kite_core::runtime::run::DEFAULT_WUJI_BODY)]
+        body: PathBuf,
+        /// Wuji: the deployment calibration (hand base and camera poses; docs/wuji-hardware.md).
+        #[arg(long)]
+        calibration: Option<PathBuf>,
+        /// Wuji: a recorded object-only point cloud (JSON or .xyz, camera frame) standing in for the camera.
+        #[arg(long)]
+        cloud: Option<PathBuf>,
+    },
     /// Bring-up of the physical Wuji hand (or its simulated device with --fake).
     Hand {
         #[command(subcommand)]
@@ -202,6 +248,12 @@ enum Cmd {
         #[command(subcommand)]
         which: BenchCmd,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum RunBackend {
+    Mujoco,
+    Wuji,
 }
 
 #[derive(Subcommand)]
@@ -386,6 +438,44 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, intents, dev_zero_intent, fake, serial, body, calibration, cloud } => {
+            use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
+            let intents = match (policy, intents, dev_zero_intent) {
+                (Some(p), _, _) => IntentSpec::Policy(p),
+                (None, Some(l), _) => IntentSpec::Intents(l),
+                (None, None, true) => IntentSpec::DevZero,
+                (None, None, false) => bail!("kite run needs an intent source: --policy CHECKPOINT or --intents LABELS"),
+            };
+            let backend = match backend {
+                RunBackend::Mujoco => BackendKind::Mujoco,
+                RunBackend::Wuji => BackendKind::Wuji,
+            };
+            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud };
+            let report = kite_core::runtime::run::run_command(&args, &mut |e| {
+                let ok = match e.success {
+                    Some(true) => "success",
+                    Some(false) => "failure",
+                    None => "outcome unknown",
+                };
+                println!("episode {} (seed {}): {} steps, stopped by {}, {} holds, {ok}", e.episode, e.seed, e.steps, e.stopped.name(), e.holds);
+            })?;
+            let (known, ok) = report.successes();
+            if known > 0 {
+                println!("{ok}/{known} episodes successful ({:.1}%) in {:.1} s", 100.0 * ok as f64 / known as f64, report.wall_s);
+            } else {
+                println!("{} episodes in {:.1} s (no success detector on this backend)", report.episodes.len(), report.wall_s);
+            }
+            if let Some(w) = report.wuji {
+                println!(
+                    "wuji: {} steps, {} missed deadlines (max {:.1} ms late), {} commands applied, {} held by the safety layer; base commanded up to {:.3} m / {:.3} rad from the mount (not driven)",
+                    w.steps, w.missed_deadlines, 1e3 * w.max_late_s, w.applied, w.held, w.max_base_deviation_m, w.max_base_deviation_rad
+                );
+            }
+            if let Some(r) = record {
+                println!("recorded -> {}", r.display());
+            }
+            Ok(())
+        }
         Cmd::Onboard { yaml, recipe, out, latent_root, json } => cli_onboard(&yaml, recipe, out, latent_root, json),
         Cmd::Plugin { which: PluginCmd::Info { file, body, json } } => cli_plugin_info(&file, body, json),
         Cmd::Plugin { which: PluginCmd::Decode { file, body, examples, seed } } => {

@@ -27,6 +27,7 @@
 //! layout (floating base: world translation in metres, 6D rotation; then joints
 //! in radians or metres), time in seconds since reset.
 
+pub mod run;
 pub mod wuji;
 
 use crate::plugin::loader::Plugin;
@@ -65,6 +66,9 @@ pub enum RuntimeError {
     Callback(String),
     #[error(transparent)]
     Plugin(#[from] PluginError),
+    /// An episode of a run failed (see [`run::run_backend`]).
+    #[error("episode {episode} (seed {seed}): {source}")]
+    Episode { episode: usize, seed: u64, source: Box<RuntimeError> },
 }
 
 impl RuntimeError {
@@ -217,6 +221,25 @@ pub fn check_dimensions(backend: &dyn Backend, source: &dyn IntentSource, decode
     Ok(())
 }
 
+/// Hooks of [`run_episode_with`]: called at reset and after every step.
+pub trait EpisodeHooks {
+    /// After the backend and the source were reset, before the first step.
+    fn on_reset(&mut self, _backend: &mut dyn Backend) -> Result<(), RuntimeError> {
+        Ok(())
+    }
+    /// After step `rec.step` (the backend already advanced), with the observation
+    /// the step's intent was computed from. Returns false to stop the episode.
+    fn on_step(&mut self, backend: &mut dyn Backend, obs: &Observation, rec: &StepRecord) -> Result<bool, RuntimeError>;
+}
+
+struct StepFn<'a>(&'a mut dyn FnMut(&mut dyn Backend, &StepRecord) -> Result<bool, RuntimeError>);
+
+impl EpisodeHooks for StepFn<'_> {
+    fn on_step(&mut self, backend: &mut dyn Backend, _obs: &Observation, rec: &StepRecord) -> Result<bool, RuntimeError> {
+        (self.0)(backend, rec)
+    }
+}
+
 /// One episode of the closed loop: reset the backend and the source with
 /// `episode_seed`, then for each decision step `t < max_steps`:
 /// observation -> intent z_t -> decode(z_t, measured q_t) -> command -> step.
@@ -238,6 +261,18 @@ pub fn run_episode(
     max_steps: usize,
     on_step: &mut dyn FnMut(&mut dyn Backend, &StepRecord) -> Result<bool, RuntimeError>,
 ) -> Result<EpisodeOutcome, RuntimeError> {
+    run_episode_with(backend, source, decoder, episode_seed, max_steps, &mut StepFn(on_step))
+}
+
+/// [`run_episode`] with [`EpisodeHooks`] (a reset hook, and the observation in the step hook).
+pub fn run_episode_with(
+    backend: &mut dyn Backend,
+    source: &mut dyn IntentSource,
+    decoder: &dyn Decoder,
+    episode_seed: u64,
+    max_steps: usize,
+    hooks: &mut dyn EpisodeHooks,
+) -> Result<EpisodeOutcome, RuntimeError> {
     check_dimensions(backend, source, decoder)?;
     backend.reset(episode_seed).map_err(RuntimeError::backend(format!("reset (episode seed {episode_seed})")))?;
     source.reset(episode_seed)?;
@@ -250,6 +285,7 @@ pub fn run_episode(
             error: SimError::new(format!("the measured configuration after reset is not {dim} finite values: {last_command:?}")),
         });
     }
+    hooks.on_reset(backend)?;
     let mut records = Vec::new();
     let mut holds = 0;
     let mut run_of_holds = 0;
@@ -291,7 +327,7 @@ pub fn run_episode(
         backend.command(&last_command).map_err(RuntimeError::backend(format!("step {step}, command")))?;
         backend.step().map_err(RuntimeError::backend(format!("step {step}, step")))?;
         let rec = StepRecord { step, time_s: obs.time_s, q, q_command: last_command.clone(), z, held };
-        let go_on = on_step(backend, &rec)?;
+        let go_on = hooks.on_step(backend, &obs, &rec)?;
         records.push(rec);
         if !go_on {
             return Ok(EpisodeOutcome { steps: step + 1, records, stopped: StopCause::Callback, holds });

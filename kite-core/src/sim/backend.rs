@@ -5,6 +5,7 @@
 
 use crate::embodiment::ConfigLayout;
 
+use super::env::ObjectState;
 use super::error::Result;
 
 /// One observation: the object-only point cloud (paper appendix B.1).
@@ -39,4 +40,9 @@ pub trait Backend {
     fn step(&mut self) -> Result<()>;
     /// The current observation.
     fn observe(&mut self) -> Result<Observation>;
+    /// The task object's state where the backend knows it (simulation: for the
+    /// success detectors and recordings); `None` on hardware.
+    fn object_state(&self) -> Option<ObjectState> {
+        None
+    }
 }

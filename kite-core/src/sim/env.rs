@@ -564,4 +564,8 @@ impl Backend for MujocoBackend {
         let (points, _) = self.point_cloud()?;
         Ok(Observation { time_s: self.data.time(), points })
     }
+
+    fn object_state(&self) -> Option<ObjectState> {
+        Some(MujocoBackend::object_state(self))
+    }
 }
