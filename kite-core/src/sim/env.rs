@@ -560,12 +560,12 @@ impl Backend for MujocoBackend {
         Ok(())
     }
 
-    fn object_state(&self) -> Option<ObjectState> {
-        Some(MujocoBackend::object_state(self))
-    }
-
     fn observe(&mut self) -> Result<Observation> {
         let (points, _) = self.point_cloud()?;
         Ok(Observation { time_s: self.data.time(), points })
+    }
+
+    fn object_state(&self) -> Option<ObjectState> {
+        Some(MujocoBackend::object_state(self))
     }
 }
