@@ -27,6 +27,10 @@ model:
   correspondence_sigma_m: 0.02
   geometry_tokens: 32
   kinematic_step_iterations: 6
+  # Every anchor also pulls its nearest body tokens in the kinematic step, so an intent
+  # a few centimetres away from the body still moves it (the paper's "closest feasible
+  # contact" behaviour, Sec. 4.4; without it keyboard Wuji -> Allegro Oracle was 0/10, with it 10/10).
+  anchor_assignment_weight: 0.3
 train:
   steps: 2000
   batch_per_body: 64

@@ -22,6 +22,7 @@ model:
   z_dim: 128
   queries: 4
   fourier_octaves: 6
+  anchor_assignment_weight: 0.3
 train:
   steps: 1562500
   batch_per_body: 512

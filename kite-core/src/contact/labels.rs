@@ -5,8 +5,9 @@
 //! c_t is FK of the selected points at the measured source configuration q_t
 //! (the appendix's "after applying forward kinematics"). The commanded
 //! configuration (recorded too) was tried instead, to carry a position-controlled
-//! grasp's squeeze; on 10-episode checks it did worse (cube, Robotiq -> Wuji: 2/10
-//! against 7/10), so the measured one stays.
+//! grasp's squeeze; on 10-episode checks of the nine cells it did no better (cube
+//! worse: Robotiq -> Wuji 2/10 against 6/10; bottle 0/10 either way), so the
+//! measured one stays.
 //!
 //! File (`kite label` writes `<demos>.labels.safetensors` beside the MCAP file):
 //! one safetensors file, written atomically, with

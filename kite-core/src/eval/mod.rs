@@ -26,13 +26,13 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::contact::labels::{checkpoint_id, label_demos, LabeledEpisode, Labels};
+use crate::contact::labels::{checkpoint_id, label_demos, Labels};
 use crate::embodiment::Embodiment;
 use crate::geometry::surface::SurfaceProbe;
 use crate::plugin::runtime::RuntimeDecoder;
-use crate::runtime::{run_episode, Decoder, IntentSource, RuntimeError, StepRecord};
+use crate::runtime::{run_episode, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
 use crate::sim::success::SuccessDetector;
-use crate::sim::{Backend, MujocoBackend, Observation, Task};
+use crate::sim::{Backend, MujocoBackend, Task};
 use crate::viz::mcap::McapWriter;
 
 /// Base seed of the held-out source demonstrations (see the module docs).
@@ -48,66 +48,6 @@ pub enum EvalError {
 
 fn input(m: impl std::fmt::Display) -> EvalError {
     EvalError::Input(m.to_string())
-}
-
-/// The intents of one labelled source episode, replayed against the step
-/// index (step k uses the source's frame k + 1), the last one held at the end.
-pub struct OracleIntents<'a> {
-    episode: &'a LabeledEpisode,
-}
-
-impl<'a> OracleIntents<'a> {
-    pub fn new(episode: &'a LabeledEpisode) -> Self {
-        OracleIntents { episode }
-    }
-    /// The source frame whose intent drives step `step`.
-    pub fn frame_for(&self, step: usize) -> usize {
-        (step + 1).min(self.episode.z.len() - 1)
-    }
-}
-
-impl IntentSource for OracleIntents<'_> {
-    fn reset(&mut self, _episode_seed: u64) -> Result<(), RuntimeError> {
-        Ok(())
-    }
-    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
-        Ok(Some(self.episode.z[self.frame_for(step)].clone()))
-    }
-    fn z_dim(&self) -> Option<usize> {
-        self.episode.z.first().map(Vec::len)
-    }
-    fn describe(&self) -> String {
-        format!("oracle intents of source episode {}", self.episode.meta.episode)
-    }
-}
-
-/// g applied `iterations` times per control step, q <- g(z, q), before the result
-/// is commanded: a fixed-point refinement toward the intent. 1 is the paper's
-/// q_{t+1} = g(z_t, q_t); more help a decoder that removes only part of the
-/// contact error per application keep up with a moving source (the CPU-trained
-/// decoders here remove 26-54% per application; see `kite eval-decoder`).
-pub struct IteratedDecoder<'a> {
-    pub inner: &'a dyn Decoder,
-    pub iterations: usize,
-}
-
-impl Decoder for IteratedDecoder<'_> {
-    fn dof(&self) -> usize {
-        self.inner.dof()
-    }
-    fn z_dim(&self) -> usize {
-        self.inner.z_dim()
-    }
-    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError> {
-        let mut q = self.inner.decode(z, q)?;
-        for _ in 1..self.iterations {
-            if q.iter().any(|v| !v.is_finite()) {
-                break;
-            }
-            q = self.inner.decode(z, &q)?;
-        }
-        Ok(q)
-    }
 }
 
 /// One rollout's outcome and diagnostics.
@@ -130,6 +70,8 @@ pub struct EpisodeResult {
     pub tracking_joint: f64,
     /// Steps that held the last command (non-finite or failed decoder output).
     pub holds: usize,
+    /// Why the rollout stopped early, when the backend or the loop failed (counted as a failure).
+    pub error: Option<String>,
 }
 
 /// One cell of a transfer table.
@@ -260,7 +202,7 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
         env.reset(seed).map_err(input)?;
         let initial = MujocoBackend::object_state(&env);
         let mut detector = SuccessDetector::new(&task, &initial);
-        let mut source = OracleIntents::new(ep);
+        let mut source = LabelIntents::one(ep.clone());
         let mut diag = Diagnostics::default();
         let stride = max_steps + 1;
         let mut on_step = |b: &mut dyn Backend, r: &StepRecord| -> Result<bool, RuntimeError> {
@@ -276,10 +218,13 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
             diag.joint += joint_slots.iter().map(|&s| (q_after[s] - r.q_command[s]).abs()).fold(0.0, f64::max);
             let state = b.object_state().ok_or_else(|| RuntimeError::Callback("the backend reports no object state".into()))?;
             let done = detector.update(&state);
-            if std::env::var_os("KITE_EVAL_TRACE").is_some() && n == 0 {
-                let c0 = &contacts[0];
-                eprintln!("step {:3} frame {frame:3} base {:?} cmd {:?} joints {:?} contact0 {:?} dec_mm {:.1} obj {:?}", r.step, &q_after[..3].iter().map(|v| (v * 1000.0).round()).collect::<Vec<_>>(), &r.q_command[..3].iter().map(|v| (v * 1000.0).round()).collect::<Vec<_>>(), r.q_command[9..].iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>(), [c0[0], c0[1], c0[2]].map(|v| (v * 1000.0).round()), contact_distance_mm(&body, &probe, &r.q_command, contacts), state.pos_m.map(|v| (v * 1000.0).round()));
-            }
+            tracing::debug!(
+                "episode {n} step {} (source frame {frame}): base {:?} m, decoder contact error {:.1} mm, object at {:?} m",
+                r.step,
+                q_after.get(..3),
+                contact_distance_mm(&body, &probe, &r.q_command, contacts),
+                state.pos_m
+            );
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
                 let pts: Vec<[f32; 3]> = contacts.iter().map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
@@ -289,25 +234,32 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
             }
             Ok(!done)
         };
-        let outcome = run_episode(&mut env, &mut source, &decoder, seed, max_steps, &mut on_step)?;
+        // A rollout that fails in the backend (e.g. the hand hides the object from
+        // both cameras) is a failed episode with its reason, not the end of the table.
+        let (steps, holds, error) = match run_episode(&mut env, &mut source, &decoder, seed, max_steps, &mut on_step) {
+            Ok(o) => (o.steps, o.holds, None),
+            Err(e @ (RuntimeError::Backend { .. } | RuntimeError::Stalled { .. })) => (diag.steps, 0, Some(e.to_string())),
+            Err(e) => return Err(e.into()),
+        };
         let k = diag.steps.max(1) as f64;
-        let success = detector.succeeded();
+        let success = detector.succeeded() && error.is_none();
         successes += success as usize;
         results.push(EpisodeResult {
             episode: ep.meta.episode,
             seed,
             success,
-            steps: outcome.steps,
+            steps,
             source_frames: ep.z.len(),
             decoder_contact_mm: diag.decoder_mm / k,
             measured_contact_mm: diag.measured_mm / k,
             tracking_base_mm: diag.base_mm / k,
             tracking_joint: diag.joint / k,
-            holds: outcome.holds,
+            holds,
+            error,
         });
         if let Some(w) = writer.as_mut() {
-            let t = (((n * stride + outcome.steps) as f64) * task.spec.control_period_s * 1e9).round() as u64;
-            let msg = serde_json::json!({"task": task.name(), "source": labels.meta.source, "target": target, "episode": n, "seed": seed, "success": success, "steps": outcome.steps});
+            let t = (((n * stride + steps) as f64) * task.spec.control_period_s * 1e9).round() as u64;
+            let msg = serde_json::json!({"task": task.name(), "source": labels.meta.source, "target": target, "episode": n, "seed": seed, "success": success, "steps": steps, "error": results.last().and_then(|r: &EpisodeResult| r.error.clone())});
             w.json("/episode", "kite.RolloutEpisode", EPISODE_SCHEMA, t, &msg).map_err(input)?;
         }
         progress(n + 1, labels.episodes.len(), successes);

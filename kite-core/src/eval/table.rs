@@ -117,12 +117,12 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
 
 /// CSV of the same (one header line; plain numbers).
 pub fn csv(mode: &str, cells: &[CellResult]) -> String {
-    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded\n");
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations\n");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{:.3},{:.3},{:.3},{:.2},{}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{:.3},{:.3},{:.3},{:.2},{},{},{}",
             r.task,
             r.source,
             r.target,
@@ -133,7 +133,9 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.mean_measured_contact_mm(),
             r.mean_tracking_base_mm(),
             r.episodes_per_min(),
-            r.discarded
+            r.discarded,
+            r.episodes.iter().filter(|e| e.error.is_some()).count(),
+            r.decoder_iterations
         );
     }
     s

@@ -86,6 +86,11 @@ pub struct ModelConfig {
     /// Conjugate-gradient iterations of the kinematic step (0: none), see [`SharedDecoder::forward`].
     #[serde(default = "default_cg")]
     pub kinematic_step_iterations: usize,
+    /// Weight of the per-anchor assignment in the kinematic step (0: off): every
+    /// anchor also pulls its nearest body tokens toward it (a softmax over the
+    /// tokens, so an anchor far from the body still acts), see [`SharedDecoder::forward`].
+    #[serde(default)]
+    pub anchor_assignment_weight: f64,
 }
 
 fn default_cg() -> usize {
@@ -179,6 +184,7 @@ pub struct SharedDecoder {
     log_damping: Param<Tensor<1>>,
     step_gain: Param<Tensor<1>>,
     cg_iterations: usize,
+    assignment_weight: f32,
     normal_gain: Param<Tensor<1>>,
     null_logit: Param<Tensor<1>>,
     geo_in: Linear,
@@ -274,6 +280,7 @@ impl ModelConfig {
             log_damping: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![0.0f32], [1]), device)),
             step_gain: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![1.0f32], [1]), device)),
             cg_iterations: self.kinematic_step_iterations,
+            assignment_weight: self.anchor_assignment_weight as f32,
             null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
             geo_in: LinearConfig::new(GEO_FEATURES + TOKEN_FEATURES, self.token_hidden).init(device),
             geo_hidden: LinearConfig::new(self.token_hidden, d).init(device),
@@ -365,12 +372,20 @@ impl SharedDecoder {
         let gain = self.normal_gain.val().reshape([1, 1, 1]);
         let logits = d2.neg() * inv_two_s2 + inp.normals.matmul(an.clone().swap_dims(1, 2)) * gain;
         let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
+        // Per-anchor assignment (kinematic step only): each anchor over the tokens.
+        let assign = (self.assignment_weight > 0.0).then(|| softmax(logits.clone(), 1).mul_scalar(self.assignment_weight));
         let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..t, 0..na]);
         let mass = w.clone().sum_dim(2); // [B, T, 1]
-        let disp_w = w.clone().matmul(ap) - x.clone() * mass.clone();
+        let disp_w = w.clone().matmul(ap.clone()) - x.clone() * mass.clone();
         let dir_w = w.matmul(an);
         let to_units = POSITION_SCALE_M / SD_TRANSLATION_M as f32;
         let disp_b = disp_w.matmul(inp.base_rotation.clone()).mul_scalar(to_units);
+        // The assignment's weighted displacements (base frame, residual units) and masses.
+        let assigned = assign.map(|v| {
+            let mass_v = v.clone().sum_dim(2); // [B, T, 1]
+            let disp_v = v.matmul(ap.clone()) - x.clone() * mass_v.clone();
+            (disp_v.matmul(inp.base_rotation.clone()).mul_scalar(to_units), mass_v)
+        });
         let dir_b = dir_w.matmul(inp.base_rotation);
         let geo = Tensor::cat(vec![disp_b.clone(), dir_b, mass.clone(), inp.tokens_body], 2);
         let geo = self.geo_hidden.forward(self.act.forward(self.geo_in.forward(geo)));
@@ -396,8 +411,14 @@ impl SharedDecoder {
         // iterations (differentiable; J from FK at q_init, d and M learnt).
         let od = inp.jacobian.dims()[2];
         let jac = inp.jacobian;
-        let m3 = mass_step.expand([b, t, 3]).reshape([b, t * 3, 1]);
-        let d = disp_step.reshape([b, t * 3, 1]);
+        // Weighted least squares over the tokens: sum_t m_t |J_t dx - d_t|^2, plus, with
+        // the assignment, sum_{t,a} v_ta |J_t dx - (anchor_a - x_t)|^2.
+        let (rhs_disp, mass_total) = match assigned {
+            None => (disp_step * mass_step.clone().expand([b, t, 3]), mass_step),
+            Some((disp_v, mass_v)) => (disp_step * mass_step.clone().expand([b, t, 3]) + disp_v, mass_step + mass_v),
+        };
+        let m3 = mass_total.expand([b, t, 3]).reshape([b, t * 3, 1]);
+        let d = rhs_disp.reshape([b, t * 3, 1]);
         let lambda = self.log_damping.val().exp().reshape([1, 1]);
         let jt = jac.clone().swap_dims(1, 2); // [B, od, 3T]
         let apply = |v: Tensor<2>| -> Tensor<2> {
@@ -406,7 +427,7 @@ impl SharedDecoder {
             let r = jt.clone().matmul(jv * m3.clone()).reshape([b, od]);
             r + v * lambda.clone()
         };
-        let rhs = jt.clone().matmul(d * m3.clone()).reshape([b, od]);
+        let rhs = jt.clone().matmul(d).reshape([b, od]);
         let eps = 1e-6;
         let mut x = rhs.zeros_like();
         let mut r = rhs.clone();

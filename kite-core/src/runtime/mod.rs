@@ -30,6 +30,7 @@
 pub mod run;
 pub mod wuji;
 
+use crate::contact::labels::{LabeledEpisode, Labels};
 use crate::plugin::loader::Plugin;
 use crate::plugin::runtime::RuntimeDecoder;
 use crate::plugin::PluginError;
@@ -334,6 +335,93 @@ pub fn run_episode_with(
         }
     }
     Ok(EpisodeOutcome { steps: max_steps, records, stopped: StopCause::MaxSteps, holds })
+}
+
+/// g applied `iterations` times per control step, q <- g(z, q), before the result
+/// is commanded: a fixed-point refinement toward the intent. 1 is the paper's
+/// q_{t+1} = g(z_t, q_t); more help a decoder that removes only part of the
+/// contact error per application keep up with a moving source (the CPU-trained
+/// decoders here remove 26-54% per application; see `kite eval-decoder`).
+pub struct IteratedDecoder<'a> {
+    pub inner: &'a dyn Decoder,
+    pub iterations: usize,
+}
+
+impl Decoder for IteratedDecoder<'_> {
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+    fn z_dim(&self) -> usize {
+        self.inner.z_dim()
+    }
+    fn decode(&self, z: &[f32], q: &[f64]) -> Result<Vec<f64>, RuntimeError> {
+        let mut q = self.inner.decode(z, q)?;
+        for _ in 1..self.iterations {
+            if q.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+            q = self.inner.decode(z, &q)?;
+        }
+        Ok(q)
+    }
+}
+
+/// Recorded oracle intent labels ([`crate::contact::labels`]) as an intent source:
+/// the paper's Oracle Intent. An episode reset with seed `s` replays the labelled
+/// source episode recorded with that seed (same scene), its step k the intent of
+/// the source's frame k + 1 (the source reached frame k + 1 by its command of
+/// step k); after the source's last frame its last intent is held, so the target
+/// has until the step limit to finish.
+pub struct LabelIntents {
+    name: String,
+    episodes: Vec<LabeledEpisode>,
+    current: Option<usize>,
+}
+
+impl LabelIntents {
+    /// All kept episodes of a labels file (`name` for messages).
+    pub fn new(name: impl Into<String>, labels: Labels) -> Result<Self, RuntimeError> {
+        let name = name.into();
+        if labels.episodes.is_empty() || labels.episodes.iter().any(|e| e.z.is_empty()) {
+            return Err(RuntimeError::Config(format!("{name}: no labelled episodes (or an empty one)")));
+        }
+        Ok(LabelIntents { name, episodes: labels.episodes, current: None })
+    }
+    /// One labelled episode.
+    pub fn one(episode: LabeledEpisode) -> Self {
+        LabelIntents { name: format!("source episode {}", episode.meta.episode), episodes: vec![episode], current: None }
+    }
+}
+
+impl IntentSource for LabelIntents {
+    fn reset(&mut self, episode_seed: u64) -> Result<(), RuntimeError> {
+        match self.episodes.iter().position(|e| e.meta.seed == episode_seed) {
+            Some(i) => {
+                self.current = Some(i);
+                Ok(())
+            }
+            None => {
+                let seeds: Vec<String> = self.episodes.iter().take(5).map(|e| e.meta.seed.to_string()).collect();
+                Err(RuntimeError::Config(format!(
+                    "{}: no labelled episode was recorded with episode seed {episode_seed} (they have {}{}); run with the demonstrations' --seed so the scenes match",
+                    self.name,
+                    seeds.join(", "),
+                    if self.episodes.len() > 5 { ", ..." } else { "" }
+                )))
+            }
+        }
+    }
+    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
+        let i = self.current.ok_or_else(|| RuntimeError::Config(format!("{}: next() before reset()", self.name)))?;
+        let z = &self.episodes[i].z;
+        Ok(z.get((step + 1).min(z.len().saturating_sub(1))).cloned())
+    }
+    fn z_dim(&self) -> Option<usize> {
+        self.episodes.first().and_then(|e| e.z.first()).map(Vec::len)
+    }
+    fn describe(&self) -> String {
+        format!("oracle intents {}", self.name)
+    }
 }
 
 /// The same intent at every step, for `steps` steps (then exhausted): a dev and

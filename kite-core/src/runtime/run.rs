@@ -229,26 +229,25 @@ pub enum IntentSpec {
     DevZero,
 }
 
-/// INTEGRATION POINT (policy and labels): the intent source for `spec`, for a
-/// decoder with latent dimension `z_dim` and episodes of at most `max_steps`.
-///
-/// `Policy` and `Intents` are to be filled in by the policy module and the
-/// labels file format, which are not in this build yet; until then they are a
-/// clear error. A labels file becomes a [`super::ReplayIntents`]
-/// (`ReplayIntents::new(path, z_dim, episodes)`); a policy implements
-/// [`IntentSource`] (its `reset` starts an episode, `next` maps the observation
-/// to z_t, and `z_dim` announces its latent dimension so that a mismatch with
-/// the plugin is refused before the first step).
+/// The intent source for `spec`, for a decoder with latent dimension `z_dim`
+/// and episodes of at most `max_steps`. A labels file (`kite label`) becomes a
+/// [`super::LabelIntents`] (episode seeds select the labelled episodes, so run
+/// with the demonstrations' `--seed`); a policy implements [`IntentSource`] (its
+/// `reset` starts an episode, `next` maps the observation to z_t, and `z_dim`
+/// announces its latent dimension so that a mismatch is refused before the first step).
 pub fn intent_source_from_args(spec: &IntentSpec, z_dim: usize, max_steps: usize) -> Result<Box<dyn IntentSource>, RuntimeError> {
     match spec {
         IntentSpec::Policy(p) => Err(RuntimeError::Config(format!(
             "--policy {}: policy checkpoints are not available in this build yet (the policy module is not integrated; see kite_core::runtime::run::intent_source_from_args)",
             p.display()
         ))),
-        IntentSpec::Intents(p) => Err(RuntimeError::Config(format!(
-            "--intents {}: intent label files are not available in this build yet (the labels format is not integrated; see kite_core::runtime::run::intent_source_from_args)",
-            p.display()
-        ))),
+        IntentSpec::Intents(p) => {
+            let labels = crate::contact::labels::Labels::load(p).map_err(|e| RuntimeError::Config(e.to_string()))?;
+            if labels.meta.z_dim != z_dim {
+                return Err(RuntimeError::Dimension(format!("--intents {}: intents of dim {}, the plugin's latent space has {z_dim}", p.display(), labels.meta.z_dim)));
+            }
+            Ok(Box::new(super::LabelIntents::new(p.display().to_string(), labels)?))
+        }
         IntentSpec::DevZero => Ok(Box::new(FixedIntent { z: vec![0.0; z_dim], steps: max_steps })),
     }
 }

@@ -1,0 +1,119 @@
+//! Labels and the Oracle-Intent evaluation end to end on the tiny recipe:
+//! demonstrations -> contact extraction -> z_t = psi(c_t) -> a labels file that
+//! round-trips -> closed-loop rollouts of another body in MuJoCo -> table files.
+//! (Success rates need the default recipe; see `kite eval --table`.)
+
+use std::path::{Path, PathBuf};
+
+use kite_core::contact::labels::{checkpoint_id, label_demos, Labels};
+use kite_core::embodiment::Embodiment;
+use kite_core::eval::table::{csv, markdown, write_table};
+use kite_core::eval::{eval_oracle, held_out_labels, HELD_OUT_DEMO_SEED};
+use kite_core::geometry::{default_cache_dir, Template};
+use kite_core::latent::data::BodyData;
+use kite_core::latent::recipe::Recipe;
+use kite_core::latent::train::{self, Checkpoint, Start};
+use kite_core::plugin::runtime::PsiEncoder;
+use kite_core::runtime::{IntentSource, LabelIntents};
+use kite_core::sim::Observation;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// The tiny recipe (Robotiq, Barrett) trained into `dir`; returns the checkpoint directory.
+fn tiny_checkpoint(dir: &Path) -> PathBuf {
+    let r = Recipe::load(&root().join("recipes/tiny.yaml")).unwrap().0;
+    let bodies: Vec<Embodiment> = ["robotiq_2f85", "barrett"].iter().map(|n| Embodiment::load(root().join(format!("embodiments/{n}.yaml"))).unwrap()).collect();
+    let templates: Vec<Template> = bodies.iter().map(|b| Template::load_or_build(b, &default_cache_dir()).unwrap().0).collect();
+    let data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
+    train::train(&data, &r, dir, Start::Fresh, &|_| {}).unwrap();
+    Checkpoint::dir(dir)
+}
+
+#[test]
+fn labels_round_trip_and_drive_an_oracle_rollout() {
+    let work = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(&work.path().join("latent"));
+    let task = root().join("tasks/cube_pick.yaml");
+
+    // Held-out demonstrations, labelled; a second call reuses both files.
+    let (labels, demos) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, work.path(), &mut |_, _, _| {}).unwrap();
+    assert!(demos.file_name().unwrap().to_string_lossy().contains(&format!("seed{HELD_OUT_DEMO_SEED}")));
+    assert_eq!(labels.episodes.len() + labels.meta.discarded.len(), 2);
+    assert_eq!(labels.episodes.len(), 2, "both picks touch the cube");
+    let mtime = std::fs::metadata(&demos).unwrap().modified().unwrap();
+    let (again, _) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, work.path(), &mut |_, _, _| {}).unwrap();
+    assert_eq!(again.meta, labels.meta);
+    assert_eq!(std::fs::metadata(&demos).unwrap().modified().unwrap(), mtime);
+
+    // z_t is psi(c_t), frame by frame, and the file round-trips (contacts as f32).
+    let psi = PsiEncoder::from_checkpoint(&ckpt).unwrap();
+    let ep = &labels.episodes[0];
+    assert_eq!(ep.z.len(), ep.meta.frames);
+    assert!((2..=6).contains(&ep.meta.indices.len()));
+    let z5 = psi.encode_batch(&[ep.contacts[5].clone()]).unwrap();
+    assert_eq!(z5[0], ep.z[5]);
+    let path = work.path().join("l.safetensors");
+    labels.save(&path).unwrap();
+    let back = Labels::load(&path).unwrap();
+    assert_eq!(back.meta, labels.meta);
+    assert_eq!(back.episodes[1].z, labels.episodes[1].z);
+    let c = (back.episodes[1].contacts[7][0][2] - labels.episodes[1].contacts[7][0][2]).abs();
+    assert!(c < 1e-6, "{c}");
+    assert_eq!(labels.meta.latent_id, checkpoint_id(&ckpt).unwrap());
+
+    // The oracle source replays the episode with the matching seed, frame k + 1 at step k, holding the last.
+    let mut src = LabelIntents::new("l", back).unwrap();
+    let obs = Observation { time_s: 0.0, points: Vec::new() };
+    assert!(src.reset(12345).is_err());
+    src.reset(labels.episodes[1].meta.seed).unwrap();
+    assert_eq!(src.next(&obs, 0).unwrap().unwrap(), labels.episodes[1].z[1]);
+    let last = labels.episodes[1].z.last().unwrap().clone();
+    assert_eq!(src.next(&obs, 10_000).unwrap().unwrap(), last);
+
+    // Closed-loop rollouts of the Barrett hand; every episode runs and reports finite diagnostics.
+    let rec = work.path().join("rollouts.mcap");
+    let mut calls = 0;
+    let cell = eval_oracle(&task, "barrett", &labels, &ckpt, 2, Some(&rec), &mut |_, _, _| calls += 1).unwrap();
+    assert_eq!(calls, 2);
+    assert_eq!(cell.episodes.len(), 2);
+    for e in &cell.episodes {
+        assert!(e.steps >= 1 && e.steps <= 120, "{e:?}");
+        assert!(e.decoder_contact_mm.is_finite() && e.measured_contact_mm.is_finite() && e.tracking_base_mm.is_finite(), "{e:?}");
+        assert!(e.error.is_none(), "{e:?}");
+    }
+    assert_eq!(cell.successes(), cell.episodes.iter().filter(|e| e.success).count());
+    let bytes = std::fs::read(&rec).unwrap();
+    assert_eq!(&bytes[..8], b"\x89MCAP0\r\n");
+
+    // Table files: one CSV row per cell beside the paper's figure.
+    let md = markdown("oracle", std::slice::from_ref(&cell));
+    assert!(md.contains("Robotiq -> Barrett") && md.contains("100%"), "{md}");
+    let table = csv("oracle", std::slice::from_ref(&cell));
+    assert_eq!(table.lines().count(), 2);
+    assert!(table.lines().nth(1).unwrap().starts_with("oracle,cube_pick,robotiq_2f85,barrett,2,"));
+    write_table(work.path(), "t", "oracle", &[cell]).unwrap();
+    for ext in ["md", "csv", "png"] {
+        assert!(work.path().join(format!("t.{ext}")).exists());
+    }
+
+    // A body outside the checkpoint's family, and labels of another checkpoint, are refused.
+    let e = eval_oracle(&task, "allegro", &labels, &ckpt, 1, None, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("allegro") && e.contains("family"), "{e}");
+    let mut other = labels.clone();
+    other.meta.latent_id = "0".repeat(64);
+    let e = eval_oracle(&task, "barrett", &other, &ckpt, 1, None, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("label the demonstrations again"), "{e}");
+}
+
+#[test]
+fn labelling_bad_input_is_a_clear_error() {
+    let work = tempfile::tempdir().unwrap();
+    let not_mcap = work.path().join("x.mcap");
+    std::fs::write(&not_mcap, b"hello").unwrap();
+    let e = label_demos(&not_mcap, work.path(), None, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("x.mcap") && e.contains("MCAP"), "{e}");
+    let e = Labels::load(&not_mcap).unwrap_err().to_string();
+    assert!(e.contains("x.mcap") && e.contains("not a labels file"), "{e}");
+}
