@@ -223,7 +223,7 @@ enum Cmd {
         #[arg(long)]
         record: bool,
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
     },
     /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
@@ -266,6 +266,9 @@ enum Cmd {
         /// Development: the zero intent at every step (exercises the loop without a policy).
         #[arg(long, hide = true)]
         dev_zero_intent: bool,
+        /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
+        #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
+        decoder_iterations: usize,
         /// Wuji: use the in-process simulated hand instead of USB.
         #[arg(long)]
         fake: bool,
@@ -493,7 +496,7 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, intents, dev_zero_intent, fake, serial, body, calibration, cloud } => {
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud } => {
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy(p),
@@ -505,7 +508,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 RunBackend::Mujoco => BackendKind::Mujoco,
                 RunBackend::Wuji => BackendKind::Wuji,
             };
-            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud };
+            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud, decoder_iterations };
             let report = kite_core::runtime::run::run_command(&args, &mut |e| {
                 let ok = match e.success {
                     Some(true) => "success",

@@ -40,6 +40,12 @@ use crate::sim::{Backend, Observation, SimError};
 /// At the tasks' 50 ms control period this is half a second of holding.
 pub const MAX_CONSECUTIVE_HOLDS: usize = 10;
 
+/// Decoder applications per control step by default ([`IteratedDecoder`]): with
+/// the CPU-trained decoders one application leaves too much of a moving source's
+/// contact error behind (Oracle Intent, 10 episodes: keyboard Wuji -> Wuji 0/10 with
+/// 1, 10/10 with 4). `--decoder-iterations 1` is the paper's form.
+pub const DEFAULT_DECODER_ITERATIONS: usize = 4;
+
 /// Errors of the runtime. Each names the step, the part (source, decoder,
 /// backend) and what was wrong.
 #[derive(Debug, thiserror::Error)]

@@ -277,6 +277,8 @@ pub struct RunArgs {
     pub calibration: Option<PathBuf>,
     /// Wuji: a recorded object-only cloud standing in for the camera ([`FileCloud`]).
     pub cloud: Option<PathBuf>,
+    /// Decoder applications per control step ([`super::IteratedDecoder`]; 1 = the paper's).
+    pub decoder_iterations: usize,
 }
 
 /// `kite run`: loads the plugin, builds the backend and the intent source, runs
@@ -292,6 +294,10 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
     };
     let max_steps = args.max_steps.or(task.as_ref().map(|t| t.spec.max_steps)).unwrap_or(DEFAULT_MAX_STEPS);
     let mut source = intent_source_from_args(&args.intents, Decoder::z_dim(&plugin), max_steps)?;
+    if args.decoder_iterations == 0 {
+        return Err(RuntimeError::Config("--decoder-iterations 0: expected at least 1".into()));
+    }
+    let decoder = super::IteratedDecoder { inner: &plugin, iterations: args.decoder_iterations };
     let opts = RunOptions { episodes: args.episodes, seed: args.seed, max_steps, record: args.record.clone(), backend_name: args.backend.name().into() };
     match args.backend {
         BackendKind::Mujoco => {
@@ -299,7 +305,7 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             let body = &plugin.meta().body;
             let mut env = MujocoBackend::new(task, body).map_err(|e| RuntimeError::Config(format!("the plugin's body `{body}` in task `{}`: {e}", task.name())))?;
             plugin.expect_body(&env.body)?;
-            run_backend(&mut env, source.as_mut(), &plugin, Some(task), &opts, progress)
+            run_backend(&mut env, source.as_mut(), &decoder, Some(task), &opts, progress)
         }
         BackendKind::Wuji => {
             let body_path = args.body.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_WUJI_BODY));
@@ -320,13 +326,13 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             if args.fake {
                 let fake = kite_wuji::FakeHand::new(kite_wuji::FakeConfig::default());
                 let mut hand = WujiBackend::start(fake.transport(), &body, mount, cloud, cfg)?;
-                run_wuji(&mut hand, source.as_mut(), &plugin, task.as_ref(), &opts, progress)
+                run_wuji(&mut hand, source.as_mut(), &decoder, task.as_ref(), &opts, progress)
             } else {
                 let t = kite_wuji::usb::UsbTransport::open(&kite_wuji::usb::UsbFilter { serial: args.serial.clone(), ..Default::default() }).map_err(|e| {
                     RuntimeError::Config(format!("opening the Wuji hand over USB: {e} (udev rule and first run: docs/wuji-hardware.md; --fake for the simulated hand)"))
                 })?;
                 let mut hand = WujiBackend::start(t, &body, mount, cloud, cfg)?;
-                run_wuji(&mut hand, source.as_mut(), &plugin, task.as_ref(), &opts, progress)
+                run_wuji(&mut hand, source.as_mut(), &decoder, task.as_ref(), &opts, progress)
             }
         }
     }
