@@ -381,3 +381,121 @@ pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBe
     let in_process_us = time(&|z, q| Ok(local.decode(z, q)?))?;
     Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us })
 }
+
+/// Latency statistics of one kind of policy decision step, milliseconds.
+#[derive(Debug, Clone, Serialize)]
+pub struct LatencyStats {
+    pub count: usize,
+    pub mean_ms: f64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+}
+
+impl LatencyStats {
+    fn of(mut v: Vec<f64>) -> LatencyStats {
+        if v.is_empty() {
+            return LatencyStats { count: 0, mean_ms: f64::NAN, p50_ms: f64::NAN, p99_ms: f64::NAN };
+        }
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        LatencyStats { count: v.len(), mean_ms: v.iter().sum::<f64>() / v.len() as f64, p50_ms: q(0.5), p99_ms: q(0.99) }
+    }
+}
+
+/// Policy figures on one thread pool size.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyBenchRun {
+    pub threads: usize,
+    pub train_steps_per_s: f64,
+    /// Decision steps that sample a new chunk (encoder + `num_inference_steps` UNet passes).
+    pub resample: LatencyStats,
+    /// Decision steps served from the queue of planned targets.
+    pub queue_pop: LatencyStats,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyBenchReport {
+    pub recipe: String,
+    pub target_dim: usize,
+    pub num_points: usize,
+    pub batch_size: usize,
+    pub horizon: usize,
+    pub n_action_steps: usize,
+    pub num_inference_steps: usize,
+    pub parameters: usize,
+    pub one_core: PolicyBenchRun,
+    pub all_cores: PolicyBenchRun,
+}
+
+/// Training steps per second with a recipe's model and batch, and the latency
+/// of `Policy::act` per decision step (resampling and queue-pop steps apart),
+/// on one thread and on all threads, on the synthetic task of
+/// `policy::synthetic` (clouds of the recipe's point count, targets of `target_dim`).
+pub fn policy(recipe: &crate::policy::PolicyRecipe, target_dim: usize, train_steps: u64, decisions: usize) -> anyhow::Result<PolicyBenchReport> {
+    use crate::policy::synthetic::synthetic_episodes;
+    use crate::policy::{train::train_policy, PolicyMeta};
+    /// Steps before the timed ones (allocation, first-call costs).
+    const WARMUP_STEPS: u64 = 2;
+    /// Frames per synthetic episode (the paper's rollouts run up to 120 decision steps).
+    const FRAMES: usize = 120;
+    let mut r = recipe.clone();
+    r.train.steps = Some(train_steps.max(1) + WARMUP_STEPS);
+    r.train.epochs = None;
+    r.train.checkpoint_every = u64::MAX;
+    let episodes = synthetic_episodes(8, FRAMES, r.num_points, target_dim, 0);
+    let meta = PolicyMeta { target_kind: "latent".into(), target_dim, latent_checkpoint: "bench".into(), task: "synthetic".into() };
+    let all = rayon::current_num_threads();
+    let mut runs = Vec::new();
+    let mut parameters = 0;
+    for threads in [1, all] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let out = tempfile::tempdir()?;
+        let run = pool.install(|| -> anyhow::Result<PolicyBenchRun> {
+            let mut t_start = None;
+            let total = r.train.steps.unwrap_or(0) as usize;
+            let (mut policy, rep) = train_policy(&episodes, &r, meta.clone(), out.path(), &mut |step, _, _| {
+                if step == WARMUP_STEPS as usize {
+                    t_start = Some(Instant::now());
+                }
+            })?;
+            let secs = t_start.map(|t| t.elapsed().as_secs_f64()).unwrap_or(rep.seconds);
+            let steps_per_s = (total - WARMUP_STEPS as usize) as f64 / secs;
+            let (mut resample, mut pop) = (Vec::new(), Vec::new());
+            let mut done = 0;
+            'outer: for (i, ep) in episodes.iter().cycle().enumerate() {
+                policy.reset(i as u64);
+                for t in 0..ep.clouds.len() {
+                    let fresh = policy.will_resample();
+                    let start = Instant::now();
+                    std::hint::black_box(policy.act(&ep.clouds[t], &ep.targets[t.max(1) - 1])?);
+                    let ms = start.elapsed().as_secs_f64() * 1e3;
+                    if fresh { resample.push(ms) } else { pop.push(ms) }
+                    done += 1;
+                    if done >= decisions {
+                        break 'outer;
+                    }
+                }
+            }
+            Ok(PolicyBenchRun { threads, train_steps_per_s: steps_per_s, resample: LatencyStats::of(resample), queue_pop: LatencyStats::of(pop) })
+        })?;
+        if parameters == 0 {
+            let p = crate::policy::Policy::load(out.path())?;
+            parameters = p.num_params();
+        }
+        runs.push(run);
+    }
+    let all_cores = runs.pop().expect("two runs");
+    let one_core = runs.pop().expect("two runs");
+    Ok(PolicyBenchReport {
+        recipe: r.name.clone(),
+        target_dim,
+        num_points: r.num_points,
+        batch_size: r.train.batch_size,
+        horizon: r.horizon,
+        n_action_steps: r.n_action_steps,
+        num_inference_steps: r.diffusion.num_inference_steps,
+        parameters,
+        one_core,
+        all_cores,
+    })
+}

@@ -31,6 +31,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// Appends `text` to the file at `path` (created if missing), e.g. a line of a `metrics.jsonl`.
+pub fn append_text(path: &Path, text: &str) -> std::io::Result<()> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+    f.write_all(text.as_bytes())
+}
+
 /// One tensor to write: dtype, shape and little-endian bytes.
 pub struct Tensor {
     pub dtype: Dtype,

@@ -5,6 +5,7 @@
 //!
 //! - [`embodiment`]: YAML bodies -> kinematic models, batched FK (stage 1).
 //! - [`bench`]: benchmark harnesses behind `kite bench ...`.
+//! - [`policy`]: the latent policy pi, an iDP3-style point-cloud diffusion policy (stage 6).
 //! - [`sim`]: MuJoCo task scenes, bodies in the simulator, the runtime [`sim::Backend`],
 //!   object-only point clouds, scripted source demonstrations to MCAP.
 
@@ -16,6 +17,7 @@ pub mod io;
 pub mod latent;
 pub mod npz;
 pub mod onboard;
+pub mod policy;
 pub mod plugin;
 pub mod synth;
 pub mod viz;

@@ -278,6 +278,24 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Latent-policy training steps per second and `Policy::act` latency per decision step
+    /// (resampling and queue-pop steps apart), on one core and on all cores.
+    Policy {
+        /// Policy recipe YAML (default: the embedded recipes/policy/default.yaml).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Length of the target vector (the default latent recipe's z_dim is 96).
+        #[arg(long, default_value_t = 96)]
+        target_dim: usize,
+        /// Timed training steps per thread count.
+        #[arg(long, default_value_t = 10)]
+        steps: u64,
+        /// Timed decision steps per thread count.
+        #[arg(long, default_value_t = 1500)]
+        decisions: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Synthesis of N pairs (default 10^6 Wuji), in memory and written to shards,
     /// beside a batched NumPy implementation of the same sampler when --python is given.
     Synth {
@@ -448,6 +466,28 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("latent benchmark, recipe {} ({} bodies, batch {} per body, {} threads)", rep.recipe, rep.bodies.len(), rep.batch_per_body, rayon::current_num_threads());
                 println!("  training: {:.2} steps/s ({:.0} pairs/s, data synthesis included)", rep.train_steps_per_s, rep.train_pairs_per_s);
                 println!("  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us)", rep.decode_one_body, rep.decode_one_us);
+            }
+            Ok(())
+        }
+        Cmd::Bench { which: BenchCmd::Policy { recipe, target_dim, steps, decisions, json } } => {
+            if target_dim == 0 || decisions == 0 {
+                bail!("--target-dim and --decisions must be at least 1");
+            }
+            let r = kite_core::policy::PolicyRecipe::load_or_default(recipe.as_deref())?;
+            let rep = bench::policy(&r, target_dim, steps, decisions)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep)?);
+                return Ok(());
+            }
+            println!(
+                "policy benchmark, recipe {} ({} parameters; {} points, target_dim {}, batch {}, horizon {}, {} actions per chunk, {} DDIM steps)",
+                rep.recipe, rep.parameters, rep.num_points, rep.target_dim, rep.batch_size, rep.horizon, rep.n_action_steps, rep.num_inference_steps
+            );
+            for run in [&rep.one_core, &rep.all_cores] {
+                println!("  {} thread(s): training {:.2} steps/s", run.threads, run.train_steps_per_s);
+                for (what, s) in [("resampling step", &run.resample), ("queue-pop step", &run.queue_pop)] {
+                    println!("    {what:<16} {:>5} calls: mean {:8.3} ms, p50 {:8.3} ms, p99 {:8.3} ms", s.count, s.mean_ms, s.p50_ms, s.p99_ms);
+                }
             }
             Ok(())
         }

@@ -446,8 +446,9 @@ pub const ENCODER_TOKENS: usize = K_MAX;
 
 /// Gives every parameter an id from its position in the module tree. burn draws
 /// parameter ids at random, and Adam's saved moments are keyed by id; stable
-/// ids let a resumed run find its optimizer state again.
-struct StableIds(u64);
+/// ids let a resumed run find its optimizer state again. Used by every
+/// trained module of the crate (the policy's too), through [`with_stable_ids`].
+pub(crate) struct StableIds(u64);
 
 impl burn::module::ModuleMapper for StableIds {
     fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
@@ -460,6 +461,11 @@ impl burn::module::ModuleMapper for StableIds {
 impl LatentModel {
     /// See [`StableIds`]; applied to every model the training builds.
     pub fn with_stable_ids(self) -> Self {
-        self.map(&mut StableIds(0))
+        with_stable_ids(self)
     }
+}
+
+/// `module` with parameter ids numbered by position in its module tree (see [`StableIds`]).
+pub(crate) fn with_stable_ids<M: Module>(module: M) -> M {
+    module.map(&mut StableIds(0))
 }

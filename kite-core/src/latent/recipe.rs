@@ -113,12 +113,20 @@ impl Recipe {
     /// function of the step, so a resumed run follows the same schedule.
     pub fn lr_at(&self, step: u64) -> f64 {
         let t = &self.train;
-        if step < t.warmup_steps {
-            return t.lr * (step + 1) as f64 / t.warmup_steps as f64;
-        }
-        let span = (t.steps.saturating_sub(t.warmup_steps)).max(1) as f64;
-        let x = ((step - t.warmup_steps) as f64 / span).min(1.0);
-        let lo = t.lr * t.final_lr_fraction;
-        lo + (t.lr - lo) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+        warmup_cosine_lr(t.lr, t.warmup_steps, t.steps, t.final_lr_fraction, step)
     }
+}
+
+/// Learning rate at `step` (0-based) of `steps`: linear warm-up over
+/// `warmup_steps` to `lr`, then cosine decay to `lr * final_fraction` at the
+/// last step. A pure function of the step, so a resumed run follows the same
+/// schedule. Shared by the latent and policy trainings.
+pub(crate) fn warmup_cosine_lr(lr: f64, warmup_steps: u64, steps: u64, final_fraction: f64, step: u64) -> f64 {
+    if step < warmup_steps {
+        return lr * (step + 1) as f64 / warmup_steps as f64;
+    }
+    let span = (steps.saturating_sub(warmup_steps)).max(1) as f64;
+    let x = ((step - warmup_steps) as f64 / span).min(1.0);
+    let lo = lr * final_fraction;
+    lo + (lr - lo) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
 }

@@ -354,21 +354,16 @@ pub fn train(
 }
 
 fn append(path: &Path, text: &str) -> Result<(), LatentError> {
-    use std::io::Write;
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| LatentError::Checkpoint(format!("{}: {e}", path.display())))?;
-    f.write_all(text.as_bytes()).map_err(|e| LatentError::Checkpoint(format!("{}: {e}", path.display())))
+    crate::io::append_text(path, text).map_err(|e| LatentError::Checkpoint(format!("{}: {e}", path.display())))
 }
 
-/// Drops metrics lines past `step` (written after the checkpoint a run resumes from).
-fn truncate_metrics(path: &Path, step: u64) {
+/// Drops the lines of a `metrics.jsonl` whose `step` is past `step` (written
+/// after the checkpoint a run resumes from). Shared with the policy training.
+pub(crate) fn truncate_metrics(path: &Path, step: u64) {
     if let Ok(text) = std::fs::read_to_string(path) {
         let kept: String = text
             .lines()
-            .filter(|l| serde_json::from_str::<MetricsLine>(l).is_ok_and(|m| m.step <= step))
+            .filter(|l| serde_json::from_str::<serde_json::Value>(l).is_ok_and(|m| m.get("step").and_then(|s| s.as_u64()).is_some_and(|s| s <= step)))
             .map(|l| format!("{l}\n"))
             .collect();
         let _ = write_atomic(path, kept.as_bytes());
