@@ -73,6 +73,22 @@ impl Policy {
         &self.info.recipe
     }
 
+    /// Refuses a policy trained on another latent space than `latent_checkpoint` (its content id)
+    /// or for another target kind; the runtime calls this before composing pi with a decoder.
+    pub fn expect(&self, target_kind: &str, latent_checkpoint: &str) -> Result<(), PolicyError> {
+        let m = &self.info.meta;
+        if m.target_kind != target_kind {
+            return Err(PolicyError::Checkpoint(format!("the policy predicts `{}` targets, not `{target_kind}`", m.target_kind)));
+        }
+        if m.latent_checkpoint != latent_checkpoint {
+            return Err(PolicyError::Checkpoint(format!(
+                "the policy was trained on latent checkpoint `{}`, not `{latent_checkpoint}`; retrain it (`kite retarget-policy`) after the latent space changed",
+                m.latent_checkpoint
+            )));
+        }
+        Ok(())
+    }
+
     /// Everything `policy.json` records (normalisers, step, hashes).
     pub fn info(&self) -> &PolicyInfo {
         &self.info

@@ -86,6 +86,9 @@ fn checkpoint_round_trip_gives_identical_actions() {
     let (mut a, _) = train_policy(&eps, &with_steps(tiny(), 8), meta(), dir.path(), &mut quiet()).unwrap();
     let mut b = Policy::load(dir.path()).unwrap();
     assert_eq!(b.meta(), &meta());
+    b.expect("latent", "test-latent").unwrap();
+    assert!(b.expect("latent", "other").unwrap_err().to_string().contains("`test-latent`"));
+    assert!(b.expect("contact-slots", "test-latent").is_err());
     for p in [&mut a, &mut b] {
         p.reset(7);
     }
