@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{contacts_at, extract, trajectory_scores, Extraction, K_TRAJ_MAX};
+use super::{contacts_at, extract_with, trajectory_scores, Extraction, K_TRAJ_MAX};
 use crate::embodiment::Embodiment;
 use crate::geometry::{default_cache_dir, SurfaceGraph, Template};
 use crate::io::{safetensors_bytes, write_atomic, Tensor, TensorFile};
@@ -110,18 +110,24 @@ pub fn default_labels_path(demos: &Path) -> PathBuf {
     demos.with_extension("labels.safetensors")
 }
 
-/// Extraction of one episode (scores, then [`extract`]); `None` when it has no contact.
-pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode) -> Option<Extraction> {
+/// Extraction of one episode (scores, then [`super::extract_with`]); `None` when it has no contact.
+pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, slots: Option<usize>) -> Option<Extraction> {
     let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
     let clouds: Vec<Vec<[f64; 3]>> = ep.frames.iter().map(|f| f.cloud.clone()).collect();
     let scores = trajectory_scores(template, &body.model, &qs, &clouds);
-    extract(template, graph, &scores)
+    extract_with(template, graph, &scores, slots)
 }
 
 /// Labels the demonstrations `demos_path` (recorded by `kite demo`) with psi of the
 /// latent checkpoint `latent`; the task file is `task_path`, or `tasks/<task>.yaml`.
 /// `progress(done, total)` per episode.
 pub fn label_demos(demos_path: &Path, latent: &Path, task_path: Option<&Path>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+    label_demos_with(demos_path, latent, task_path, None, progress)
+}
+
+/// [`label_demos`] with `slots` contact slots per trajectory instead of K_traj
+/// (the w/o-Latent ablation, appendix B.2); `None`: K_traj.
+pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     let demos = read_demos(demos_path).map_err(input)?;
     let default_task = PathBuf::from("tasks").join(format!("{}.yaml", demos.task));
     let task_path = task_path.unwrap_or(&default_task);
@@ -132,11 +138,14 @@ pub fn label_demos(demos_path: &Path, latent: &Path, task_path: Option<&Path>, p
     let body_path = task.body_path(&demos.source).map_err(input)?;
     let bytes = std::fs::read(demos_path).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
     let demos_sha256 = format!("{:x}", Sha256::digest(&bytes));
-    label(&demos, demos_path, &demos_sha256, &body_path, latent, progress)
+    label(&demos, demos_path, &demos_sha256, &body_path, latent, slots, progress)
 }
 
 /// [`label_demos`] on demonstrations already read.
-pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &Path, latent: &Path, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &Path, latent: &Path, slots: Option<usize>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+    if slots.is_some_and(|k| !(2..=K_TRAJ_MAX).contains(&k)) {
+        return Err(input(format!("{slots:?} contact slots; expected 2 to {K_TRAJ_MAX}")));
+    }
     let body = Embodiment::load(body_path).map_err(input)?;
     let names: Vec<String> = body.model.layout.slots.iter().map(|s| s.name.clone()).collect();
     if !demos.slot_names.is_empty() && demos.slot_names != names {
@@ -161,7 +170,7 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &P
                 return Err(input(format!("{}: episode {} step {}: q (or q_target) has {} values, {} has {}", demos_path.display(), ep.episode, f.step, f.q.len(), body_path.display(), body.model.layout.dim())));
             }
         }
-        match extract_episode(&template, &body, &graph, ep) {
+        match extract_episode(&template, &body, &graph, ep, slots) {
             None => discarded.push(ep.episode),
             Some(x) => {
                 let contacts: Vec<Vec<[f64; 6]>> = ep.frames.iter().map(|f| contacts_at(&template, &body.model, &f.q, &x.indices)).collect();

@@ -129,6 +129,12 @@ pub fn trajectory_scores(template: &Template, model: &KinematicModel, qs: &[Vec<
 /// (appendix A.2.1; the rules are in the module docs). `None`: no candidate at
 /// any frame (the trajectory is discarded).
 pub fn extract(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>]) -> Option<Extraction> {
+    extract_with(template, graph, scores, None)
+}
+
+/// [`extract`] with the number of clusters fixed to `slots` instead of K_traj (the
+/// w/o-Latent ablation's fixed contact slots, appendix B.2); `None`: K_traj.
+pub fn extract_with(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>], slots: Option<usize>) -> Option<Extraction> {
     let r = template.len();
     let mut summed = vec![0.0; r];
     let mut components = 0usize;
@@ -152,7 +158,7 @@ pub fn extract(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>]) -
     let pooled: Vec<usize> = (0..r).filter(|&i| summed[i] > 0.0).collect();
     let positions: Vec<Point3<f64>> = pooled.iter().map(|&i| template.canonical_positions[i]).collect();
     let weights: Vec<f64> = pooled.iter().map(|&i| summed[i]).collect();
-    let clusters = kmeans(&positions, &weights, k_traj);
+    let clusters = kmeans(&positions, &weights, slots.unwrap_or(k_traj));
     let best_in = |members: &[usize]| -> usize {
         // Members are positions in `pooled`, ascending; strict > keeps the lower index on ties.
         let mut b = members[0];
@@ -174,6 +180,17 @@ pub fn extract(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>]) -
         reps = vec![pooled[first], pooled[second]];
     } else {
         reps.sort_unstable();
+    }
+    // Fixed slots and fewer clusters than slots (fewer distinct pooled points):
+    // the best-scored remaining pooled indices fill the rest, repeating when none is left.
+    if let Some(k) = slots {
+        let mut rest: Vec<usize> = (0..pooled.len()).filter(|&m| !reps.contains(&pooled[m])).collect();
+        rest.sort_by(|&a, &b| weights[b].total_cmp(&weights[a]).then(a.cmp(&b)));
+        let mut rest = rest.into_iter();
+        while reps.len() < k {
+            reps.push(rest.next().map(|m| pooled[m]).unwrap_or(reps[0]));
+        }
+        reps.truncate(k);
     }
     Some(Extraction {
         summed_scores: reps.iter().map(|&i| summed[i]).collect(),

@@ -30,6 +30,7 @@ use crate::contact::labels::{checkpoint_id, label_demos, Labels};
 use crate::embodiment::Embodiment;
 use crate::geometry::surface::SurfaceProbe;
 use crate::plugin::runtime::RuntimeDecoder;
+use crate::runtime::policy::PolicyIntents;
 use crate::runtime::{run_episode, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
 use crate::sim::success::SuccessDetector;
 use crate::sim::{Backend, MujocoBackend, Task};
@@ -60,10 +61,11 @@ pub struct EpisodeResult {
     pub steps: usize,
     pub source_frames: usize,
     /// Mean over steps of the mean distance (mm) from the requested contacts to the
-    /// target's surface at the decoded (commanded) q: the decoder's share of the error.
-    pub decoder_contact_mm: f64,
+    /// target's surface at the decoded (commanded) q: the decoder's share of the
+    /// error (Oracle Intent only: the requested contacts are known there).
+    pub decoder_contact_mm: Option<f64>,
     /// The same at the measured q after the step: decoder and tracking together.
-    pub measured_contact_mm: f64,
+    pub measured_contact_mm: Option<f64>,
     /// Mean over steps of |base translation measured - commanded| (mm), floating bases only.
     pub tracking_base_mm: f64,
     /// Mean over steps of the largest |joint measured - commanded| (rad or m).
@@ -103,11 +105,15 @@ impl CellResult {
     fn mean(&self, f: impl Fn(&EpisodeResult) -> f64) -> f64 {
         self.episodes.iter().map(f).sum::<f64>() / self.episodes.len().max(1) as f64
     }
-    pub fn mean_decoder_contact_mm(&self) -> f64 {
-        self.mean(|e| e.decoder_contact_mm)
+    fn mean_of(&self, f: impl Fn(&EpisodeResult) -> Option<f64>) -> Option<f64> {
+        let v: Vec<f64> = self.episodes.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     }
-    pub fn mean_measured_contact_mm(&self) -> f64 {
-        self.mean(|e| e.measured_contact_mm)
+    pub fn mean_decoder_contact_mm(&self) -> Option<f64> {
+        self.mean_of(|e| e.decoder_contact_mm)
+    }
+    pub fn mean_measured_contact_mm(&self) -> Option<f64> {
+        self.mean_of(|e| e.measured_contact_mm)
     }
     pub fn mean_tracking_base_mm(&self) -> f64 {
         self.mean(|e| e.tracking_base_mm)
@@ -176,6 +182,47 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
             crate::plugin::runtime::short(&latent_id)
         )));
     }
+    let jobs: Vec<Job> = labels.episodes.iter().map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts) }).collect();
+    let mut source = LabelIntents::new("held-out labels", labels.clone())?;
+    let cell = Cell { mode: "oracle", source: &labels.meta.source, target, discarded: labels.meta.discarded.len() };
+    rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
+}
+
+/// Rolls out pi (a `kite retarget-policy` checkpoint) composed with `target`'s decoder on
+/// the scenes of the first `episodes` held-out source episodes (seeds from
+/// [`HELD_OUT_DEMO_SEED`]): mode `full` for a latent policy, `no-latent` for a contact-slots one.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &Path, episodes: usize, decoder_iterations: usize, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    let mut source = PolicyIntents::load(policy_dir, latent)?;
+    let info = source.info().clone();
+    if info.task != task.name() {
+        return Err(input(format!("{}: a policy for task `{}`, not `{}`", policy_dir.display(), info.task, task.name())));
+    }
+    let mode = if info.target_kind == "latent" { "full" } else { "no-latent" };
+    let jobs: Vec<Job> = (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None }).collect();
+    let cell = Cell { mode, source: &info.source, target, discarded: 0 };
+    rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
+}
+
+/// One rollout to run: the scene's seed and, for Oracle Intent, the requested contacts per source frame.
+struct Job<'a> {
+    episode: usize,
+    seed: u64,
+    contacts: Option<&'a [Vec<[f64; 6]>]>,
+}
+
+struct Cell<'a> {
+    mode: &'a str,
+    source: &'a str,
+    target: &'a str,
+    discarded: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usize, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    let latent_id = checkpoint_id(latent).map_err(input)?;
+    let target = cell.target;
     let target_yaml = task.body_path(target).map_err(input)?;
     if decoder_iterations == 0 {
         return Err(input("decoder iterations must be at least 1"));
@@ -184,7 +231,7 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
     let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations };
     let body = Embodiment::load(&target_yaml).map_err(input)?;
     let probe = SurfaceProbe::new(&body);
-    let mut env = MujocoBackend::with_body(&task, body.clone()).map_err(input)?;
+    let mut env = MujocoBackend::with_body(task, body.clone()).map_err(input)?;
     let mut writer = match record {
         Some(p) => Some(McapWriter::create(p).map_err(input)?),
         None => None,
@@ -193,50 +240,46 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
     let max_steps = task.spec.max_steps;
     let base = body.model.layout.base == crate::embodiment::BaseKind::Floating;
     let joint_slots: Vec<usize> = body.model.layout.slots.iter().enumerate().filter(|(_, s)| s.joint.is_some()).map(|(i, _)| i).collect();
-    let mut results = Vec::with_capacity(labels.episodes.len());
+    let mut results: Vec<EpisodeResult> = Vec::with_capacity(jobs.len());
     let mut successes = 0;
-    for (n, ep) in labels.episodes.iter().enumerate() {
-        let seed = ep.meta.seed;
+    let stride = max_steps + 1;
+    for (n, job) in jobs.iter().enumerate() {
+        let seed = job.seed;
         // The detector needs the object's state at reset; reset is deterministic in
         // the seed, and run_episode resets again to exactly this state.
         env.reset(seed).map_err(input)?;
         let initial = MujocoBackend::object_state(&env);
-        let mut detector = SuccessDetector::new(&task, &initial);
-        let mut source = LabelIntents::one(ep.clone());
+        let mut detector = SuccessDetector::new(task, &initial);
         let mut diag = Diagnostics::default();
-        let stride = max_steps + 1;
         let mut on_step = |b: &mut dyn Backend, r: &StepRecord| -> Result<bool, RuntimeError> {
-            let frame = (r.step + 1).min(ep.z.len() - 1);
-            let contacts = &ep.contacts[frame];
             let q_after = b.q();
             diag.steps += 1;
-            diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
-            diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
+            let requested = job.contacts.map(|c| &c[(r.step + 1).min(c.len() - 1)]);
+            if let Some(contacts) = requested {
+                diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
+                diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
+            }
             if base {
                 diag.base_mm += 1000.0 * (0..3).map(|i| (q_after[i] - r.q_command[i]).powi(2)).sum::<f64>().sqrt();
             }
             diag.joint += joint_slots.iter().map(|&s| (q_after[s] - r.q_command[s]).abs()).fold(0.0, f64::max);
             let state = b.object_state().ok_or_else(|| RuntimeError::Callback("the backend reports no object state".into()))?;
             let done = detector.update(&state);
-            tracing::debug!(
-                "episode {n} step {} (source frame {frame}): base {:?} m, decoder contact error {:.1} mm, object at {:?} m",
-                r.step,
-                q_after.get(..3),
-                contact_distance_mm(&body, &probe, &r.q_command, contacts),
-                state.pos_m
-            );
+            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m", r.step, q_after.get(..3), state.pos_m);
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
-                let pts: Vec<[f32; 3]> = contacts.iter().map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
-                w.point_cloud("/intent/contacts", t, "world", &pts, None).map_err(|e| RuntimeError::Callback(e.to_string()))?;
-                let msg = serde_json::json!({"episode": n, "step": r.step, "q": q_after, "q_command": r.q_command, "source_frame": frame, "object_pos_m": state.pos_m});
+                if let Some(contacts) = requested {
+                    let pts: Vec<[f32; 3]> = contacts.iter().map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
+                    w.point_cloud("/intent/contacts", t, "world", &pts, None).map_err(|e| RuntimeError::Callback(e.to_string()))?;
+                }
+                let msg = serde_json::json!({"episode": n, "step": r.step, "q": q_after, "q_command": r.q_command, "object_pos_m": state.pos_m});
                 w.json("/target/q", "kite.TargetRollout", ROLLOUT_SCHEMA, t, &msg).map_err(|e| RuntimeError::Callback(e.to_string()))?;
             }
             Ok(!done)
         };
         // A rollout that fails in the backend (e.g. the hand hides the object from
         // both cameras) is a failed episode with its reason, not the end of the table.
-        let (steps, holds, error) = match run_episode(&mut env, &mut source, &decoder, seed, max_steps, &mut on_step) {
+        let (steps, holds, error) = match run_episode(&mut env, source, &decoder, seed, max_steps, &mut on_step) {
             Ok(o) => (o.steps, o.holds, None),
             Err(e @ (RuntimeError::Backend { .. } | RuntimeError::Stalled { .. })) => (diag.steps, 0, Some(e.to_string())),
             Err(e) => return Err(e.into()),
@@ -244,36 +287,36 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
         let k = diag.steps.max(1) as f64;
         let success = detector.succeeded() && error.is_none();
         successes += success as usize;
+        if let Some(w) = writer.as_mut() {
+            let t = (((n * stride + steps) as f64) * task.spec.control_period_s * 1e9).round() as u64;
+            let msg = serde_json::json!({"task": task.name(), "mode": cell.mode, "source": cell.source, "target": target, "episode": n, "seed": seed, "success": success, "steps": steps, "error": error});
+            w.json("/episode", "kite.RolloutEpisode", EPISODE_SCHEMA, t, &msg).map_err(input)?;
+        }
         results.push(EpisodeResult {
-            episode: ep.meta.episode,
+            episode: job.episode,
             seed,
             success,
             steps,
-            source_frames: ep.z.len(),
-            decoder_contact_mm: diag.decoder_mm / k,
-            measured_contact_mm: diag.measured_mm / k,
+            source_frames: job.contacts.map(<[_]>::len).unwrap_or(0),
+            decoder_contact_mm: job.contacts.map(|_| diag.decoder_mm / k),
+            measured_contact_mm: job.contacts.map(|_| diag.measured_mm / k),
             tracking_base_mm: diag.base_mm / k,
             tracking_joint: diag.joint / k,
             holds,
             error,
         });
-        if let Some(w) = writer.as_mut() {
-            let t = (((n * stride + steps) as f64) * task.spec.control_period_s * 1e9).round() as u64;
-            let msg = serde_json::json!({"task": task.name(), "source": labels.meta.source, "target": target, "episode": n, "seed": seed, "success": success, "steps": steps, "error": results.last().and_then(|r: &EpisodeResult| r.error.clone())});
-            w.json("/episode", "kite.RolloutEpisode", EPISODE_SCHEMA, t, &msg).map_err(input)?;
-        }
-        progress(n + 1, labels.episodes.len(), successes);
+        progress(n + 1, jobs.len(), successes);
     }
     if let Some(w) = writer {
         w.finish().map_err(input)?;
     }
     Ok(CellResult {
-        mode: "oracle".into(),
+        mode: cell.mode.to_string(),
         task: task.name().to_string(),
-        source: labels.meta.source.clone(),
+        source: cell.source.to_string(),
         target: target.to_string(),
         episodes: results,
-        discarded: labels.meta.discarded.len(),
+        discarded: cell.discarded,
         wall_s: start.elapsed().as_secs_f64(),
         latent_id,
         decoder_iterations,

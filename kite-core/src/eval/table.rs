@@ -88,6 +88,10 @@ fn paper_for(mode: &str, r: &CellResult) -> Option<f64> {
     TABLE1.iter().position(|&(t, s, g)| t == r.task && s == r.source && g == r.target).map(|i| row[i])
 }
 
+fn opt(v: Option<f64>, decimals: usize) -> String {
+    v.map(|v| format!("{v:.decimals$}")).unwrap_or_else(|| "-".into())
+}
+
 /// Markdown of the cells (Table 1 cells first, then any others) with the paper's figure beside ours.
 pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
     let mut s = String::new();
@@ -97,7 +101,7 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
         let paper = paper_for(mode, r).map(|p| format!("{p:.0}%")).unwrap_or_else(|| "-".into());
         let _ = writeln!(
             s,
-            "| {} | {} -> {} | **{:.0}%** ({}/{}) | {} | {} | {:.1} | {:.1} | {:.2} | {:.0} |",
+            "| {} | {} -> {} | **{:.0}%** ({}/{}) | {} | {} | {} | {} | {:.2} | {:.0} |",
             short_task(&r.task),
             short_body(&r.source),
             short_body(&r.target),
@@ -106,8 +110,8 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
             r.episodes.len(),
             r.episodes.len(),
             paper,
-            r.mean_decoder_contact_mm(),
-            r.mean_measured_contact_mm(),
+            opt(r.mean_decoder_contact_mm(), 1),
+            opt(r.mean_measured_contact_mm(), 1),
             r.mean_tracking_base_mm(),
             r.episodes_per_min()
         );
@@ -122,15 +126,15 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{:.3},{:.3},{:.3},{:.2},{},{},{}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{:.3},{:.2},{},{},{}",
             r.task,
             r.source,
             r.target,
             r.episodes.len(),
             r.successes(),
             r.success_pct(),
-            r.mean_decoder_contact_mm(),
-            r.mean_measured_contact_mm(),
+            r.mean_decoder_contact_mm().map(|v| format!("{v:.3}")).unwrap_or_default(),
+            r.mean_measured_contact_mm().map(|v| format!("{v:.3}")).unwrap_or_default(),
             r.mean_tracking_base_mm(),
             r.episodes_per_min(),
             r.discarded,

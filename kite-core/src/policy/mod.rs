@@ -37,6 +37,7 @@ pub mod ema;
 pub mod infer;
 pub mod model;
 pub mod recipe;
+pub mod retarget;
 pub mod synthetic;
 pub mod train;
 

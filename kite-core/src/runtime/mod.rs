@@ -27,6 +27,7 @@
 //! layout (floating base: world translation in metres, 6D rotation; then joints
 //! in radians or metres), time in seconds since reset.
 
+pub mod policy;
 pub mod run;
 pub mod wuji;
 
