@@ -266,3 +266,60 @@ impl<'a> Dataset<'a> {
         b
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn identity() -> Normaliser {
+        // [-1, 1] per axis: normalisation is the identity.
+        Normaliser { min: vec![-1.0; 3], max: vec![1.0; 3] }
+    }
+
+    #[test]
+    fn downsampling_picks_distinct_points_of_the_cloud() {
+        let cloud: Vec<[f32; 3]> = (0..100).map(|i| [i as f32 / 100.0, 0.0, 0.0]).collect();
+        let mut out = Vec::new();
+        prepare_cloud(&cloud, 40, &identity(), None, &mut step_rng(0, 0), &mut out);
+        assert_eq!(out.len(), 40 * 3);
+        let mut xs: Vec<i64> = out.chunks(3).map(|p| (p[0] * 100.0).round() as i64).collect();
+        xs.sort();
+        xs.dedup();
+        assert_eq!(xs.len(), 40, "no point twice");
+        assert!(xs.iter().all(|&x| (0..100).contains(&x)));
+        let mut again = Vec::new();
+        prepare_cloud(&cloud, 40, &identity(), None, &mut step_rng(0, 0), &mut again);
+        assert_eq!(out, again, "seeded");
+    }
+
+    #[test]
+    fn augmentation_adds_noise_of_the_configured_size() {
+        let cloud = vec![[0.0f32; 3]; 4000];
+        let a = AugmentConfig { point_noise_std_m: 0.003, outlier_fraction: 0.01, outlier_std_m: 0.1 };
+        let mut out = Vec::new();
+        prepare_cloud(&cloud, 4000, &identity(), Some(&a), &mut step_rng(1, 0), &mut out);
+        let d: Vec<f32> = out.chunks(3).map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).collect();
+        let outliers = d.iter().filter(|&&r| r > 0.03).count();
+        // 1% outliers of 0.1 m (expected 40; their radius exceeds 3 cm with high probability).
+        assert!((15..80).contains(&outliers), "{outliers} outliers");
+        let inliers: Vec<f32> = d.iter().copied().filter(|&r| r <= 0.03).collect();
+        let rms = (inliers.iter().map(|r| r * r).sum::<f32>() / inliers.len() as f32 / 3.0).sqrt();
+        assert!((rms - 0.003).abs() < 0.0003, "per-axis rms {rms}");
+        let mut clean = Vec::new();
+        prepare_cloud(&cloud, 4000, &identity(), Some(&AugmentConfig::default()), &mut step_rng(1, 0), &mut clean);
+        assert!(clean.iter().all(|&v| v == 0.0), "off by default");
+    }
+
+    #[test]
+    fn normaliser_maps_limits_to_unit_range_and_back() {
+        let rows = [vec![0.0f32, 5.0, 2.0], vec![10.0, 5.0, -2.0]];
+        let n = Normaliser::fit(3, rows.iter().map(|r| r.as_slice()));
+        let mut y = Vec::new();
+        n.normalise_into(&[0.0, 5.0, 2.0, 10.0, 5.0, -2.0], &mut y);
+        assert_eq!(y, vec![-1.0, 0.0, 1.0, 1.0, 0.0, -1.0], "constant dimensions map to 0");
+        let back = n.denormalise(&y);
+        for (a, b) in back.iter().zip([0.0, 5.0, 2.0, 10.0, 5.0, -2.0]) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
+}
