@@ -236,13 +236,13 @@ impl PolicyRecipe {
         if !(t.lr.is_finite() && t.lr > 0.0) {
             return Err(format!("`train.lr` ({}) must be positive", t.lr));
         }
-        if !(t.weight_decay.is_finite() && t.weight_decay >= 0.0) || !(t.eps.is_finite() && t.eps > 0.0) {
+        if !(t.weight_decay.is_finite() && t.weight_decay >= 0.0 && t.eps.is_finite() && t.eps > 0.0) {
             return Err("`train.weight_decay` must be non-negative and `train.eps` positive".into());
         }
         if !t.betas.iter().all(|b| (0.0..1.0).contains(b)) {
             return Err(format!("`train.betas` ({:?}) must lie in [0, 1)", t.betas));
         }
-        if !(t.ema.power.is_finite() && t.ema.power > 0.0) || !(0.0..=1.0).contains(&t.ema.max_value) {
+        if !(t.ema.power.is_finite() && t.ema.power > 0.0 && (0.0..=1.0).contains(&t.ema.max_value)) {
             return Err("`train.ema.power` must be positive and `train.ema.max_value` in [0, 1]".into());
         }
         let a = &self.augment;
