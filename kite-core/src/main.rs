@@ -225,6 +225,33 @@ enum Cmd {
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
         #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
+        /// Modes full and no-latent: policies are <policy-root>/<task>/<latent|contact-slots>/.
+        #[arg(long, default_value = "out/policy")]
+        policy_root: PathBuf,
+    },
+    /// Train the latent policy pi for a task from source demonstrations, on the current Z (paper Sec. 3.4).
+    ///
+    /// Labels the demonstrations with the latent checkpoint's psi (contact extraction,
+    /// appendix A.2.1) and trains the iDP3-style policy on (o_t, z_{t-1}, z_t). Run it
+    /// again after `kite onboard` changed the latent space.
+    RetargetPolicy {
+        /// Task YAML (tasks/cube_pick.yaml, ...).
+        #[arg(long)]
+        task: PathBuf,
+        /// Source demonstrations recorded by `kite demo` (MCAP).
+        #[arg(long)]
+        demos: PathBuf,
+        #[arg(long, default_value = "out/latent/default/checkpoint")]
+        latent: PathBuf,
+        /// Policy recipe (default: the embedded recipes/policy/default.yaml).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// latent (KITE) or contact-slots (the w/o-Latent ablation, appendix B.2).
+        #[arg(long, default_value = "latent")]
+        target: String,
+        /// Output checkpoint directory (default out/policy/<task>/<target>).
+        #[arg(short, long)]
+        out: Option<PathBuf>,
     },
     /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
     DemoRates {
@@ -257,10 +284,13 @@ enum Cmd {
         /// Record every step to an MCAP file (Foxglove).
         #[arg(long, value_name = "OUT.mcap")]
         record: Option<PathBuf>,
-        /// A trained policy checkpoint.
-        #[arg(long, value_name = "CHECKPOINT", conflicts_with_all = ["intents", "dev_zero_intent"])]
+        /// A trained policy checkpoint (`kite retarget-policy`).
+        #[arg(long, value_name = "CHECKPOINT", conflicts_with_all = ["intents", "dev_zero_intent"], requires = "latent")]
         policy: Option<PathBuf>,
-        /// Recorded oracle intent labels (replayed open-loop).
+        /// With --policy: the latent checkpoint the policy and the plugin belong to.
+        #[arg(long, value_name = "CHECKPOINT")]
+        latent: Option<PathBuf>,
+        /// Recorded oracle intent labels (`kite label`); run with the demonstrations' --seed.
         #[arg(long, value_name = "LABELS", conflicts_with = "dev_zero_intent")]
         intents: Option<PathBuf>,
         /// Development: the zero intent at every step (exercises the loop without a policy).
@@ -484,7 +514,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Label { demos, latent, task, out } => cli_label(&demos, &latent, task.as_deref(), out),
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations),
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations, policy_root } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations, &policy_root),
+        Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 if task.as_deref().is_some_and(|x| x != *t) {
@@ -514,10 +545,10 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud } => {
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud } => {
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
-                (Some(p), _, _) => IntentSpec::Policy(p),
+                (Some(p), _, _) => IntentSpec::Policy { policy: p, latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))? },
                 (None, Some(l), _) => IntentSpec::Intents(l),
                 (None, None, true) => IntentSpec::DevZero,
                 (None, None, false) => bail!("kite run needs an intent source: --policy CHECKPOINT or --intents LABELS"),
@@ -848,7 +879,7 @@ fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&st
 }
 
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, decoder_iterations: usize) -> Result<()> {
+fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, decoder_iterations: usize, policy_root: &std::path::Path) -> Result<()> {
     use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
     let mut cells: Vec<Cell> = match (task, source, target) {
         (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
@@ -860,7 +891,7 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
         cells.extend(cell_list(&SELF_CELLS));
     }
     let stem = if cells.len() == 1 { format!("{}_{}_{}", cells[0].task, cells[0].source, cells[0].target) } else { "table".to_string() };
-    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations };
+    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, policy_root };
     let pb = progress_bar(episodes as u64, "episodes");
     let start = std::time::Instant::now();
     let results = kite_core::eval::run_plan(&plan, &mut |i, n, what, done, total, ok| {
@@ -872,6 +903,24 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
     print!("{}", kite_core::eval::table::markdown(mode, &results));
     let dir = out.join(mode);
     println!("{} cells, {} episodes in {:.1} s -> {}/{stem}.md, .csv, .png", results.len(), results.iter().map(|r| r.episodes.len()).sum::<usize>(), start.elapsed().as_secs_f64(), dir.display());
+    Ok(())
+}
+
+fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::path::Path, recipe: Option<&std::path::Path>, target: &str, out: Option<PathBuf>) -> Result<()> {
+    use kite_core::policy::retarget::{retarget_policy, RetargetOptions};
+    let recipe = kite_core::policy::PolicyRecipe::load_or_default(recipe)?;
+    let name = kite_core::sim::Task::load(task)?.name().to_string();
+    let out = out.unwrap_or_else(|| PathBuf::from("out/policy").join(&name).join(target));
+    let pb = progress_bar(0, "labelling");
+    let opts = RetargetOptions { task_path: task, demos, latent, recipe: &recipe, out_dir: &out, target_kind: target };
+    let (report, info) = retarget_policy(&opts, &mut |stage, done, total, loss| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+        pb.set_message(if loss.is_finite() { format!("{stage} (loss {loss:.4})") } else { stage.to_string() });
+    })?;
+    pb.finish_and_clear();
+    println!("{name}: pi ({target}) trained on {} demonstrations of {} ({} frames, {} discarded without contact), latent {} ({})", info.episodes, info.source, info.frames, info.discarded, latent.display(), kite_core::plugin::runtime::short(&info.latent_id));
+    println!("  {} steps in {:.1} s ({:.2} steps/s), final loss {:.4} -> {}", report.total_steps, report.seconds, report.steps_per_s, report.final_loss, out.display());
     Ok(())
 }
 

@@ -172,11 +172,11 @@ fn runtime_run_drives_the_fake_wuji_hand() {
 }
 
 #[test]
-fn runtime_run_intent_sources_are_selected_by_the_integration_point() {
+fn runtime_run_intent_sources_are_selected_and_missing_files_are_clear_errors() {
     let s = intent_source_from_args(&IntentSpec::DevZero, 7, 3).unwrap();
     assert_eq!(s.z_dim(), Some(7));
-    for spec in [IntentSpec::Policy("ckpt".into()), IntentSpec::Intents("labels.json".into())] {
-        let e = intent_source_from_args(&spec, 7, 3).err().expect("not integrated yet").to_string();
-        assert!(e.contains("not available in this build yet") && e.contains("intent_source_from_args"), "{e}");
-    }
+    let e = intent_source_from_args(&IntentSpec::Policy { policy: "no-such-ckpt".into(), latent: "no-such-latent".into() }, 7, 3).err().expect("missing policy").to_string();
+    assert!(e.contains("no-such-ckpt"), "{e}");
+    let e = intent_source_from_args(&IntentSpec::Intents("no-such-labels.safetensors".into()), 7, 3).err().expect("missing labels").to_string();
+    assert!(e.contains("no-such-labels.safetensors"), "{e}");
 }

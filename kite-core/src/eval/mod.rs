@@ -328,7 +328,7 @@ const EPISODE_SCHEMA: &str = r#"{"title":"kite.RolloutEpisode","type":"object","
 
 /// What to evaluate: mode, cells, and where things are.
 pub struct EvalPlan<'a> {
-    /// `oracle` (policy modes come with the policy).
+    /// `oracle`, `full` or `no-latent`.
     pub mode: &'a str,
     pub cells: Vec<table::Cell>,
     /// Held-out source episodes per cell.
@@ -344,6 +344,8 @@ pub struct EvalPlan<'a> {
     pub table_stem: &'a str,
     /// Decoder applications per control step ([`IteratedDecoder`]).
     pub decoder_iterations: usize,
+    /// Policies (`full`, `no-latent`) are `<policy_root>/<task>/<latent|contact-slots>/`.
+    pub policy_root: &'a Path,
 }
 
 /// Progress of a plan: (cell index, cells, what is happening, episodes done, episodes total, successes).
@@ -352,21 +354,40 @@ pub type PlanProgress<'a> = &'a mut dyn FnMut(usize, usize, &str, usize, usize, 
 /// Runs every cell of `plan` (held-out demonstrations and labels first, reused
 /// when present), writes `<cell>.json` per cell and the table files, and returns the cells.
 pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<CellResult>, EvalError> {
-    if plan.mode != "oracle" {
-        return Err(input(format!("mode `{}`: this build evaluates `oracle`; `full` and `no-latent` need the policy (kite retarget-policy)", plan.mode)));
-    }
+    let policy_kind = match plan.mode {
+        "oracle" => None,
+        "full" => Some("latent"),
+        "no-latent" => Some("contact-slots"),
+        other => return Err(input(format!("mode `{other}`; expected oracle, full or no-latent"))),
+    };
     let dir = plan.out_dir.join(plan.mode);
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let mut results = Vec::new();
     let n = plan.cells.len();
     for (i, c) in plan.cells.iter().enumerate() {
         let task_path = plan.tasks_dir.join(format!("{}.yaml", c.task));
-        let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
-        let (labels, _) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
         let stem = format!("{}_{}_{}", c.task, c.source, c.target);
         let record = plan.record.then(|| dir.join(format!("{stem}.mcap")));
         let what = format!("{} {} -> {}: rollouts", c.task, c.source, c.target);
-        let r = eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+        let r = match policy_kind {
+            None => {
+                let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
+                let (labels, _) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+                eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+            }
+            Some(kind) => {
+                let policy_dir = plan.policy_root.join(&c.task).join(kind);
+                if !policy_dir.join(crate::policy::retarget::RETARGET_FILE).exists() {
+                    return Err(input(format!(
+                        "{}: no {kind} policy for {}; train it first: kite retarget-policy --task {} --demos <source demonstrations> --target {kind}",
+                        policy_dir.display(),
+                        c.task,
+                        task_path.display()
+                    )));
+                }
+                eval_policy(&task_path, &c.target, &policy_dir, plan.latent, plan.episodes, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+            }
+        };
         let json = serde_json::to_string_pretty(&r).map_err(input)?;
         crate::io::write_atomic(&dir.join(format!("{stem}.json")), json.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
         results.push(r);

@@ -220,8 +220,9 @@ impl BackendKind {
 /// Where `kite run`'s intents come from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum IntentSpec {
-    /// A trained policy checkpoint (`--policy`): the policy module's pi.
-    Policy(PathBuf),
+    /// A trained policy checkpoint (`--policy`, from `kite retarget-policy`) and the
+    /// latent checkpoint (`--latent`) it must belong to.
+    Policy { policy: PathBuf, latent: PathBuf },
     /// Recorded oracle intent labels (`--intents`): the paper's Oracle Intent ablation.
     Intents(PathBuf),
     /// Development: the zero intent at every step (`--dev-zero-intent`, hidden):
@@ -237,10 +238,13 @@ pub enum IntentSpec {
 /// announces its latent dimension so that a mismatch is refused before the first step).
 pub fn intent_source_from_args(spec: &IntentSpec, z_dim: usize, max_steps: usize) -> Result<Box<dyn IntentSource>, RuntimeError> {
     match spec {
-        IntentSpec::Policy(p) => Err(RuntimeError::Config(format!(
-            "--policy {}: policy checkpoints are not available in this build yet (the policy module is not integrated; see kite_core::runtime::run::intent_source_from_args)",
-            p.display()
-        ))),
+        IntentSpec::Policy { policy, latent } => {
+            let src = super::policy::PolicyIntents::load(policy, latent)?;
+            if src.z_dim() != Some(z_dim) {
+                return Err(RuntimeError::Dimension(format!("--policy {}: intents of dim {:?}, the plugin's latent space has {z_dim}", policy.display(), src.z_dim())));
+            }
+            Ok(Box::new(src))
+        }
         IntentSpec::Intents(p) => {
             let labels = crate::contact::labels::Labels::load(p).map_err(|e| RuntimeError::Config(e.to_string()))?;
             if labels.meta.z_dim != z_dim {
