@@ -228,6 +228,12 @@ enum Cmd {
         /// Modes full and no-latent: policies are <policy-root>/<task>/<latent|contact-slots>/.
         #[arg(long, default_value = "out/policy")]
         policy_root: PathBuf,
+        /// Oracle, one cell: instead of the evaluation, draw held-out episode N's rollout (PNG) where it ends.
+        #[arg(long, value_name = "N", requires = "task")]
+        picture: Option<usize>,
+        /// With --picture: draw decision step S instead.
+        #[arg(long, value_name = "S", requires = "picture")]
+        picture_step: Option<usize>,
     },
     /// Train the latent policy pi for a task from source demonstrations, on the current Z (paper Sec. 3.4).
     ///
@@ -514,7 +520,15 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Label { demos, latent, task, out } => cli_label(&demos, &latent, task.as_deref(), out),
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations, policy_root } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations, &policy_root),
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, .. } => {
+            let task_path = tasks.join(format!("{task}.yaml"));
+            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, &out, &mut |_, _, _| {})?;
+            let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
+            let step = kite_core::eval::oracle_picture(&task_path, &target, &labels, n, &latent, decoder_iterations, picture_step, &png)?;
+            println!("episode {n} at step {step} -> {}", png.display());
+            Ok(())
+        }
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations, policy_root, .. } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations, &policy_root),
         Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {

@@ -395,3 +395,37 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
     }
     Ok(results)
 }
+
+/// A picture of Oracle-Intent rollout `episode` (index into `labels`' kept
+/// episodes) on `target` at decision step `at_step` (None: where it ended): the
+/// target body, the object's cloud and the requested contacts of that step.
+/// Returns the step drawn.
+#[allow(clippy::too_many_arguments)]
+pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: usize, latent: &Path, decoder_iterations: usize, at_step: Option<usize>, out_png: &Path) -> Result<usize, EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    let ep = labels.episodes.get(episode).ok_or_else(|| input(format!("episode {episode}: the labels keep {} episodes", labels.episodes.len())))?;
+    let target_yaml = task.body_path(target).map_err(input)?;
+    let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
+    let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations.max(1) };
+    let mut env = MujocoBackend::new(&task, target).map_err(input)?;
+    env.reset(ep.meta.seed).map_err(input)?;
+    let mut detector = SuccessDetector::new(&task, &MujocoBackend::object_state(&env));
+    let mut source = LabelIntents::one(ep.clone());
+    let stop = at_step.unwrap_or(usize::MAX);
+    let mut last = 0;
+    let mut on_step = |b: &mut dyn Backend, r: &StepRecord| -> Result<bool, RuntimeError> {
+        last = r.step;
+        let done = b.object_state().is_some_and(|s| detector.update(&s));
+        Ok(!done && r.step < stop)
+    };
+    // A backend failure ends the rollout where it happened; draw that state.
+    match run_episode(&mut env, &mut source, &decoder, ep.meta.seed, task.spec.max_steps, &mut on_step) {
+        Ok(_) | Err(RuntimeError::Backend { .. } | RuntimeError::Stalled { .. }) => {}
+        Err(e) => return Err(e.into()),
+    }
+    let frame = (last + 1).min(ep.contacts.len() - 1);
+    let marks: Vec<[f64; 3]> = ep.contacts[frame].iter().map(|c| [c[0], c[1], c[2]]).collect();
+    let title = format!("{} {} -> {}, episode {} (seed {}), step {last}: {}", task.name(), labels.meta.source, target, ep.meta.episode, ep.meta.seed, if detector.succeeded() { "success" } else { "no success yet" });
+    crate::sim::picture::state_picture(&mut env, &title, &marks, "requested contacts (oracle intent)", out_png).map_err(input)?;
+    Ok(last)
+}

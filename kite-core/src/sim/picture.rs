@@ -49,21 +49,7 @@ pub fn picture(task_path: &Path, body: &str, seed: u64, out_png: &Path) -> Resul
     } else {
         let mut env = MujocoBackend::with_body(&task, emb)?;
         env.reset(seed)?;
-        let links = env.link_positions();
-        let m = &env.body.model;
-        for (l, link) in m.links.iter().enumerate() {
-            if let Some(parent) = link.parent_link(&m.joints) {
-                scene.segments.push(Segment { a: p3(links[parent]), b: p3(links[l]), colour: BODY_RGB, width_px: 2.0 });
-            }
-        }
-        let d = env.data();
-        let model = d.model();
-        for g in 0..model.geom_group().len() {
-            if model.geom_group()[g] == BODY_GEOM_GROUP as i32 {
-                let r = model.geom_rbound()[g];
-                scene.points.push(ScenePoint { p: p3(d.geom_xpos()[g]), colour: BODY_RGB, radius_px: (r * 400.0).clamp(1.5, 8.0) as f32 });
-            }
-        }
+        add_body(&env, &mut scene);
         let (c, _) = env.point_cloud()?;
         c
     };
@@ -81,5 +67,44 @@ pub fn picture(task_path: &Path, body: &str, seed: u64, out_png: &Path) -> Resul
         (body.to_string(), BODY_RGB),
         ("object region".into(), REGION_RGB),
     ];
+    png::render(&scene, &View::ALL, PANEL_PX, out_png).map_err(|e| SimError::in_file(out_png, format!("cannot write the picture: {e}")))
+}
+
+/// The simulated body's links (a skeleton) and its geoms (discs at their centres).
+fn add_body(env: &MujocoBackend, scene: &mut Scene) {
+    let links = env.link_positions();
+    let m = &env.body.model;
+    for (l, link) in m.links.iter().enumerate() {
+        if let Some(parent) = link.parent_link(&m.joints) {
+            scene.segments.push(Segment { a: p3(links[parent]), b: p3(links[l]), colour: BODY_RGB, width_px: 2.0 });
+        }
+    }
+    let d = env.data();
+    let model = d.model();
+    for g in 0..model.geom_group().len() {
+        if model.geom_group()[g] == BODY_GEOM_GROUP as i32 {
+            let r = model.geom_rbound()[g];
+            scene.points.push(ScenePoint { p: p3(d.geom_xpos()[g]), colour: BODY_RGB, radius_px: (r * 400.0).clamp(1.5, 8.0) as f32 });
+        }
+    }
+}
+
+/// Colour of the marks in [`state_picture`].
+pub const MARK_RGB: [u8; 3] = [20, 170, 60];
+
+/// A picture of the scene as it is now (e.g. mid-rollout): the body, the object's
+/// cloud (or none, when no camera sees it), and `marks` (e.g. the requested
+/// contacts, world frame, metres) drawn large under `mark_label`, in four views.
+pub fn state_picture(env: &mut MujocoBackend, title: &str, marks: &[[f64; 3]], mark_label: &str, out_png: &Path) -> Result<()> {
+    let mut scene = Scene { title: title.to_string(), ..Default::default() };
+    add_body(env, &mut scene);
+    let cloud = env.point_cloud().map(|c| c.0).unwrap_or_default();
+    for p in &cloud {
+        scene.points.push(ScenePoint { p: p3(*p), colour: OBJECT_RGB, radius_px: 2.0 });
+    }
+    for m in marks {
+        scene.points.push(ScenePoint { p: p3(*m), colour: MARK_RGB, radius_px: 5.0 });
+    }
+    scene.legend = vec![("object point cloud".into(), OBJECT_RGB), (env.body.model.name.clone(), BODY_RGB), (mark_label.to_string(), MARK_RGB)];
     png::render(&scene, &View::ALL, PANEL_PX, out_png).map_err(|e| SimError::in_file(out_png, format!("cannot write the picture: {e}")))
 }

@@ -74,8 +74,11 @@ impl std::fmt::Debug for McapWriter {
 }
 
 impl McapWriter {
-    /// Start writing `path` (via a temporary file in the same directory).
+    /// Start writing `path` (via a temporary file in the same directory, which is created if missing).
     pub fn create(path: &Path) -> Result<Self, VizError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            fs::create_dir_all(dir).map_err(|e| VizError::io(dir, e))?;
+        }
         let tmp = temp_path_for(path);
         let file = File::create(&tmp).map_err(|e| VizError::io(path, e))?;
         let opts = ::mcap::WriteOptions::new()
