@@ -80,7 +80,7 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     assert_eq!(cell.episodes.len(), 2);
     for e in &cell.episodes {
         assert!(e.steps >= 1 && e.steps <= 120, "{e:?}");
-        assert!(e.decoder_contact_mm.is_finite() && e.measured_contact_mm.is_finite() && e.tracking_base_mm.is_finite(), "{e:?}");
+        assert!(e.decoder_contact_mm.is_some_and(f64::is_finite) && e.measured_contact_mm.is_some_and(f64::is_finite) && e.tracking_base_mm.is_finite(), "{e:?}");
         assert!(e.error.is_none(), "{e:?}");
     }
     assert_eq!(cell.successes(), cell.episodes.iter().filter(|e| e.success).count());
@@ -116,4 +116,41 @@ fn labelling_bad_input_is_a_clear_error() {
     assert!(e.contains("x.mcap") && e.contains("MCAP"), "{e}");
     let e = Labels::load(&not_mcap).unwrap_err().to_string();
     assert!(e.contains("x.mcap") && e.contains("not a labels file"), "{e}");
+}
+
+#[test]
+fn a_retargeted_policy_drives_rollouts_and_belongs_to_its_latent_space() {
+    use kite_core::eval::eval_policy;
+    use kite_core::policy::retarget::{retarget_policy, RetargetInfo, RetargetOptions};
+    use kite_core::policy::PolicyRecipe;
+    use kite_core::runtime::policy::PolicyIntents;
+
+    let work = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(&work.path().join("latent"));
+    let task = root().join("tasks/cube_pick.yaml");
+    let demos = work.path().join("train.mcap");
+    kite_core::sim::demos::record(&task, "robotiq_2f85", 2, 0, &demos, None, &mut |_, _, _| {}).unwrap();
+    let recipe = PolicyRecipe::load(&root().join("recipes/policy/tiny.yaml")).unwrap();
+    for (kind, mode, dim) in [("latent", "full", 32), ("contact-slots", "no-latent", 2 * 6)] {
+        let out = work.path().join(kind);
+        let opts = RetargetOptions { task_path: &task, demos: &demos, latent: &ckpt, recipe: &recipe, out_dir: &out, target_kind: kind };
+        let (report, info) = retarget_policy(&opts, &mut |_, _, _, _| {}).unwrap();
+        assert!(report.total_steps > 0);
+        assert_eq!((info.episodes, info.target_kind.as_str(), info.initial_target.len()), (2, kind, dim));
+        assert_eq!(info.slots, (kind == "contact-slots").then_some(2), "cube: two slots (appendix B.2)");
+        assert_eq!(RetargetInfo::load(&out).unwrap(), info);
+        let cell = eval_policy(&task, "barrett", &out, &ckpt, 1, 1, None, &mut |_, _, _| {}).unwrap();
+        assert_eq!((cell.mode.as_str(), cell.episodes.len()), (mode, 1));
+        assert!(cell.episodes[0].steps >= 1 && cell.episodes[0].decoder_contact_mm.is_none(), "{:?}", cell.episodes[0]);
+    }
+    // Another latent space (a second tiny training, another seed) refuses the policy.
+    let mut r = Recipe::load(&root().join("recipes/tiny.yaml")).unwrap().0;
+    r.seed = 99;
+    let bodies: Vec<Embodiment> = ["robotiq_2f85", "barrett"].iter().map(|n| Embodiment::load(root().join(format!("embodiments/{n}.yaml"))).unwrap()).collect();
+    let templates: Vec<Template> = bodies.iter().map(|b| Template::load_or_build(b, &default_cache_dir()).unwrap().0).collect();
+    let data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
+    let other = work.path().join("other");
+    train::train(&data, &r, &other, Start::Fresh, &|_| {}).unwrap();
+    let e = PolicyIntents::load(&work.path().join("latent"), &Checkpoint::dir(&other)).err().expect("another latent space").to_string();
+    assert!(e.contains("retarget-policy"), "{e}");
 }
