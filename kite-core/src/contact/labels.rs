@@ -253,9 +253,9 @@ impl Labels {
         if meta.format != LABELS_FORMAT {
             return Err(bad(format!("labels format {}; this KITE reads {LABELS_FORMAT}", meta.format)));
         }
-        let (zs, z) = file.f32("z").map_err(|e| bad(e))?;
-        let (cs, c) = file.f32("contacts").map_err(|e| bad(e))?;
-        let (_, frames) = file.i32("frames").map_err(|e| bad(e))?;
+        let (zs, z) = file.f32("z").map_err(&bad)?;
+        let (cs, c) = file.f32("contacts").map_err(&bad)?;
+        let (_, frames) = file.i32("frames").map_err(&bad)?;
         let total: usize = frames.iter().map(|&n| n.max(0) as usize).sum();
         if zs != vec![total, meta.z_dim] || cs != vec![total, K_TRAJ_MAX, ROW] || frames.len() != meta.episodes.len() {
             return Err(bad(format!("tensor shapes z {zs:?}, contacts {cs:?}, {} episodes do not fit {} frames of dim Z {}", frames.len(), total, meta.z_dim)));
