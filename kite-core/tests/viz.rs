@@ -355,10 +355,17 @@ fn mcap_round_trip_and_determinism() {
 #[test]
 fn mcap_errors() {
     let dir = tempfile::tempdir().unwrap();
-    // Missing directory: error names the path, nothing is left behind.
-    let missing = dir.path().join("nope").join("x.mcap");
-    let e = McapWriter::create(&missing).unwrap_err();
-    assert!(e.to_string().contains(&*missing.to_string_lossy()), "{e}");
+    // A missing directory is created; a parent that is a file is an error naming it, and nothing is left behind.
+    let nested = dir.path().join("new").join("x.mcap");
+    McapWriter::create(&nested).unwrap().finish().unwrap();
+    assert!(nested.exists());
+    std::fs::remove_dir_all(dir.path().join("new")).unwrap();
+    let file = dir.path().join("file");
+    std::fs::write(&file, b"x").unwrap();
+    let bad = file.join("x.mcap");
+    let e = McapWriter::create(&bad).unwrap_err();
+    assert!(e.to_string().contains(&*file.to_string_lossy()), "{e}");
+    std::fs::remove_file(&file).unwrap();
     assert!(dir_entries(dir.path()).is_empty());
 
     let path = dir.path().join("x.mcap");

@@ -39,9 +39,11 @@ fn kite_run_drives_mujoco_from_an_onboarded_plugin() {
     // The plugin's body must be in the task.
     let o = run(d, &["run", "--backend", "mujoco", "--plugin", p, "--dev-zero-intent"]);
     assert!(!o.status.success() && stderr(&o).contains("needs --task"), "{}", stderr(&o));
-    // Policies are an integration point, not silently ignored.
+    // A policy needs the latent checkpoint it belongs to; a missing policy is named.
     let o = run(d, &["run", "--backend", "mujoco", "--plugin", p, "--task", "tasks/cube_pick.yaml", "--policy", "ckpt"]);
-    assert!(!o.status.success() && stderr(&o).contains("not available in this build yet"), "{}", stderr(&o));
+    assert!(!o.status.success() && stderr(&o).contains("--latent"), "{}", stderr(&o));
+    let o = run(d, &["run", "--backend", "mujoco", "--plugin", p, "--task", "tasks/cube_pick.yaml", "--policy", "no-such-ckpt", "--latent", "no-such-latent"]);
+    assert!(!o.status.success() && stderr(&o).contains("no-such-ckpt"), "{}", stderr(&o));
 }
 
 #[test]
@@ -56,7 +58,7 @@ fn kite_run_refuses_incomplete_arguments() {
     assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
     let o = run(d, &["run", "--help"]);
     let h = stdout(&o);
-    for opt in ["--backend", "--plugin", "--task", "--episodes", "--seed", "--record", "--fake", "--serial", "--policy", "--intents", "--calibration", "--cloud"] {
+    for opt in ["--backend", "--plugin", "--task", "--episodes", "--seed", "--record", "--fake", "--serial", "--policy", "--latent", "--intents", "--decoder-iterations", "--calibration", "--cloud"] {
         assert!(h.contains(opt), "{opt} missing from `kite run --help`");
     }
     assert!(!h.contains("dev-zero-intent"), "the development source stays hidden");
