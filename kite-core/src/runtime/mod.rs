@@ -43,8 +43,9 @@ pub const MAX_CONSECUTIVE_HOLDS: usize = 10;
 
 /// Decoder applications per control step by default ([`IteratedDecoder`]): with
 /// the CPU-trained decoders one application leaves too much of a moving source's
-/// contact error behind (Oracle Intent, 10 episodes: keyboard Wuji -> Wuji 0/10 with
-/// 1, 10/10 with 4). `--decoder-iterations 1` is the paper's form.
+/// contact error behind (Oracle Intent, 10 episodes, default checkpoint: keyboard
+/// Wuji -> Wuji 6/10 with 1, 8/10 with 2, 10/10 with 4; cube Robotiq -> Wuji 0/10,
+/// 2/10, 4/10). `--decoder-iterations 1` is the paper's form.
 pub const DEFAULT_DECODER_ITERATIONS: usize = 4;
 
 /// Errors of the runtime. Each names the step, the part (source, decoder,
@@ -348,7 +349,8 @@ pub fn run_episode_with(
 /// is commanded: a fixed-point refinement toward the intent. 1 is the paper's
 /// q_{t+1} = g(z_t, q_t); more help a decoder that removes only part of the
 /// contact error per application keep up with a moving source (the CPU-trained
-/// decoders here remove 26-54% per application; see `kite eval-decoder`).
+/// decoders here remove 33-56% of the hands' contact error per application; see
+/// `kite eval-decoder`).
 pub struct IteratedDecoder<'a> {
     pub inner: &'a dyn Decoder,
     pub iterations: usize,
