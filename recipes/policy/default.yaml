@@ -5,10 +5,9 @@
 #
 # Sizing (measured on this 2-core machine, shared with other builds): 4.5
 # training steps/s in a release build (`kite bench policy`, target_dim 96), so
-# the 1500 steps take ~5.5 minutes; 2.9 steps/s in the test profile (1500
-# steps of 100 demonstrations x 100 frames x 256 points in 519 s; the ignored test `policy::tests::default_recipe_trains_within_budget`
-# reproduces it and also checks that the synthetic task is learnt: error 0.31 of
-# predicting the mean). Already at hidden 64, down_dims [64, 128, 256] and
+# the 1500 steps take ~5.5 minutes; `kite retarget-policy` on 100 keyboard
+# demonstrations (8800 frames) took 561 s while other jobs shared the CPU.
+# Already at hidden 64, down_dims [64, 128, 256] and
 # batch 64 (5.1 M parameters, still well below iDP3's widths) it ran at ~0.7
 # steps/s, i.e. ~400 steps in 10 minutes, too few to learn. The PointNet
 # over 2 x 256 points per example dominates the cost, so hidden 32 and batch 32;

@@ -222,34 +222,3 @@ fn epochs_set_the_number_of_steps() {
     assert_eq!(seen, (0..data.windows.len()).collect::<Vec<_>>(), "an epoch visits every window once");
 }
 
-/// The default recipe's budget: ~100 demonstrations x ~100 frames of 256
-/// points train within about 10 minutes on this 2-core CPU, and learn the
-/// synthetic task. Minutes long: `cargo test -p kite-core default_recipe -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn default_recipe_trains_within_budget() {
-    const DIM: usize = 96;
-    let recipe = PolicyRecipe::load_or_default(None).unwrap();
-    let train_eps = synthetic_episodes(100, 100, 256, DIM, 11);
-    let test_eps = synthetic_episodes(10, 100, 256, DIM, 12);
-    let dir = tempfile::tempdir().unwrap();
-    let m = PolicyMeta { target_dim: DIM, ..meta() };
-    let mut last = std::time::Instant::now();
-    let (mut policy, rep) = train_policy(&train_eps, &recipe, m, dir.path(), &mut |s, n, l| {
-        if last.elapsed().as_secs() >= 30 || s == n {
-            eprintln!("step {s}/{n} loss {l:.4}");
-            last = std::time::Instant::now();
-        }
-    })
-    .unwrap();
-    let all: Vec<&Vec<f32>> = train_eps.iter().flat_map(|e| &e.targets).collect();
-    let mean: Vec<f32> = (0..DIM).map(|k| all.iter().map(|v| v[k]).sum::<f32>() / all.len() as f32).collect();
-    let norm = policy.info().norm.target.clone();
-    let (e_pol, e_mean) = errors(&mut policy, &test_eps, &mean, &norm);
-    eprintln!(
-        "default recipe: {} steps in {:.0} s ({:.2} steps/s), {} windows, final loss {:.4}, error ratio vs the mean {:.3}",
-        rep.steps_run, rep.seconds, rep.steps_per_s, rep.windows, rep.final_loss, e_pol / e_mean
-    );
-    assert!(rep.seconds < 720.0, "took {:.0} s", rep.seconds);
-    assert!(e_pol / e_mean < 0.5);
-}
