@@ -244,3 +244,38 @@ fn decoder_jacobian_matches_finite_differences() {
         assert!(worst < 1e-2, "{}: Jacobian off by {worst}", x.body.model.name);
     }
 }
+
+/// burn keeps one process-wide generator and draws parameters lazily: the
+/// same seed must give the same model even while other threads initialise
+/// models (the cause of a CI failure of the resume test above when tests ran
+/// side by side).
+#[test]
+fn same_seed_gives_the_same_model_while_other_threads_initialise_models() {
+    let r = tiny();
+    let f = fam(&["robotiq_2f85", "barrett"]);
+    let d = data(&f, &r);
+    let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+    let alone = tempfile::tempdir().unwrap();
+    train::train(&d, &r, alone.path(), Start::Fresh, &|_| {}).unwrap();
+    let busy = tempfile::tempdir().unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let drawn = std::thread::scope(|s| {
+        let noise = s.spawn(|| {
+            let dev = train::device(r.device).unwrap();
+            let mut n = 0u32;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) || n == 0 {
+                let _ = r.model.init_seeded(&shapes, n as u64, &dev);
+                n += 1;
+            }
+            n
+        });
+        train::train(&d, &r, busy.path(), Start::Fresh, &|_| {}).unwrap();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        noise.join().unwrap()
+    });
+    let (wa, wb) = (weights(alone.path()), weights(busy.path()));
+    let max = wa.iter().zip(&wb).flat_map(|(x, y)| x.1.iter().zip(&y.1).map(|(p, q)| (p - q).abs())).fold(0.0f32, f32::max);
+    println!("{drawn} concurrent initialisations; max weight difference {max:e}");
+    assert!(drawn > 0);
+    assert_eq!(max, 0.0, "the same seed gave different weights while another thread drew random weights");
+}

@@ -214,6 +214,29 @@ pub struct LatentModel {
     pub heads: Vec<BodyHead>,
 }
 
+/// Builds a module whose random weights are a pure function of `seed`.
+///
+/// burn's backends keep one process-wide generator, and parameters are drawn
+/// lazily, on first use. So two trainings in one process (parallel tests, a
+/// library user's threads) would interleave their draws, and the same seed
+/// would not give the same weights. Here the generator is seeded and every
+/// parameter drawn while no other caller can draw. Every model that KITE
+/// trains is built through here.
+pub fn seeded_module<M: Module>(device: &Device, seed: u64, build: impl FnOnce() -> M) -> M {
+    struct Materialise;
+    impl burn::module::ModuleVisitor for Materialise {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let _ = param.val();
+        }
+    }
+    static BACKEND_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _held = BACKEND_RNG.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    device.seed(seed);
+    let module = build();
+    module.visit(&mut Materialise);
+    module
+}
+
 impl ModelConfig {
     pub fn validate(&self) -> Result<(), String> {
         if self.d_model == 0 || self.heads == 0 || self.d_model % self.heads != 0 {
@@ -248,7 +271,7 @@ impl ModelConfig {
         self.z_dim - self.anchor_count() * ANCHOR_FEATURES
     }
 
-    pub fn init_encoder(&self, device: &Device) -> Encoder {
+    fn init_encoder(&self, device: &Device) -> Encoder {
         let d = self.d_model;
         Encoder {
             octaves: self.fourier_octaves,
@@ -267,7 +290,7 @@ impl ModelConfig {
         }
     }
 
-    pub fn init_decoder(&self, device: &Device) -> SharedDecoder {
+    fn init_decoder(&self, device: &Device) -> SharedDecoder {
         let d = self.d_model;
         SharedDecoder {
             octaves: self.fourier_octaves,
@@ -301,7 +324,7 @@ impl ModelConfig {
         }
     }
 
-    pub fn init_head(&self, shape: HeadShape, device: &Device) -> BodyHead {
+    fn init_head(&self, shape: HeadShape, device: &Device) -> BodyHead {
         BodyHead {
             q_in: LinearConfig::new(shape.dof, self.d_model).init(device),
             // Start from "do nothing": the residual heads begin at zero.
@@ -311,12 +334,19 @@ impl ModelConfig {
         }
     }
 
+    /// A model to load weights into: its parameters stay undrawn until first
+    /// use. To train, use [`Self::init_seeded`].
     pub fn init(&self, heads: &[HeadShape], device: &Device) -> LatentModel {
         LatentModel {
             encoder: self.init_encoder(device),
             decoder: self.init_decoder(device),
             heads: heads.iter().map(|&h| self.init_head(h, device)).collect(),
         }
+    }
+
+    /// A model whose random weights are a pure function of `seed` (see [`seeded_module`]).
+    pub fn init_seeded(&self, heads: &[HeadShape], seed: u64, device: &Device) -> LatentModel {
+        seeded_module(device, seed, || self.init(heads, device))
     }
 }
 

@@ -238,10 +238,9 @@ pub fn train(
     progress: &dyn Fn(Progress),
 ) -> Result<(LatentModel, TrainSummary), LatentError> {
     let dev = device(recipe.device)?.autodiff();
-    dev.seed(recipe.seed);
     let family = family_members(data);
     let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
-    let mut model = recipe.model.init(&shapes, &dev).with_stable_ids();
+    let mut model = recipe.model.init_seeded(&shapes, recipe.seed, &dev).with_stable_ids();
     let mut optimizer = AdamConfig::new()
         .with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(recipe.train.weight_decay as f32)))
         .init();

@@ -116,9 +116,8 @@ mod tests {
     #[test]
     fn update_blends_weights_by_the_decay() {
         let dev = Device::flex();
-        dev.seed(3);
-        let a: Linear = LinearConfig::new(3, 2).init(&dev);
-        let b: Linear = LinearConfig::new(3, 2).init(&dev);
+        let a: Linear = crate::latent::model::seeded_module(&dev, 3, || LinearConfig::new(3, 2).init(&dev));
+        let b: Linear = crate::latent::model::seeded_module(&dev, 4, || LinearConfig::new(3, 2).init(&dev));
         let mut ema = Ema::new(&a, cfg());
         ema.update(&b); // step 0: decay 0 -> copy of b
         assert_eq!(weights(&ema.model), weights(&b));

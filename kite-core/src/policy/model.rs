@@ -12,6 +12,8 @@ use burn::nn::{GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, L
 use burn::tensor::activation::{mish, relu};
 use burn::tensor::{Device, Tensor};
 
+use crate::latent::model::seeded_module;
+
 use super::recipe::{EncoderConfig, PolicyRecipe, UnetConfig};
 
 /// Period scale of the sinusoidal diffusion-step embedding (Diffusion Policy's
@@ -305,6 +307,13 @@ pub struct PolicyNet {
 }
 
 impl PolicyNet {
+    /// A network whose random weights are a pure function of `seed` (see
+    /// [`seeded_module`]); the one to train.
+    pub fn new_seeded(recipe: &PolicyRecipe, target_dim: usize, seed: u64, device: &Device) -> Self {
+        seeded_module(device, seed, || Self::new(recipe, target_dim, device))
+    }
+
+    /// A network to load weights into: its parameters stay undrawn until first use.
     pub fn new(recipe: &PolicyRecipe, target_dim: usize, device: &Device) -> Self {
         let e = &recipe.encoder;
         let feature = e.out_dim + e.state_mlp.last().copied().unwrap_or(0);

@@ -223,8 +223,7 @@ pub(crate) fn run(
     let t = &recipe.train;
 
     let dev = device(recipe.device)?.autodiff();
-    dev.seed(recipe.seed);
-    let mut model = with_stable_ids(PolicyNet::new(recipe, d, &dev));
+    let mut model = with_stable_ids(PolicyNet::new_seeded(recipe, d, recipe.seed, &dev));
     let dsed = model.step_embed_dim();
     let mut optimizer = AdamWConfig::new()
         .with_beta_1(t.betas[0] as f32)
