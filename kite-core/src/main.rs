@@ -118,6 +118,10 @@ enum Cmd {
         /// Pairs per body for the (slower) IK reference.
         #[arg(long, default_value_t = 200)]
         ik_examples: usize,
+        /// Applications of the iterated decoder measured beside the single
+        /// application (the runtime's default; 1 is the paper's form).
+        #[arg(long, default_value_t = kite_core::latent::eval::DEFAULT_DECODER_ITERATIONS)]
+        iterations: usize,
         #[arg(long)]
         json: bool,
     },
@@ -508,7 +512,7 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Template { yaml, out, points, seed, no_cache, json } => cli_template(&yaml, out, points, seed, no_cache, json),
         Cmd::Synth { yaml, n, seed, out, shard_size, preview } => cli_synth(&yaml, n, seed, &out, shard_size, preview),
         Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
-        Cmd::EvalDecoder { checkpoint, examples, ik_examples, json } => cli_eval(&checkpoint, examples, ik_examples, json),
+        Cmd::EvalDecoder { checkpoint, examples, ik_examples, iterations, json } => cli_eval(&checkpoint, examples, ik_examples, iterations, json),
         Cmd::Demo { task, source, episodes, seed, out } => {
             let pb = progress_bar(episodes as u64, "episodes");
             let st = kite_core::sim::demos::record(&task, &source, episodes, seed, &out, None, &mut |done, _, ok| {
@@ -827,7 +831,14 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
             bail!("--link: {} has no link `{name}`", model.name);
         }
     }
-    let rows: Vec<serde_json::Value> = model
+    #[derive(serde::Serialize)]
+    struct LinkPose<'a> {
+        link: &'a str,
+        position_m: [f64; 3],
+        quaternion_wxyz: [f64; 4],
+        rpy_rad: [f64; 3],
+    }
+    let rows: Vec<LinkPose> = model
         .links
         .iter()
         .zip(&poses)
@@ -835,12 +846,12 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
         .map(|(l, p)| {
             let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
             let (r, pi, y) = p.rotation.euler_angles();
-            serde_json::json!({
-                "link": l.name,
-                "position_m": [p.translation.x, p.translation.y, p.translation.z],
-                "quaternion_wxyz": [q.w, q.i, q.j, q.k],
-                "rpy_rad": [r, pi, y],
-            })
+            LinkPose {
+                link: &l.name,
+                position_m: [p.translation.x, p.translation.y, p.translation.z],
+                quaternion_wxyz: [q.w, q.i, q.j, q.k],
+                rpy_rad: [r, pi, y],
+            }
         })
         .collect();
     if json {
@@ -849,19 +860,8 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
     }
     println!("{}: world pose of {} link(s)  (position m, rpy rad)", model.name, rows.len());
     for r in &rows {
-        let p = r["position_m"].as_array().unwrap();
-        let e = r["rpy_rad"].as_array().unwrap();
-        let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-        println!(
-            "  {:<28} xyz [{:+.5} {:+.5} {:+.5}]  rpy [{:+.4} {:+.4} {:+.4}]",
-            r["link"].as_str().unwrap_or(""),
-            f(&p[0]),
-            f(&p[1]),
-            f(&p[2]),
-            f(&e[0]),
-            f(&e[1]),
-            f(&e[2])
-        );
+        let (p, e) = (r.position_m, r.rpy_rad);
+        println!("  {:<28} xyz [{:+.5} {:+.5} {:+.5}]  rpy [{:+.4} {:+.4} {:+.4}]", r.link, p[0], p[1], p[2], e[0], e[1], e[2]);
     }
     Ok(())
 }
@@ -1021,26 +1021,34 @@ fn cli_synth(yaml: &PathBuf, n: u64, seed: u64, out: &PathBuf, shard_size: usize
 }
 
 fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
+    let iterations = evals.first().map(|e| e.iterations).unwrap_or(1);
     println!("\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked");
+    println!("decoder: one application q = g(z, q_init), the paper's form; x{iterations}: q <- g(z, q) applied {iterations} times, what the runtime commands");
     println!(
-        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>7}",
-        "body", "decoder", "q_init", "IK", "ratio", "point", "q_init", "ratio", "normal", "unmasked", "dec us", "IK us"
+        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
+        "body", "decoder", "q_init", "IK", "ratio", format!("x{iterations}"), "ratio", "point", "q_init", "ratio", "normal", "unmasked", "dec us", format!("x{iterations} us"), "IK us"
     );
-    println!("{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>7}", "", "mm", "mm", "mm", "", "mm", "mm", "", "deg", "motion", "/sample", "/sample");
+    println!(
+        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
+        "", "mm", "mm", "mm", "", "mm", "", "mm", "mm", "", "deg", "motion", "/sample", "/sample", "/sample"
+    );
     for e in evals {
         println!(
-            "{:<16} {:>8.2} {:>8.2} {:>7.2} {:>6.2} | {:>8.2} {:>8.2} {:>6.2} | {:>7.2} {:>8.4} | {:>8.1} {:>7.1}",
+            "{:<16} {:>8.2} {:>8.2} {:>7.2} {:>6.2} | {:>8.2} {:>6.2} | {:>8.2} {:>8.2} {:>6.2} | {:>7.2} {:>8.4} | {:>8.1} {:>8.1} {:>7.1}",
             e.body,
             e.decoder.contact_error_mm,
             e.q_init.contact_error_mm,
             e.ik.contact_error_mm,
             e.ratio_to_q_init,
+            e.iterated.contact_error_mm,
+            e.iterated_ratio_to_q_init,
             e.decoder.selected_point_error_mm,
             e.q_init.selected_point_error_mm,
             e.selected_point_ratio,
             e.decoder.normal_error_deg,
             e.decoder.unmasked_motion,
             e.decoder.us_per_sample,
+            e.iterated.us_per_sample,
             e.ik.us_per_sample
         );
     }
@@ -1122,7 +1130,7 @@ fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend
     println!("checkpoint: {}", train::Checkpoint::dir(&out).display());
     if !no_eval {
         let dev = train::device(r.device)?;
-        let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, r.eval.examples_per_body, 200.min(r.eval.examples_per_body), &dev)).collect();
+        let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, r.eval.examples_per_body, 200.min(r.eval.examples_per_body), kite_core::latent::eval::DEFAULT_DECODER_ITERATIONS, &dev)).collect();
         print_eval(&evals);
         kite_core::io::write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&evals)?.as_bytes())?;
         let _ = dev;
@@ -1130,7 +1138,7 @@ fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend
     Ok(())
 }
 
-fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, json: bool) -> Result<()> {
+fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, iterations: usize, json: bool) -> Result<()> {
     use kite_core::latent::{data::BodyData, train};
     let info = train::Checkpoint::read_info(ck)?;
     let r = info.recipe.clone();
@@ -1150,7 +1158,7 @@ fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, json: boo
     let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
     let model = train::Checkpoint::load_model(ck, r.model.init(&shapes, &dev), false)?;
     let n = examples.unwrap_or(r.eval.examples_per_body);
-    let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, n, ik_examples, &dev)).collect();
+    let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, n, ik_examples, iterations, &dev)).collect();
     if json {
         println!("{}", serde_json::to_string_pretty(&evals)?);
     } else {

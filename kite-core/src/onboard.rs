@@ -274,8 +274,11 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
     let dev = train::device(crate::latent::recipe::DeviceKind::Flex)?;
     let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
     let model = Checkpoint::load_model(&ck, info.model.init(&shapes, &dev), false)?;
-    let eval = evaluate_examples(&model, index, &data[index], examples.clone(), 200.min(examples.len()), &dev);
-    stage("evaluation", t, format!("contact error {:.2} mm (q_init {:.2} mm), ratio {:.2}", eval.decoder.contact_error_mm, eval.q_init.contact_error_mm, eval.ratio_to_q_init), &mut stages);
+    let eval = evaluate_examples(&model, index, &data[index], examples.clone(), 200.min(examples.len()), crate::latent::eval::DEFAULT_DECODER_ITERATIONS, &dev);
+    stage("evaluation", t, format!(
+            "contact error {:.2} mm (q_init {:.2} mm), ratio {:.2}; iterated x{} {:.2} mm, ratio {:.2}",
+            eval.decoder.contact_error_mm, eval.q_init.contact_error_mm, eval.ratio_to_q_init, eval.iterations, eval.iterated.contact_error_mm, eval.iterated_ratio_to_q_init
+        ), &mut stages);
     let family_names: Vec<String> = data.iter().map(|d| d.body.model.name.clone()).collect();
     drop(model);
     drop(data);
@@ -337,7 +340,7 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
     md.push_str(&format!("| total | {:.1} | 100% | |\n\n", r.total_s));
     let e = &r.eval;
     md.push_str(&format!(
-        "## Decoder on {} held-out pairs\n\n| | decoder | q_init | IK (true correspondence) |\n|---|---|---|---|\n| contact to body surface (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the picked template point (mm) | {:.2} | {:.2} | {:.2} |\n| normal error (deg) | {:.2} | {:.2} | {:.2} |\n| time per pair (us) | {:.0} | | {:.0} |\n\nRatio decoder / q_init: {:.2} (surface), {:.2} (picked point).\n\n",
+        "## Decoder on {} held-out pairs\n\n| | decoder | q_init | IK (true correspondence) |\n|---|---|---|---|\n| contact to body surface (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the picked template point (mm) | {:.2} | {:.2} | {:.2} |\n| normal error (deg) | {:.2} | {:.2} | {:.2} |\n| time per pair (us) | {:.0} | | {:.0} |\n\nRatio decoder / q_init: {:.2} (surface), {:.2} (picked point). The decoder applied {} times (q <- g(z, q), what the runtime commands): {:.2} mm to the surface, ratio {:.2}, {:.0} us per pair.\n\n",
         e.examples,
         e.decoder.contact_error_mm,
         e.q_init.contact_error_mm,
@@ -351,7 +354,11 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
         e.decoder.us_per_sample,
         e.ik.us_per_sample,
         e.ratio_to_q_init,
-        e.selected_point_ratio
+        e.selected_point_ratio,
+        e.iterations,
+        e.iterated.contact_error_mm,
+        e.iterated_ratio_to_q_init,
+        e.iterated.us_per_sample
     ));
     md.push_str(&format!(
         "## Plugin\n\n`{}` ({:.1} MB). Loaded back through the ABI: max |q_plugin - q_in-process| = {:.1e} over {} pairs.\n\n![training curves](curves.png)\n",

@@ -7,7 +7,7 @@ use std::cell::Cell;
 use std::path::{Path, PathBuf};
 
 use kite_core::embodiment::ConfigLayout;
-use kite_core::runtime::{run_episode, Decoder, FixedIntent, HoldCause, IntentSource, ReplayIntents, RuntimeError, StopCause, MAX_CONSECUTIVE_HOLDS};
+use kite_core::runtime::{run_episode, Decoder, FixedIntent, HoldCause, IntentSource, RuntimeError, StopCause, MAX_CONSECUTIVE_HOLDS};
 use kite_core::sim::{Backend, MujocoBackend, Observation, Task};
 
 const Z_DIM: usize = 4;
@@ -189,9 +189,6 @@ fn runtime_loop_refuses_mismatched_dimensions() {
     }
     let e = run_episode(&mut env, &mut Anonymous, &dec, 0, 10, &mut |_, _| Ok(true)).unwrap_err();
     assert!(matches!(e, RuntimeError::Dimension(_)) && e.to_string().contains("step 0"), "{e}");
-    // Replayed intents check their lengths when built.
-    assert!(ReplayIntents::new("labels", Z_DIM, vec![vec![vec![0.0; Z_DIM], vec![0.0; 3]]]).is_err());
-    assert!(ReplayIntents::new("labels", Z_DIM, vec![]).is_err());
 }
 
 #[test]
@@ -239,20 +236,3 @@ fn runtime_loop_holds_the_last_command_on_non_finite_output() {
     assert!(rec.commands.iter().all(|c| max_err(c, &q0) < 1e-9));
 }
 
-#[test]
-fn runtime_replayed_intents_cycle_over_episodes() {
-    let mut src = ReplayIntents::new("labels", 2, vec![vec![vec![1.0, 0.0]], vec![vec![2.0, 0.0], vec![3.0, 0.0]]]).unwrap();
-    let obs = Observation { time_s: 0.0, points: vec![] };
-    let mut firsts = Vec::new();
-    for e in 0..3 {
-        src.reset(e).unwrap();
-        let mut n = 0;
-        while let Some(z) = src.next(&obs, n).unwrap() {
-            if n == 0 {
-                firsts.push(z[0]);
-            }
-            n += 1;
-        }
-    }
-    assert_eq!(firsts, vec![1.0, 2.0, 1.0]);
-}

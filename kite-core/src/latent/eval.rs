@@ -16,6 +16,11 @@
 //! each beside two references: q_init itself (doing nothing), and
 //! damped-least-squares IK given the true point correspondence (an upper bound
 //! the decoder does not get at run time), with the time per sample of each.
+//!
+//! The decoder is measured twice: one application q = g(z, q_init) (the
+//! paper's form), and the iterated decoder the runtime commands by default,
+//! q <- g(z, q) applied [`DEFAULT_DECODER_ITERATIONS`] times from q_init (the
+//! body tokens recomputed by FK at each q).
 
 use std::time::Instant;
 
@@ -43,11 +48,25 @@ pub struct Figures {
     pub us_per_sample: f64,
 }
 
+/// Decoder applications per control step by default (the runtime's
+/// `IteratedDecoder`): with the CPU-trained decoders one application leaves too
+/// much of a moving source's contact error behind (Oracle Intent, 10 episodes,
+/// default checkpoint: keyboard Wuji -> Wuji 6/10 with 1, 8/10 with 2, 10/10
+/// with 4; cube Robotiq -> Wuji 0/10, 2/10, 4/10). 1 is the paper's form.
+pub const DEFAULT_DECODER_ITERATIONS: usize = 4;
+
 #[derive(Debug, Clone, Serialize)]
 pub struct BodyEval {
     pub body: String,
     pub examples: usize,
+    /// One application of the decoder (the paper's form).
     pub decoder: Figures,
+    /// Applications in the iterated decoder measured in `iterated`.
+    pub iterations: usize,
+    /// The decoder applied `iterations` times from q_init (what the runtime commands).
+    pub iterated: Figures,
+    /// iterated contact error / q_init contact error.
+    pub iterated_ratio_to_q_init: f64,
     pub q_init: Figures,
     pub ik: Figures,
     /// decoder contact error / q_init contact error.
@@ -119,10 +138,26 @@ fn figures(data: &BodyData, probe: &SurfaceProbe, examples: &[Example], qs: &[Ve
     }
 }
 
-/// Evaluates body `index` of the family on `n` held-out pairs; IK on the first `n_ik` of them.
-pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_ik: usize, device: &Device) -> BodyEval {
+/// Evaluates body `index` of the family on `n` held-out pairs; IK on the first
+/// `n_ik` of them; the iterated decoder with `iterations` applications.
+pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_ik: usize, iterations: usize, device: &Device) -> BodyEval {
     let batch = data.batch(held_out_seed(data), 0, n);
-    evaluate_examples(model, index, data, batch.examples, n_ik, device)
+    evaluate_examples(model, index, data, batch.examples, n_ik, iterations, device)
+}
+
+/// q <- g(z, q), `applications` times from each example's q_init.
+pub fn decode_iterated(model: &LatentModel, index: usize, data: &BodyData, examples: &[Example], applications: usize, device: &Device) -> Vec<Vec<f64>> {
+    let mut qs: Vec<Vec<f64>> = examples.iter().map(|e| e.q_init.clone()).collect();
+    for _ in 0..applications.max(1) {
+        let mut next = Vec::with_capacity(qs.len());
+        for (chunk, q_chunk) in examples.chunks(256).zip(qs.chunks(256)) {
+            let from: Vec<Example> = chunk.iter().zip(q_chunk).map(|(e, q)| Example { q_init: q.clone(), ..e.clone() }).collect();
+            let b = Batch::from_examples(data, from);
+            next.extend(decode_batch(model, index, data, &b, device));
+        }
+        qs = next;
+    }
+    qs
 }
 
 /// The stream the held-out pairs of a body come from (never drawn by training).
@@ -130,19 +165,22 @@ pub fn held_out_seed(data: &BodyData) -> u64 {
     data.seed ^ EVAL_STREAM
 }
 
-/// Evaluates body `index` on given examples; IK on the first `n_ik`.
-pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, examples: Vec<Example>, n_ik: usize, device: &Device) -> BodyEval {
+/// Evaluates body `index` on given examples; IK on the first `n_ik`; the
+/// iterated decoder with `iterations` applications.
+pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, examples: Vec<Example>, n_ik: usize, iterations: usize, device: &Device) -> BodyEval {
     let n = examples.len();
     let t = Instant::now();
-    let mut qs = Vec::with_capacity(n);
-    for chunk in examples.chunks(256) {
-        let b = Batch::from_examples(data, chunk.to_vec());
-        qs.extend(decode_batch(model, index, data, &b, device));
-    }
+    let qs = decode_iterated(model, index, data, &examples, 1, device);
     let dec_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
     let probe = SurfaceProbe::new(data.body);
     let mut decoder = figures(data, &probe, &examples, &qs);
     decoder.us_per_sample = dec_us;
+    let iterations = iterations.max(1);
+    let t = Instant::now();
+    let qs_iterated = decode_iterated(model, index, data, &examples, iterations, device);
+    let it_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
+    let mut iterated = figures(data, &probe, &examples, &qs_iterated);
+    iterated.us_per_sample = it_us;
     let init: Vec<Vec<f64>> = examples.iter().map(|e| e.q_init.clone()).collect();
     let q_init = figures(data, &probe, &examples, &init);
     let n_ik = n_ik.min(n);
@@ -162,6 +200,9 @@ pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, exa
         body: data.body.model.name.clone(),
         examples: n,
         ratio_to_q_init: decoder.contact_error_mm / q_init.contact_error_mm,
+        iterated_ratio_to_q_init: iterated.contact_error_mm / q_init.contact_error_mm,
+        iterations,
+        iterated,
         selected_point_ratio: decoder.selected_point_error_mm / q_init.selected_point_error_mm,
         decoder,
         q_init,

@@ -10,7 +10,7 @@
 //! - [`run_episode`]: one episode of the loop, with an `on_step` callback (success
 //!   detection, recording, early stop);
 //! - [`IntentSource`]: where the intents come from (a policy, recorded oracle
-//!   labels, or the fixed/replayed intents of [`FixedIntent`] and [`ReplayIntents`]);
+//!   labels, or a fixed intent, [`FixedIntent`]);
 //! - [`Decoder`]: a body's decoder, implemented for the in-process
 //!   [`RuntimeDecoder`] and for a loaded plugin file ([`Plugin`]);
 //! - [`run`]: episodes, success and MCAP recording over any backend (`kite run`);
@@ -41,12 +41,8 @@ use crate::sim::{Backend, Observation, SimError};
 /// At the tasks' 50 ms control period this is half a second of holding.
 pub const MAX_CONSECUTIVE_HOLDS: usize = 10;
 
-/// Decoder applications per control step by default ([`IteratedDecoder`]): with
-/// the CPU-trained decoders one application leaves too much of a moving source's
-/// contact error behind (Oracle Intent, 10 episodes, default checkpoint: keyboard
-/// Wuji -> Wuji 6/10 with 1, 8/10 with 2, 10/10 with 4; cube Robotiq -> Wuji 0/10,
-/// 2/10, 4/10). `--decoder-iterations 1` is the paper's form.
-pub const DEFAULT_DECODER_ITERATIONS: usize = 4;
+/// Decoder applications per control step by default ([`IteratedDecoder`]).
+pub use crate::latent::eval::DEFAULT_DECODER_ITERATIONS;
 
 /// Errors of the runtime. Each names the step, the part (source, decoder,
 /// backend) and what was wrong.
@@ -456,49 +452,3 @@ impl IntentSource for FixedIntent {
     }
 }
 
-/// A recorded sequence of intents per episode (e.g. oracle labels), replayed
-/// open-loop: episode `e` of a run uses `episodes[e % len]`; step `t` its `t`-th
-/// intent, then the source is exhausted.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ReplayIntents {
-    pub name: String,
-    pub z_dim: usize,
-    pub episodes: Vec<Vec<Vec<f32>>>,
-    current: usize,
-    started: bool,
-}
-
-impl ReplayIntents {
-    /// Checks that there is at least one episode and that every intent has `z_dim` values.
-    pub fn new(name: impl Into<String>, z_dim: usize, episodes: Vec<Vec<Vec<f32>>>) -> Result<Self, RuntimeError> {
-        let name = name.into();
-        if episodes.is_empty() {
-            return Err(RuntimeError::Config(format!("{name}: no episodes of intents")));
-        }
-        for (e, ep) in episodes.iter().enumerate() {
-            if let Some((t, z)) = ep.iter().enumerate().find(|(_, z)| z.len() != z_dim) {
-                return Err(RuntimeError::Dimension(format!("{name}: episode {e}, step {t}: an intent of {} values, expected {z_dim}", z.len())));
-            }
-        }
-        Ok(Self { name, z_dim, episodes, current: 0, started: false })
-    }
-}
-
-impl IntentSource for ReplayIntents {
-    fn reset(&mut self, _episode_seed: u64) -> Result<(), RuntimeError> {
-        if self.started {
-            self.current = (self.current + 1) % self.episodes.len();
-        }
-        self.started = true;
-        Ok(())
-    }
-    fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {
-        Ok(self.episodes[self.current].get(step).cloned())
-    }
-    fn z_dim(&self) -> Option<usize> {
-        Some(self.z_dim)
-    }
-    fn describe(&self) -> String {
-        format!("recorded intents {}", self.name)
-    }
-}

@@ -43,7 +43,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Rotation3, Vector3};
 use serde::Deserialize;
 
-use kite_wuji::backend::{BackendConfig, HandBackend, SPIN_MARGIN};
+use kite_wuji::backend::{wait_until, BackendConfig, HandBackend};
 use kite_wuji::od::JOINT_COUNT;
 use kite_wuji::safety::{BodyLimits, SafetyOutcome, StopReason};
 use kite_wuji::transport::Transport;
@@ -501,22 +501,6 @@ impl<T: Transport> WujiBackend<T> {
             tracing::warn!(
                 "the decoder commands the Wuji base {dt:.3} m / {dr:.3} rad away from the mount; the base is not driven (the arm is not KITE's), only the joints are"
             );
-        }
-    }
-}
-
-/// Sleeps until `t` (the last [`SPIN_MARGIN`] spinning, as the safety layer's bench does).
-fn wait_until(t: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= t {
-            return;
-        }
-        let left = t - now;
-        if left > SPIN_MARGIN {
-            std::thread::sleep(left - SPIN_MARGIN);
-        } else {
-            std::hint::spin_loop();
         }
     }
 }

@@ -573,7 +573,8 @@ pub const BENCH_AMPLITUDE_FRACTION: f64 = 0.2;
 /// Frequency of the benchmark trajectory, Hz.
 pub const BENCH_TRAJECTORY_HZ: f64 = 0.5;
 
-fn wait_until(t: Instant) {
+/// Sleeps until `t`, spinning for the last [`SPIN_MARGIN`] (a control loop's tick).
+pub fn wait_until(t: Instant) {
     loop {
         let now = Instant::now();
         if now >= t {
