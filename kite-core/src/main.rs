@@ -238,6 +238,11 @@ enum Cmd {
         /// With --picture: draw decision step S instead.
         #[arg(long, value_name = "S", requires = "picture")]
         picture_step: Option<usize>,
+        /// Oracle: the initialization-robustness table (paper Sec. 4.4): the cell's
+        /// intents from five perturbed starting poses of the target (base; 5 cm, 30 deg;
+        /// 20 cm, 60 deg; flipped 180 deg; 30 cm shift). Without --task: keyboard_press wuji -> wuji.
+        #[arg(long, conflicts_with_all = ["table", "self_cells", "picture"])]
+        init_robustness: bool,
     },
     /// Train the latent policy pi for a task from source demonstrations, on the current Z (paper Sec. 3.4).
     ///
@@ -530,6 +535,35 @@ fn run(cmd: Cmd) -> Result<()> {
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
             let step = kite_core::eval::oracle_picture(&task_path, &target, &labels, n, &latent, decoder_iterations, picture_step, &png)?;
             println!("episode {n} at step {step} -> {}", png.display());
+            Ok(())
+        }
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, .. } => {
+            if mode != "oracle" {
+                bail!("--init-robustness replays Oracle intents; use --mode oracle (got `{mode}`)");
+            }
+            let (task, source, target) = match (task, source, target) {
+                (Some(t), Some(s), Some(g)) => (t, s, g),
+                (None, None, None) => ("keyboard_press".to_string(), "wuji".to_string(), "wuji".to_string()),
+                _ => bail!("--init-robustness takes one cell (--task T --source S --target E) or none (keyboard_press wuji -> wuji)"),
+            };
+            let task_path = tasks.join(format!("{task}.yaml"));
+            let pb = progress_bar(episodes as u64, "episodes");
+            let what = format!("{task} {source}: source demonstrations");
+            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, &out, &mut |d, t, ok| {
+                pb.set_length(t as u64);
+                pb.set_position(d as u64);
+                pb.set_message(format!("{what}: {ok} ok"));
+            })?;
+            let start = std::time::Instant::now();
+            let rows = kite_core::eval::robustness::PAPER_INIT_ROWS;
+            let (results, stem) = kite_core::eval::init_robustness(&task_path, &target, &labels, &latent, decoder_iterations, &rows, &out, &mut |i, n, what, done, total, ok| {
+                pb.set_length(total as u64);
+                pb.set_position(done as u64);
+                pb.set_message(format!("[{}/{n}] {what}: {ok} ok", i + 1));
+            })?;
+            pb.finish_and_clear();
+            print!("{}", kite_core::eval::robustness::markdown(&results));
+            println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
         Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations, policy_root, .. } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations, &policy_root),

@@ -12,13 +12,15 @@
 //! held until the task's step limit or the target's success.
 //!
 //! The target starts from its own initial configuration (task YAML) in the same
-//! randomized scene as the source episode (the same episode seed).
+//! randomized scene as the source episode (the same episode seed), or from a
+//! perturbed one ([`robustness`], `kite eval --init-robustness`).
 //!
 //! Held-out demonstrations: recorded with base seed [`HELD_OUT_DEMO_SEED`],
 //! disjoint from `kite demo`'s default seed 0 used for training demonstrations
 //! (episode seeds are `seed * 1000003 + i`, so the two sets do not overlap for
 //! fewer than a million episodes).
 
+pub mod robustness;
 pub mod table;
 
 use std::path::{Path, PathBuf};
@@ -26,6 +28,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use self::robustness::InitPerturbation;
 use crate::contact::labels::{checkpoint_id, label_demos, Labels};
 use crate::embodiment::Embodiment;
 use crate::geometry::surface::SurfaceProbe;
@@ -168,6 +171,21 @@ fn contact_distance_mm(body: &Embodiment, probe: &SurfaceProbe, q: &[f64], conta
 /// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
 /// (decoder from the latent checkpoint `latent`), recording to `record` when given.
 pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Path, decoder_iterations: usize, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    eval_oracle_from(task_path, target, labels, latent, decoder_iterations, None, record, progress)
+}
+
+/// [`eval_oracle`] with the target's starting pose perturbed per episode (`init`).
+#[allow(clippy::too_many_arguments)]
+pub fn eval_oracle_from(
+    task_path: &Path,
+    target: &str,
+    labels: &Labels,
+    latent: &Path,
+    decoder_iterations: usize,
+    init: Option<&InitPerturbation>,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     if labels.meta.task != task.name() {
         return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
@@ -184,7 +202,7 @@ pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Pat
     }
     let jobs: Vec<Job> = labels.episodes.iter().map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts) }).collect();
     let mut source = LabelIntents::new("held-out labels", labels.clone())?;
-    let cell = Cell { mode: "oracle", source: &labels.meta.source, target, discarded: labels.meta.discarded.len() };
+    let cell = Cell { mode: "oracle", source: &labels.meta.source, target, discarded: labels.meta.discarded.len(), init };
     rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
 }
 
@@ -201,7 +219,7 @@ pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &P
     }
     let mode = if info.target_kind == "latent" { "full" } else { "no-latent" };
     let jobs: Vec<Job> = (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None }).collect();
-    let cell = Cell { mode, source: &info.source, target, discarded: 0 };
+    let cell = Cell { mode, source: &info.source, target, discarded: 0, init: None };
     rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
 }
 
@@ -217,6 +235,8 @@ struct Cell<'a> {
     source: &'a str,
     target: &'a str,
     discarded: usize,
+    /// Perturbs the target's starting pose per episode.
+    init: Option<&'a InitPerturbation>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -243,8 +263,12 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usi
     let mut results: Vec<EpisodeResult> = Vec::with_capacity(jobs.len());
     let mut successes = 0;
     let stride = max_steps + 1;
+    let task_initial_q = env.initial_q().to_vec();
     for (n, job) in jobs.iter().enumerate() {
         let seed = job.seed;
+        if let Some(p) = cell.init {
+            env.set_initial_q(&p.apply(&body, &task_initial_q, seed)?).map_err(input)?;
+        }
         // The detector needs the object's state at reset; reset is deterministic in
         // the seed, and run_episode resets again to exactly this state.
         env.reset(seed).map_err(input)?;
@@ -394,6 +418,43 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
         table::write_table(&dir, plan.table_stem, plan.mode, &results)?;
     }
     Ok(results)
+}
+
+/// The initialization-robustness rows ([`robustness`]) for one Oracle cell:
+/// every row replays the same held-out labels from perturbed starting poses.
+/// Writes `<out_dir>/oracle/init_robustness_<cell>.{json,md,csv,png}` after
+/// every row and returns the rows.
+#[allow(clippy::too_many_arguments)]
+pub fn init_robustness(
+    task_path: &Path,
+    target: &str,
+    labels: &Labels,
+    latent: &Path,
+    decoder_iterations: usize,
+    rows: &[InitPerturbation],
+    out_dir: &Path,
+    progress: PlanProgress<'_>,
+) -> Result<(Vec<(InitPerturbation, CellResult)>, PathBuf), EvalError> {
+    let dir = out_dir.join("oracle");
+    let task = Task::load(task_path).map_err(input)?;
+    let stem = format!("init_robustness_{}_{}_{target}", task.name(), labels.meta.source);
+    let mut done: Vec<(InitPerturbation, CellResult)> = Vec::new();
+    for (i, p) in rows.iter().enumerate() {
+        let what = format!("{}: rollouts", p.label);
+        let r = eval_oracle_from(task_path, target, labels, latent, decoder_iterations, Some(p), None, &mut |d, t, s| progress(i, rows.len(), &what, d, t, s))?;
+        done.push((*p, r));
+        #[derive(Serialize)]
+        struct Row<'a> {
+            perturbation: &'a InitPerturbation,
+            result: &'a CellResult,
+        }
+        let json: Vec<Row> = done.iter().map(|(perturbation, result)| Row { perturbation, result }).collect();
+        let text = serde_json::to_string_pretty(&json).map_err(input)?;
+        std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+        crate::io::write_atomic(&dir.join(format!("{stem}.json")), text.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+        robustness::write_rows(&dir, &stem, &done)?;
+    }
+    Ok((done, dir.join(stem)))
 }
 
 /// A picture of Oracle-Intent rollout `episode` (index into `labels`' kept

@@ -146,8 +146,8 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
 }
 
 /// Colours of our bars and the paper's.
-const OURS_RGB: [u8; 3] = [214, 96, 40];
-const PAPER_RGB: [u8; 3] = [130, 130, 130];
+pub(crate) const OURS_RGB: [u8; 3] = [214, 96, 40];
+pub(crate) const PAPER_RGB: [u8; 3] = [130, 130, 130];
 
 /// Writes `<stem>.md`, `<stem>.csv` and `<stem>.png` into `dir` (each atomically).
 pub fn write_table(dir: &Path, stem: &str, mode: &str, cells: &[CellResult]) -> Result<(), EvalError> {

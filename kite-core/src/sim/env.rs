@@ -194,6 +194,13 @@ impl MujocoBackend {
     pub fn initial_q(&self) -> &[f64] {
         &self.initial_q
     }
+    /// Replaces the configuration every later reset starts the body from
+    /// (checked: the body's dimension, finite values).
+    pub fn set_initial_q(&mut self, q: &[f64]) -> Result<()> {
+        self.check_q(q)?;
+        self.initial_q = q.to_vec();
+        Ok(())
+    }
     pub fn data(&self) -> &MjData<Arc<MjModel>> {
         &self.data
     }
