@@ -279,3 +279,44 @@ fn same_seed_gives_the_same_model_while_other_threads_initialise_models() {
     assert!(drawn > 0);
     assert_eq!(max, 0.0, "the same seed gave different weights while another thread drew random weights");
 }
+
+/// `anchors: sorted_contacts`: z's anchors are the contacts themselves, in
+/// ascending world x, cycled over the slots, whatever the order they came in.
+#[test]
+fn sorted_contact_anchors_are_the_exact_contacts_in_a_canonical_order() {
+    use kite_core::latent::model::{AnchorMode, ANCHOR_FEATURES, POSITION_SCALE_M};
+    let mut r = tiny();
+    r.model.anchors = AnchorMode::SortedContacts;
+    r.model.anchors_per_query = 2;
+    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
+    r.model.validate().unwrap();
+    let f = fam(&["robotiq_2f85", "barrett"]);
+    let d = data(&f, &r);
+    let dev = train::device(r.device).unwrap();
+    let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+    let model = r.model.init_seeded(&shapes, 3, &dev);
+    let batch = d[1].batch(1, 0, 64);
+    let sets: Vec<Vec<[f64; 6]>> = batch.examples.iter().map(|e| e.contacts[..e.k].to_vec()).collect();
+    let reversed: Vec<Vec<[f64; 6]>> = sets.iter().map(|s| s.iter().rev().cloned().collect()).collect();
+    let z = encode_sets(&model, &sets, &dev);
+    let other = encode_sets(&model, &reversed, &dev);
+    let max = z.iter().flatten().zip(other.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(max < 1e-5, "z changed by {max} when the contacts were reordered");
+    let na = r.model.anchor_count();
+    for (set, z) in sets.iter().zip(&z) {
+        let mut sorted = set.clone();
+        sorted.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        for a in 0..na {
+            let c = &sorted[a % sorted.len()];
+            for j in 0..ANCHOR_FEATURES {
+                let want = if j < 3 { c[j] / POSITION_SCALE_M as f64 } else { c[j] };
+                assert!((z[a * ANCHOR_FEATURES + j] as f64 - want).abs() < 1e-6, "anchor {a} value {j}: {} vs {want}", z[a * ANCHOR_FEATURES + j]);
+            }
+        }
+    }
+    // Too few anchor slots for K_MAX contacts is a recipe error.
+    r.model.anchors_per_query = 1;
+    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
+    let e = r.model.validate().unwrap_err();
+    assert!(e.contains("sorted_contacts") && e.contains("at least 6"), "{e}");
+}

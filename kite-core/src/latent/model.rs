@@ -40,7 +40,7 @@ use burn::nn::transformer::{
 };
 use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::softmax;
-use burn::tensor::{Bool, Device, Tensor};
+use burn::tensor::{Bool, Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::tokens::TOKEN_FEATURES;
@@ -91,6 +91,24 @@ pub struct ModelConfig {
     /// tokens, so an anchor far from the body still acts), see [`SharedDecoder::forward`].
     #[serde(default)]
     pub anchor_assignment_weight: f64,
+    /// How psi forms the anchors of z (see [`AnchorMode`]).
+    #[serde(default)]
+    pub anchors: AnchorMode,
+}
+
+/// How psi forms the anchors it writes into z.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AnchorMode {
+    /// Learnt soft pointers over the contacts: each anchor is a softmax-weighted
+    /// blend of the contacts (measured: 2-4 mm from the nearest contact on
+    /// held-out sets after the default recipe, which bounds the decoder's error).
+    #[default]
+    Pointer,
+    /// The contacts themselves, in a canonical order (ascending world x, then
+    /// cycled to fill every anchor slot): exact, and still permutation
+    /// invariant. Needs at least K_MAX (6) anchors.
+    SortedContacts,
 }
 
 fn default_cg() -> usize {
@@ -167,6 +185,8 @@ pub struct Encoder {
     octaves: usize,
     readouts: usize,
     anchors: usize,
+    /// [`AnchorMode::SortedContacts`].
+    sorted_anchors: bool,
     embed: Linear,
     pointer_norm: LayerNorm,
     pointer: Linear,
@@ -252,6 +272,12 @@ impl ModelConfig {
                 self.z_dim, self.readout_tokens
             ));
         }
+        if self.anchors == AnchorMode::SortedContacts && self.anchor_count() < K_MAX {
+            return Err(format!(
+                "model.anchors: sorted_contacts puts every contact in an anchor slot, so queries x anchors_per_query ({}) must be at least {K_MAX}",
+                self.anchor_count()
+            ));
+        }
         if self.anchors_per_query == 0 || self.token_hidden == 0 {
             return Err("model: anchors_per_query and token_hidden must be at least 1".into());
         }
@@ -277,6 +303,7 @@ impl ModelConfig {
             octaves: self.fourier_octaves,
             readouts: self.readout_tokens,
             anchors: self.anchor_count(),
+            sorted_anchors: self.anchors == AnchorMode::SortedContacts,
             embed: LinearConfig::new(CONTACT_FEATURES + 6 * self.fourier_octaves, d).init(device),
             pointer_norm: LayerNormConfig::new(d).init(device),
             pointer: LinearConfig::new(d, self.anchor_count()).init(device),
@@ -368,15 +395,35 @@ impl Encoder {
         let first = h.clone().slice([0..b, 0..nr]);
         let feats = self.out.forward(self.norm.forward(first));
         let zd = feats.dims()[2];
-        // Anchors: soft pointers over the contacts (masked softmax over the set).
         let na = self.anchors;
-        let hc = h.slice([0..b, nr..nr + k]);
-        let padf = pad.slice([0..b, nr..nr + k]).float().reshape([b, k, 1]);
-        let logits = self.pointer.forward(self.pointer_norm.forward(hc)).mul_scalar(POINTER_SHARPNESS) - padf.mul_scalar(1e9);
-        let alpha = softmax(logits, 1).swap_dims(1, 2); // [B, A, K]
-        let anchors = alpha.matmul(contacts); // [B, A, 6]
+        let padf = pad.slice([0..b, nr..nr + k]).float(); // [B, K], 1 where no contact
+        let anchors = if self.sorted_anchors {
+            sorted_contact_anchors(contacts, padf, na)
+        } else {
+            // Soft pointers over the contacts (masked softmax over the set).
+            let hc = h.slice([0..b, nr..nr + k]);
+            let logits = self.pointer.forward(self.pointer_norm.forward(hc)).mul_scalar(POINTER_SHARPNESS) - padf.reshape([b, k, 1]).mul_scalar(1e9);
+            let alpha = softmax(logits, 1).swap_dims(1, 2); // [B, A, K]
+            alpha.matmul(contacts) // [B, A, 6]
+        };
         Tensor::cat(vec![anchors.reshape([b, na * ANCHOR_FEATURES]), feats.reshape([b, nr * zd])], 1)
     }
+}
+
+/// [`AnchorMode::SortedContacts`]: `na` anchors from `contacts` [B, K, F]
+/// (`padf` [B, K] is 1 where a slot holds no contact): the real contacts in
+/// ascending world x, repeated cyclically to fill the `na` slots.
+fn sorted_contact_anchors(contacts: Tensor<3>, padf: Tensor<2>, na: usize) -> Tensor<3> {
+    let [b, k, f] = contacts.dims();
+    let device = contacts.device();
+    // Padded slots sort last (positions are scaled to a few units at most).
+    let key = contacts.clone().slice([0..b, 0..k, 0..1]).reshape([b, k]) + padf.clone().mul_scalar(1e6);
+    let order = key.argsort(1); // [B, K]
+    let count = padf.neg().add_scalar(1.0).sum_dim(1).int().clamp_min(1); // [B, 1]
+    let slots = Tensor::<1, Int>::arange(0..na as i64, &device).reshape([1, na]).expand([b, na]);
+    let pick = slots.remainder(count.expand([b, na])); // [B, A]
+    let index = order.gather(1, pick).reshape([b, na, 1]).expand([b, na, f]);
+    contacts.gather(1, index)
 }
 
 impl SharedDecoder {
