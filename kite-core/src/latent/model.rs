@@ -91,6 +91,12 @@ pub struct ModelConfig {
     /// tokens, so an anchor far from the body still acts), see [`SharedDecoder::forward`].
     #[serde(default)]
     pub anchor_assignment_weight: f64,
+    /// Distance scale of that assignment, metres (0: the correspondence's
+    /// learnt scale). A few millimetres make it pick the nearest tokens
+    /// almost exclusively, so the kinematic step lands a body point on each
+    /// anchor instead of a blend of the tokens around it.
+    #[serde(default)]
+    pub anchor_assignment_sigma_m: f64,
     /// How psi forms the anchors of z (see [`AnchorMode`]).
     #[serde(default)]
     pub anchors: AnchorMode,
@@ -205,6 +211,8 @@ pub struct SharedDecoder {
     step_gain: Param<Tensor<1>>,
     cg_iterations: usize,
     assignment_weight: f32,
+    /// 1 / (2 sigma^2) of the assignment in scaled position units (0: the correspondence's).
+    assignment_inv_two_s2: f32,
     normal_gain: Param<Tensor<1>>,
     null_logit: Param<Tensor<1>>,
     geo_in: Linear,
@@ -281,6 +289,9 @@ impl ModelConfig {
         if self.anchors_per_query == 0 || self.token_hidden == 0 {
             return Err("model: anchors_per_query and token_hidden must be at least 1".into());
         }
+        if !(self.anchor_assignment_sigma_m >= 0.0 && self.anchor_assignment_sigma_m.is_finite()) {
+            return Err(format!("model.anchor_assignment_sigma_m must be a length in metres, 0 or more, got {}", self.anchor_assignment_sigma_m));
+        }
         if !(self.correspondence_sigma_m > 0.0 && self.correspondence_sigma_m.is_finite()) {
             return Err(format!("model.correspondence_sigma_m must be a positive length in metres, got {}", self.correspondence_sigma_m));
         }
@@ -331,6 +342,11 @@ impl ModelConfig {
             step_gain: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![1.0f32], [1]), device)),
             cg_iterations: self.kinematic_step_iterations,
             assignment_weight: self.anchor_assignment_weight as f32,
+            assignment_inv_two_s2: if self.anchor_assignment_sigma_m > 0.0 {
+                (0.5 / (self.anchor_assignment_sigma_m / POSITION_SCALE_M as f64).powi(2)) as f32
+            } else {
+                0.0
+            },
             null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
             geo_in: LinearConfig::new(GEO_FEATURES + TOKEN_FEATURES, self.token_hidden).init(device),
             geo_hidden: LinearConfig::new(self.token_hidden, d).init(device),
@@ -447,10 +463,14 @@ impl SharedDecoder {
         let d2 = (x2 + p2 - xp.mul_scalar(2.0)).clamp_min(0.0);
         let inv_two_s2 = (self.log_sigma.val().mul_scalar(-2.0)).exp().mul_scalar(0.5).reshape([1, 1, 1]);
         let gain = self.normal_gain.val().reshape([1, 1, 1]);
-        let logits = d2.neg() * inv_two_s2 + inp.normals.matmul(an.clone().swap_dims(1, 2)) * gain;
+        let agreement = inp.normals.matmul(an.clone().swap_dims(1, 2)) * gain;
+        let logits = d2.clone().neg() * inv_two_s2 + agreement.clone();
         let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
         // Per-anchor assignment (kinematic step only): each anchor over the tokens.
-        let assign = (self.assignment_weight > 0.0).then(|| softmax(logits.clone(), 1).mul_scalar(self.assignment_weight));
+        let assign = (self.assignment_weight > 0.0).then(|| {
+            let l = if self.assignment_inv_two_s2 > 0.0 { d2.neg().mul_scalar(self.assignment_inv_two_s2) + agreement } else { logits.clone() };
+            softmax(l, 1).mul_scalar(self.assignment_weight)
+        });
         let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..t, 0..na]);
         let mass = w.clone().sum_dim(2); // [B, T, 1]
         let disp_w = w.clone().matmul(ap.clone()) - x.clone() * mass.clone();
