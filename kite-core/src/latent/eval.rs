@@ -51,8 +51,9 @@ pub struct Figures {
 /// Decoder applications per control step by default (the runtime's
 /// `IteratedDecoder`): with the CPU-trained decoders one application leaves too
 /// much of a moving source's contact error behind (Oracle Intent, 10 episodes,
-/// default checkpoint: keyboard Wuji -> Wuji 6/10 with 1, 8/10 with 2, 10/10
-/// with 4; cube Robotiq -> Wuji 0/10, 2/10, 4/10). 1 is the paper's form.
+/// the session-3 default checkpoint with pointer anchors: keyboard Wuji -> Wuji
+/// 6/10 with 1, 8/10 with 2, 10/10 with 4; cube Robotiq -> Wuji 0/10, 2/10,
+/// 4/10). 1 is the paper's form.
 pub const DEFAULT_DECODER_ITERATIONS: usize = 4;
 
 #[derive(Debug, Clone, Serialize)]

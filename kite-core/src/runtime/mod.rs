@@ -345,8 +345,8 @@ pub fn run_episode_with(
 /// is commanded: a fixed-point refinement toward the intent. 1 is the paper's
 /// q_{t+1} = g(z_t, q_t); more help a decoder that removes only part of the
 /// contact error per application keep up with a moving source (the CPU-trained
-/// decoders here remove 33-56% of the hands' contact error per application; see
-/// `kite eval-decoder`).
+/// default decoders remove 45-60% of the hands' held-out contact error per
+/// application, and 54-63% with four; see `kite eval-decoder`).
 pub struct IteratedDecoder<'a> {
     pub inner: &'a dyn Decoder,
     pub iterations: usize,
