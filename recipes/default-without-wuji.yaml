@@ -1,4 +1,4 @@
-# The default recipe without Wuji: the base of the extension experiment (issue 4):
+# The default recipe without Wuji: the base of the extension test (issue 4):
 #   kite train-latent --recipe recipes/default-without-wuji.yaml -o out/latent/default-without-wuji
 #   kite train-latent --recipe recipes/default-without-wuji.yaml --extend out/latent/default-without-wuji/checkpoint \
 #     --add embodiments/wuji.yaml --steps 1000 -o out/latent/default-without-wuji+wuji
@@ -24,19 +24,12 @@ model:
   anchors_per_query: 2
   token_hidden: 16
   correspondence_sigma_m: 0.02
-  # Template points of the correspondence and kinematic step (the first 32 are also the
-  # cross-attention's body tokens); 128 instead of 32 lowered the held-out contact error
-  # 6-10% on the hands (kite eval-decoder, 2000 steps each).
-  geometry_tokens: 128
+  geometry_tokens: 32
   kinematic_step_iterations: 6
   # Every anchor also pulls its nearest body tokens in the kinematic step, so an intent
   # a few centimetres away from the body still moves it (the paper's "closest feasible
   # contact" behaviour, Sec. 4.4; without it keyboard Wuji -> Allegro Oracle was 0/10, with it 10/10).
-  anchor_assignment_weight: 1.0
-  # ... at a 4 mm scale, so that it picks the nearest body points rather than a blend.
-  anchor_assignment_sigma_m: 0.004
-  # psi's anchors are the contacts themselves (learnt pointers were 2-4 mm off them).
-  anchors: sorted_contacts
+  anchor_assignment_weight: 0.3
 train:
   steps: 2000
   batch_per_body: 64
