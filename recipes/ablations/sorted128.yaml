@@ -1,17 +1,19 @@
+# Ablation between the default and recipes/precise.yaml: 128 geometry tokens and sorted-contact
+# anchors (assignment weight 0.3, no sharp scale). Measured in docs/results/README.md.
 # The CPU-sized default recipe: the five simulation bodies of the paper
 # (Robotiq, Barrett, Allegro, Wuji, Robotiq+Stick) trained jointly on this
 # 2-core machine within about 15 minutes. Pairs are synthesized on the fly
 # (fresh at every step). Smaller than the paper's model and batch; see
 # recipes/paper.yaml for the paper's settings (appendix A.1.2).
-name: geo128
+name: sorted128
 device: flex
 seed: 0
 family:
-  - ../embodiments/robotiq_2f85.yaml
-  - ../embodiments/barrett.yaml
-  - ../embodiments/allegro.yaml
-  - ../embodiments/wuji.yaml
-  - ../embodiments/robotiq_stick.yaml
+  - ../../embodiments/robotiq_2f85.yaml
+  - ../../embodiments/barrett.yaml
+  - ../../embodiments/allegro.yaml
+  - ../../embodiments/wuji.yaml
+  - ../../embodiments/robotiq_stick.yaml
 model:
   d_model: 64
   heads: 4
@@ -31,6 +33,7 @@ model:
   # a few centimetres away from the body still moves it (the paper's "closest feasible
   # contact" behaviour, Sec. 4.4; without it keyboard Wuji -> Allegro Oracle was 0/10, with it 10/10).
   anchor_assignment_weight: 0.3
+  anchors: sorted_contacts
 train:
   steps: 2000
   batch_per_body: 64
