@@ -320,3 +320,25 @@ fn sorted_contact_anchors_are_the_exact_contacts_in_a_canonical_order() {
     let e = r.model.validate().unwrap_err();
     assert!(e.contains("sorted_contacts") && e.contains("at least 6"), "{e}");
 }
+
+/// Every shipped latent recipe (recipes/*.yaml, recipes/ablations/*.yaml) loads,
+/// validates and names family members that exist.
+#[test]
+fn every_shipped_latent_recipe_loads() {
+    let mut n = 0;
+    for dir in [root().join("recipes"), root().join("recipes/ablations")] {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().and_then(|e| e.to_str()) != Some("yaml") {
+                continue;
+            }
+            let (r, base) = Recipe::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            r.model.validate().unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            for f in &r.family {
+                assert!(base.join(f).exists(), "{}: family member {} does not exist", p.display(), f.display());
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 8, "found {n} recipes");
+}
