@@ -450,9 +450,8 @@ pub fn init_robustness(
         }
         let json: Vec<Row> = done.iter().map(|(perturbation, result)| Row { perturbation, result }).collect();
         let text = serde_json::to_string_pretty(&json).map_err(input)?;
-        std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+        robustness::write_rows(&dir, &stem, &done)?; // creates `dir`
         crate::io::write_atomic(&dir.join(format!("{stem}.json")), text.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
-        robustness::write_rows(&dir, &stem, &done)?;
     }
     Ok((done, dir.join(stem)))
 }

@@ -146,19 +146,23 @@ pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_
     evaluate_examples(model, index, data, batch.examples, n_ik, iterations, device)
 }
 
-/// q <- g(z, q), `applications` times from each example's q_init.
-pub fn decode_iterated(model: &LatentModel, index: usize, data: &BodyData, examples: &[Example], applications: usize, device: &Device) -> Vec<Vec<f64>> {
-    let mut qs: Vec<Vec<f64>> = examples.iter().map(|e| e.q_init.clone()).collect();
-    for _ in 0..applications.max(1) {
-        let mut next = Vec::with_capacity(qs.len());
-        for (chunk, q_chunk) in examples.chunks(256).zip(qs.chunks(256)) {
-            let from: Vec<Example> = chunk.iter().zip(q_chunk).map(|(e, q)| Example { q_init: q.clone(), ..e.clone() }).collect();
-            let b = Batch::from_examples(data, from);
-            next.extend(decode_batch(model, index, data, &b, device));
+/// q <- g(z, q), `applications` times, from `starts` (one q per example; the
+/// examples' own q_init when None).
+pub fn decode_iterated(model: &LatentModel, index: usize, data: &BodyData, examples: &[Example], starts: Option<&[Vec<f64>]>, applications: usize, device: &Device) -> Vec<Vec<f64>> {
+    const CHUNK: usize = 256;
+    let mut qs: Option<Vec<Vec<f64>>> = starts.map(<[_]>::to_vec);
+    for _ in 0..applications {
+        let mut next = Vec::with_capacity(examples.len());
+        for (c, chunk) in examples.chunks(CHUNK).enumerate() {
+            let from: Vec<Example> = match &qs {
+                None => chunk.to_vec(),
+                Some(q) => chunk.iter().zip(&q[c * CHUNK..]).map(|(e, q)| Example { q_init: q.clone(), ..e.clone() }).collect(),
+            };
+            next.extend(decode_batch(model, index, data, &Batch::from_examples(data, from), device));
         }
-        qs = next;
+        qs = Some(next);
     }
-    qs
+    qs.unwrap_or_else(|| examples.iter().map(|e| e.q_init.clone()).collect())
 }
 
 /// The stream the held-out pairs of a body come from (never drawn by training).
@@ -171,15 +175,16 @@ pub fn held_out_seed(data: &BodyData) -> u64 {
 pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, examples: Vec<Example>, n_ik: usize, iterations: usize, device: &Device) -> BodyEval {
     let n = examples.len();
     let t = Instant::now();
-    let qs = decode_iterated(model, index, data, &examples, 1, device);
+    let qs = decode_iterated(model, index, data, &examples, None, 1, device);
     let dec_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
     let probe = SurfaceProbe::new(data.body);
     let mut decoder = figures(data, &probe, &examples, &qs);
     decoder.us_per_sample = dec_us;
+    // The iterated decoder continues from the single application's output.
     let iterations = iterations.max(1);
     let t = Instant::now();
-    let qs_iterated = decode_iterated(model, index, data, &examples, iterations, device);
-    let it_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
+    let qs_iterated = decode_iterated(model, index, data, &examples, Some(&qs), iterations - 1, device);
+    let it_us = dec_us + t.elapsed().as_secs_f64() * 1e6 / n as f64;
     let mut iterated = figures(data, &probe, &examples, &qs_iterated);
     iterated.us_per_sample = it_us;
     let init: Vec<Vec<f64>> = examples.iter().map(|e| e.q_init.clone()).collect();

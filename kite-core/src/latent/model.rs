@@ -194,6 +194,8 @@ pub struct Encoder {
     /// [`AnchorMode::SortedContacts`].
     sorted_anchors: bool,
     embed: Linear,
+    /// The pointers ([`AnchorMode::Pointer`]); kept, unused, with sorted
+    /// anchors so that every recipe's checkpoint has the same tensors.
     pointer_norm: LayerNorm,
     pointer: Linear,
     readout: Param<Tensor<3>>,
