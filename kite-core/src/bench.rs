@@ -183,12 +183,13 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
     let body = Embodiment::load(&opts.body)?;
     let (template, _) = Template::load_or_build(&body, &default_cache_dir())?;
     let sampler = Sampler::new(&body.model, &template);
-    // In memory: the same shards synthesize() writes, dropped after each.
+    // In memory: the same shards synthesize() writes, into one reused shard as there.
     let t = Instant::now();
     let mut start = 0u64;
+    let mut shard = Shard::empty(sampler.dof());
     while start < opts.n {
         let count = (opts.n - start).min(DEFAULT_SHARD_SIZE as u64) as usize;
-        let shard = Shard::generate(&sampler, opts.seed, start, count);
+        shard.generate_into(&sampler, opts.seed, start, count);
         std::hint::black_box(&shard);
         start += count as u64;
     }

@@ -3,6 +3,7 @@
 //! small safetensors layer (named little-endian tensors, one JSON metadata
 //! entry so that the bytes are reproducible).
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -37,30 +38,40 @@ pub fn append_text(path: &Path, text: &str) -> std::io::Result<()> {
     f.write_all(text.as_bytes())
 }
 
-/// One tensor to write: dtype, shape and little-endian bytes.
-pub struct Tensor {
+/// One tensor to write: dtype, shape and little-endian bytes (borrowed from
+/// the values on a little-endian machine, so serialising copies them once).
+pub struct Tensor<'a> {
     pub dtype: Dtype,
     pub shape: Vec<usize>,
-    pub data: Vec<u8>,
+    pub data: Cow<'a, [u8]>,
 }
 
-impl Tensor {
-    pub fn f32(shape: Vec<usize>, v: &[f32]) -> Self {
-        Tensor { dtype: Dtype::F32, shape, data: v.iter().flat_map(|x| x.to_le_bytes()).collect() }
+/// `v` as little-endian bytes: a view of its memory on a little-endian machine, a copy otherwise.
+fn le_bytes<'a, T: bytemuck::Pod, const N: usize>(v: &'a [T], to_le: impl Fn(&T) -> [u8; N]) -> Cow<'a, [u8]> {
+    if cfg!(target_endian = "little") {
+        Cow::Borrowed(bytemuck::cast_slice(v))
+    } else {
+        Cow::Owned(v.iter().flat_map(to_le).collect())
     }
-    pub fn f64(shape: Vec<usize>, v: &[f64]) -> Self {
-        Tensor { dtype: Dtype::F64, shape, data: v.iter().flat_map(|x| x.to_le_bytes()).collect() }
+}
+
+impl<'a> Tensor<'a> {
+    pub fn f32(shape: Vec<usize>, v: &'a [f32]) -> Self {
+        Tensor { dtype: Dtype::F32, shape, data: le_bytes(v, |x| x.to_le_bytes()) }
     }
-    pub fn i32(shape: Vec<usize>, v: &[i32]) -> Self {
-        Tensor { dtype: Dtype::I32, shape, data: v.iter().flat_map(|x| x.to_le_bytes()).collect() }
+    pub fn f64(shape: Vec<usize>, v: &'a [f64]) -> Self {
+        Tensor { dtype: Dtype::F64, shape, data: le_bytes(v, |x| x.to_le_bytes()) }
     }
-    pub fn u8(shape: Vec<usize>, v: &[u8]) -> Self {
-        Tensor { dtype: Dtype::U8, shape, data: v.to_vec() }
+    pub fn i32(shape: Vec<usize>, v: &'a [i32]) -> Self {
+        Tensor { dtype: Dtype::I32, shape, data: le_bytes(v, |x| x.to_le_bytes()) }
+    }
+    pub fn u8(shape: Vec<usize>, v: &'a [u8]) -> Self {
+        Tensor { dtype: Dtype::U8, shape, data: Cow::Borrowed(v) }
     }
 }
 
 /// Serialises tensors (sorted by name by safetensors) with one metadata entry `kite` = `meta`.
-pub fn safetensors_bytes(tensors: Vec<(&str, Tensor)>, meta: &str) -> Result<Vec<u8>, String> {
+pub fn safetensors_bytes(tensors: Vec<(&str, Tensor<'_>)>, meta: &str) -> Result<Vec<u8>, String> {
     let views: Vec<(String, TensorView)> = tensors
         .iter()
         .map(|(n, t)| Ok((n.to_string(), TensorView::new(t.dtype, t.shape.clone(), &t.data).map_err(|e| format!("tensor `{n}`: {e}"))?)))

@@ -270,3 +270,17 @@ fn bad_output_and_counts_are_refused_without_leftovers() {
     let e = Dataset::open(&out).unwrap().verify().unwrap_err().to_string();
     assert!(e.contains("SHA-256 mismatch"), "{e}");
 }
+
+#[test]
+fn a_reused_shard_holds_exactly_what_a_fresh_one_does() {
+    use kite_core::synth::store::Shard;
+    let (b, t) = load("wuji");
+    let sampler = Sampler::new(&b.model, &t);
+    let mut reused = Shard::generate(&sampler, 1, 0, 1000);
+    // smaller, another seed and offset: nothing of the first fill may remain
+    reused.generate_into(&sampler, 2, 5000, 700);
+    let fresh = Shard::generate(&sampler, 2, 5000, 700);
+    assert_eq!(reused.n, 700);
+    assert_eq!(reused.contacts.len(), fresh.contacts.len());
+    assert_eq!(reused.examples(), fresh.examples());
+}

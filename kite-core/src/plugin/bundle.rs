@@ -12,6 +12,7 @@
 //!   everything before the trailer, and [`TRAILER_MAGIC`]. A truncated or
 //!   altered file fails the check before anything is loaded.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -152,7 +153,7 @@ impl Bundle {
             tensors.push((format!("file:{p}"), Tensor::u8(vec![b.len()], b)));
         }
         let meta = serde_json::to_string(&self.meta).expect("metadata serialises");
-        safetensors_bytes(tensors.iter().map(|(n, t)| (n.as_str(), Tensor { dtype: t.dtype, shape: t.shape.clone(), data: t.data.clone() })).collect(), &meta)
+        safetensors_bytes(tensors.iter().map(|(n, t)| (n.as_str(), Tensor { dtype: t.dtype, shape: t.shape.clone(), data: Cow::Borrowed(&t.data[..]) })).collect(), &meta)
             .map_err(PluginError::Invalid)
     }
 

@@ -98,22 +98,34 @@ pub struct Shard {
 }
 
 impl Shard {
+    /// A shard with no examples, to be filled by [`Shard::generate_into`].
+    pub fn empty(dof: usize) -> Shard {
+        Shard { n: 0, dof, contacts: Vec::new(), k: Vec::new(), indices: Vec::new(), q_contact: Vec::new(), q_init: Vec::new(), q_goal: Vec::new(), mask: Vec::new() }
+    }
+
     /// Generates examples `start..start + n` (in parallel on rayon's pool).
     pub fn generate(sampler: &Sampler, seed: u64, start: u64, n: usize) -> Shard {
+        let mut s = Shard::empty(sampler.dof());
+        s.generate_into(sampler, seed, start, n);
+        s
+    }
+
+    /// Fills this shard with examples `start..start + n`, reusing its buffers
+    /// (every value is overwritten, so a reused shard holds nothing of the last).
+    pub fn generate_into(&mut self, sampler: &Sampler, seed: u64, start: u64, n: usize) {
         let dof = sampler.dof();
-        let mut s = Shard {
-            n,
-            dof,
-            contacts: vec![0.0; n * K_MAX * CONTACT_FEATURES],
-            k: vec![0; n],
-            indices: vec![0; n * K_MAX],
-            q_contact: vec![0.0; n * dof],
-            q_init: vec![0.0; n * dof],
-            q_goal: vec![0.0; n * dof],
-            mask: vec![0; n * dof],
-        };
-        const BLOCK: usize = 512;
         let cf = K_MAX * CONTACT_FEATURES;
+        let s = self;
+        s.n = n;
+        s.dof = dof;
+        s.contacts.resize(n * cf, 0.0);
+        s.k.resize(n, 0);
+        s.indices.resize(n * K_MAX, 0);
+        for q in [&mut s.q_contact, &mut s.q_init, &mut s.q_goal] {
+            q.resize(n * dof, 0.0);
+        }
+        s.mask.resize(n * dof, 0);
+        const BLOCK: usize = 512;
         (
             s.contacts.par_chunks_mut(BLOCK * cf),
             s.k.par_chunks_mut(BLOCK),
@@ -139,7 +151,6 @@ impl Shard {
                     sampler.example_into(seed, start + (b * BLOCK + j) as u64, sc, out);
                 }
             });
-        s
     }
 
     /// The shard's examples (values widened from the stored f32).
@@ -212,6 +223,41 @@ fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+fn remove_temps(temps: &[(PathBuf, PathBuf)]) {
+    for (t, _) in temps {
+        let _ = std::fs::remove_file(t);
+    }
+}
+
+/// The writing stage of [`synthesize`]: each shard's bytes to a temp file in
+/// `dir`, hashed. Returns the (temp, final) paths and the shards' records; on
+/// an error it removes every temp file it wrote.
+fn write_shards(
+    dir: &Path,
+    rx: std::sync::mpsc::Receiver<(usize, usize, Vec<u8>)>,
+    shard_size: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(Vec<(PathBuf, PathBuf)>, Vec<ShardInfo>), SynthError> {
+    let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
+    let mut shards = Vec::new();
+    for (s, count, bytes) in rx {
+        let name = shard_name(s);
+        let final_path = dir.join(&name);
+        let tmp = temp_path(&final_path);
+        // No fsync per shard: the rename is atomic for readers, and the manifest's
+        // SHA-256 of every shard (Dataset::verify) catches a shard damaged by a crash.
+        if let Err(e) = std::fs::write(&tmp, &bytes) {
+            let _ = std::fs::remove_file(&tmp);
+            remove_temps(&temps);
+            return Err(io_err(&tmp, format!("cannot write shard {name}: {e}")));
+        }
+        temps.push((tmp, final_path));
+        shards.push(ShardInfo { file: name, n: count as u64, sha256: sha256_hex(&bytes) });
+        progress(s as u64 * shard_size + count as u64);
+    }
+    Ok((temps, shards))
+}
+
 /// Synthesizes `opts.n` pairs for `body` into `opts.out_dir`. `progress` is
 /// called with the number of examples done after each shard.
 pub fn synthesize(
@@ -233,38 +279,40 @@ pub fn synthesize(
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, format!("cannot create the output directory: {e}")))?;
     let sampler = Sampler::new(&body.model, template);
     let n_shards = opts.n.div_ceil(opts.shard_size as u64) as usize;
-    let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
-    let mut shards = Vec::new();
-    let cleanup = |temps: &[(PathBuf, PathBuf)]| {
-        for (t, _) in temps {
-            let _ = std::fs::remove_file(t);
-        }
-    };
-    for s in 0..n_shards {
-        let start = s as u64 * opts.shard_size as u64;
-        let count = (opts.n - start).min(opts.shard_size as u64) as usize;
-        let shard = Shard::generate(&sampler, opts.seed, start, count);
-        let bytes = match shard.to_bytes() {
-            Ok(b) => b,
-            Err(e) => {
-                cleanup(&temps);
-                return Err(SynthError::Invalid(e));
+    // A pipeline of two stages: while the writer thread writes and hashes shard
+    // s, rayon's pool generates shard s + 1 into the same reused buffers.
+    let (temps, shards) = std::thread::scope(|scope| -> Result<(Vec<(PathBuf, PathBuf)>, Vec<ShardInfo>), SynthError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, usize, Vec<u8>)>(1);
+        let writer = scope.spawn(move || write_shards(dir, rx, opts.shard_size as u64, progress));
+        let mut shard = Shard::empty(sampler.dof());
+        let mut failed = None;
+        for s in 0..n_shards {
+            let start = s as u64 * opts.shard_size as u64;
+            let count = (opts.n - start).min(opts.shard_size as u64) as usize;
+            shard.generate_into(&sampler, opts.seed, start, count);
+            match shard.to_bytes() {
+                // a closed channel means the writer failed; its error is returned below
+                Ok(bytes) => {
+                    if tx.send((s, count, bytes)).is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    failed = Some(SynthError::Invalid(e));
+                    break;
+                }
             }
-        };
-        let name = shard_name(s);
-        let final_path = dir.join(&name);
-        let tmp = temp_path(&final_path);
-        // No fsync per shard: the rename is atomic for readers, and the manifest's
-        // SHA-256 of every shard (Dataset::verify) catches a shard damaged by a crash.
-        if let Err(e) = std::fs::write(&tmp, &bytes) {
-            let _ = std::fs::remove_file(&tmp);
-            cleanup(&temps);
-            return Err(io_err(&tmp, format!("cannot write shard {name}: {e}")));
         }
-        temps.push((tmp, final_path));
-        shards.push(ShardInfo { file: name, n: count as u64, sha256: sha256_hex(&bytes) });
-        progress(start + count as u64);
-    }
+        drop(tx);
+        let written = writer.join().unwrap_or_else(|_| Err(SynthError::Invalid("the shard writer thread panicked".into())));
+        match (written, failed) {
+            (Ok((temps, _)), Some(e)) => {
+                remove_temps(&temps);
+                Err(e)
+            }
+            (r, _) => r,
+        }
+    })?;
     let model = &body.model;
     let manifest = Manifest {
         format: FORMAT,
@@ -289,7 +337,7 @@ pub fn synthesize(
             "sd_translation_m": super::SD_TRANSLATION_M,
             "sd_rotation_deg": super::SD_ROTATION_DEG,
             "sd_joint_fraction_of_range": super::SD_JOINT_FRACTION_OF_RANGE,
-            "rng": "ChaCha8, stream = example index",
+            "rng": "xoshiro256++ per example, seeded through SplitMix64 from (seed, example index)",
         }),
         shards,
     };
@@ -298,13 +346,13 @@ pub fn synthesize(
     let manifest_path = dir.join(MANIFEST);
     if manifest_path.exists() {
         if let Err(e) = std::fs::remove_file(&manifest_path) {
-            cleanup(&temps);
+            remove_temps(&temps);
             return Err(io_err(&manifest_path, e));
         }
     }
     for (t, f) in &temps {
         std::fs::rename(t, f).map_err(|e| {
-            cleanup(&temps);
+            remove_temps(&temps);
             io_err(f, e)
         })?;
     }
