@@ -68,11 +68,9 @@ scripted:
     bottle_radius_m: 0.03
     approach_gap_m: 0.04
     finger_tips: [right_finger3_tip_link, right_finger4_tip_link, right_finger5_tip_link]
-    finger_joints: [right_finger3_, right_finger4_, right_finger5_]
     wrap_angle_rad: 2.2
     squeeze_m: 0.01
     thumb_tip: right_finger1_tip_link
-    thumb_joints: right_finger1_
     pump_top_m: 0.112
     thumb_hover_m: 0.015
     # the thumb tip's target 6 mm below the pump top: the thumb meets its joint limits first
@@ -83,4 +81,25 @@ scripted:
       right_finger1_joint1: 0.0475
     approach_height_m: 0.12
     # turn above, descend, contact, wrap, lift, thumb over the pump, press, hold (seconds)
+    phases_s: [1.0, 0.6, 0.5, 0.6, 0.6, 0.6, 0.5, 0.4]
+  allegro:
+    # the Wuji script's plan on the Allegro (same hand frame: palm normal +x, fingers +z,
+    # thumb side +y): palm against the bottle, index/middle/ring wrap it, lift, thumb presses
+    grasp_rpy_rad: [1.5707963267948966, 0.0, 0.0]
+    # on the palmar face of the palm box of allegro.urdf, 25 mm below the finger bases
+    palm_point_hand_m: [0.0105, 0.0, -0.025]
+    palm_height_m: 0.02
+    bottle_radius_m: 0.03
+    approach_gap_m: 0.04
+    finger_tips: [link_3.0_tip, link_7.0_tip, link_11.0_tip]
+    wrap_angle_rad: 2.2
+    squeeze_m: 0.01
+    thumb_tip: link_15.0_tip
+    pump_top_m: 0.112
+    thumb_hover_m: 0.015
+    thumb_press_m: 0.006
+    lift_m: 0.02
+    open_posture:
+      joint_12.0: 1.2
+    approach_height_m: 0.12
     phases_s: [1.0, 0.6, 0.5, 0.6, 0.6, 0.6, 0.5, 0.4]

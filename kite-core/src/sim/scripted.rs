@@ -111,7 +111,7 @@ fn params<T: for<'de> Deserialize<'de>>(task: &Task, source: &str) -> Result<T> 
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct WujiBottleParams {
+pub struct HandBottleParams {
     /// Hand orientation (roll, pitch, yaw; radians): palm facing the bottle, fingers horizontal.
     pub grasp_rpy_rad: [f64; 3],
     /// The palm point (hand frame, metres) put against the bottle.
@@ -121,16 +121,16 @@ pub struct WujiBottleParams {
     /// Bottle body radius (metres) and the approach distance of the palm from it.
     pub bottle_radius_m: f64,
     pub approach_gap_m: f64,
-    /// Fingertip links that wrap the bottle, the joint-name prefix of each finger, and the
-    /// angle (radians, about the bottle axis from the palm side, positive towards the
-    /// fingers' direction) their tips reach, `squeeze_m` inside the surface.
+    /// Fingertip links that wrap the bottle (each moved by the joints of its own
+    /// chain), and the angle (radians, about the bottle axis from the palm side,
+    /// positive towards the fingers' direction) their tips reach, `squeeze_m`
+    /// inside the surface.
     pub finger_tips: Vec<String>,
-    pub finger_joints: Vec<String>,
     pub wrap_angle_rad: f64,
     pub squeeze_m: f64,
-    /// The thumb: tip link, joint prefix; it hovers over the pump head and presses it.
+    /// The thumb's tip link (moved by the joints of its chain); it hovers over the
+    /// pump head and presses it.
     pub thumb_tip: String,
-    pub thumb_joints: String,
     /// Pump head top above the bottle root origin (metres); hover and press depth of the thumb tip.
     pub pump_top_m: f64,
     pub thumb_hover_m: f64,
@@ -147,7 +147,7 @@ pub struct WujiBottleParams {
 
 /// Which scripted sources exist: (task, source body).
 /// (`human` is the kinematic MANO source of [`super::kinematic`].)
-pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "wuji"), ("bottle_pump", "human")];
+pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "wuji"), ("bottle_pump", "allegro"), ("bottle_pump", "human")];
 
 /// The script of `source` for the episode `ep` of `task`, starting at configuration `q0`.
 pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]) -> Result<Script> {
@@ -155,7 +155,7 @@ pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]
     match (task.spec.object.kind(), source) {
         (ObjectKind::Cube(_), "robotiq_2f85") => robotiq_cube(task, body, ep, q0, &params(task, source)?),
         (ObjectKind::Keyboard(k), "wuji") => wuji_keyboard(task, body, ep, q0, &params(task, source)?, &k.targets),
-        (ObjectKind::Bottle(_), "wuji") => wuji_bottle(task, body, ep, q0, &params(task, source)?),
+        (ObjectKind::Bottle(_), "wuji" | "allegro") => hand_bottle(task, body, ep, q0, &params(task, source)?),
         _ => {
             let known: Vec<String> = SCRIPTED_SOURCES.iter().map(|(t, s)| format!("{s} on {t}")).collect();
             Err(SimError::in_file(
@@ -330,8 +330,12 @@ pub fn reach(model: &crate::embodiment::KinematicModel, q: &[f64], slots: &[usiz
     (q, best)
 }
 
-fn wuji_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p: &WujiBottleParams) -> Result<Script> {
+/// A dexterous hand's bottle script (Wuji, Allegro: palm normal +x, fingers +z,
+/// thumb side +y in the hand frame): palm against the bottle, fingertips wrap
+/// it, lift, then the thumb presses the pump.
+fn hand_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p: &HandBottleParams) -> Result<Script> {
     let m = &body.model;
+    let source = m.name.as_str();
     let j0 = m.layout.joint_offset();
     let rot = UnitQuaternion::from_matrix(&rotation_rpy(p.grasp_rpy_rad));
     let c = Vector3::from(ep.object_pos_m);
@@ -345,15 +349,13 @@ fn wuji_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p
     let mut open = q0.to_vec();
     for (name, v) in &p.open_posture {
         let s = m.layout.slot_index(name).filter(|&s| s >= j0).ok_or_else(|| {
-            SimError::in_file(&task.path, format!("field `scripted.wuji.open_posture`: `{name}` is not a joint of `{}`", m.name))
+            SimError::in_file(&task.path, format!("field `scripted.{source}.open_posture`: `{name}` is not a joint of `{}`", m.name))
         })?;
         open[s] = *v;
     }
-    let slots_of = |prefix: &str| -> Vec<usize> { (j0..m.layout.dim()).filter(|&s| m.layout.slots[s].name.starts_with(prefix)).collect() };
-    let link_of = |name: &str| m.link_index(name).ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.wuji`: `{name}` is not a link of `{}`", m.name)));
-    if p.finger_tips.len() != p.finger_joints.len() {
-        return Err(SimError::in_file(&task.path, "field `scripted.wuji`: `finger_tips` and `finger_joints` must have the same length"));
-    }
+    // the joint slots on a link's chain: those of its finger
+    let chain_slots = |link: usize| -> Vec<usize> { (j0..m.layout.dim()).filter(|&s| m.slot_affects[s][link]).collect() };
+    let link_of = |name: &str| m.link_index(name).ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.{source}`: `{name}` is not a link of `{}`", m.name)));
     // wrap: each fingertip to the point at `wrap_angle_rad` around the axis, at its own height
     let mut wrap = open.clone();
     wrap[..3].copy_from_slice(touch.as_slice());
@@ -362,18 +364,18 @@ fn wuji_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p
     let along = rot * Vector3::z(); // the fingers' direction
     let along = Vector3::new(along.x, along.y, 0.0).normalize();
     let r_in = p.bottle_radius_m - p.squeeze_m;
-    for (tip, prefix) in p.finger_tips.iter().zip(&p.finger_joints) {
+    for tip in &p.finger_tips {
         let l = link_of(tip)?;
         let z = plan.poses(&wrap)[l].translation.vector.z;
         // from the palm side (-normal), turning by the wrap angle towards `along`
         let a = p.wrap_angle_rad;
         let dir = -normal * a.cos() + along * a.sin();
         let target = Vector3::new(c.x, c.y, z) + dir * r_in;
-        wrap = reach(m, &wrap, &slots_of(prefix), l, &target).0;
+        wrap = reach(m, &wrap, &chain_slots(l), l, &target).0;
     }
     // the thumb over the pump head (after the lift), then pressing it
     let thumb = link_of(&p.thumb_tip)?;
-    let thumb_slots = slots_of(&p.thumb_joints);
+    let thumb_slots = chain_slots(thumb);
     let top = c.z + p.pump_top_m + p.lift_m;
     let mut at_lift = wrap.clone();
     at_lift[..3].copy_from_slice(lifted.as_slice());
