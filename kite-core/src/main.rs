@@ -243,6 +243,21 @@ enum Cmd {
         /// 20 cm, 60 deg; flipped 180 deg; 30 cm shift). Without --task: keyboard_press wuji -> wuji.
         #[arg(long, conflicts_with_all = ["table", "self_cells", "picture"])]
         init_robustness: bool,
+        /// Oracle: the kinematics-sufficiency curve (paper Sec. 4.4): N_demo target
+        /// demonstrations (scripted, recorded here) added to the target's decoder
+        /// training, one fine-tuned checkpoint and one Oracle evaluation per N_demo.
+        /// Without --task: bottle_pump wuji -> allegro, as in the paper.
+        #[arg(long, conflicts_with_all = ["table", "self_cells", "picture", "init_robustness"])]
+        sufficiency: bool,
+        /// With --sufficiency: the N_demo values.
+        #[arg(long, value_delimiter = ',', default_values_t = kite_core::eval::sufficiency::PAPER_N_DEMO, requires = "sufficiency")]
+        n_demo: Vec<usize>,
+        /// With --sufficiency: fine-tuning steps per N_demo (the base checkpoint's recipe otherwise).
+        #[arg(long, default_value_t = kite_core::eval::sufficiency::DEFAULT_FINETUNE_STEPS, requires = "sufficiency")]
+        finetune_steps: u64,
+        /// With --sufficiency: the share of the target's training batch taken from demonstration pairs.
+        #[arg(long, default_value_t = kite_core::eval::sufficiency::DEFAULT_DEMO_FRACTION, requires = "sufficiency")]
+        demo_fraction: f64,
     },
     /// Train the latent policy pi for a task from source demonstrations, on the current Z (paper Sec. 3.4).
     ///
@@ -535,6 +550,43 @@ fn run(cmd: Cmd) -> Result<()> {
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
             let step = kite_core::eval::oracle_picture(&task_path, &target, &labels, n, &latent, decoder_iterations, picture_step, &png)?;
             println!("episode {n} at step {step} -> {}", png.display());
+            Ok(())
+        }
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, .. } => {
+            use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
+            if mode != "oracle" {
+                bail!("--sufficiency measures Oracle Intent; use --mode oracle (got `{mode}`)");
+            }
+            let (task, source, target) = match (task, source, target) {
+                (Some(t), Some(s), Some(g)) => (t, s, g),
+                (None, None, None) => ("bottle_pump".to_string(), "wuji".to_string(), "allegro".to_string()),
+                _ => bail!("--sufficiency takes one cell (--task T --source S --target E) or none (bottle_pump wuji -> allegro)"),
+            };
+            let task_path = tasks.join(format!("{task}.yaml"));
+            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, out: &out };
+            let pb = progress_bar(1, "sufficiency");
+            let start = std::time::Instant::now();
+            let (points, stem) = sufficiency::run(&opts, &mut |s| match s {
+                Stage::TargetDemos { done, total } => {
+                    pb.set_length(total as u64);
+                    pb.set_position(done as u64);
+                    pb.set_message(format!("{target} demonstrations"));
+                }
+                Stage::Training { n_demo, step, steps } => {
+                    pb.set_length(steps);
+                    pb.set_position(step);
+                    pb.set_message(format!("N_demo {n_demo}: fine-tuning"));
+                }
+                Stage::Rollouts { n_demo, done, total, successes } => {
+                    pb.set_length(total as u64);
+                    pb.set_position(done as u64);
+                    pb.set_message(format!("N_demo {n_demo}: rollouts, {successes} ok"));
+                }
+                Stage::Done(p) => pb.println(format!("N_demo {}: {} pairs, {:.0}% ({}/{})", p.n_demo, p.pairs, p.result.success_pct(), p.result.successes(), p.result.episodes.len())),
+            })?;
+            pb.finish_and_clear();
+            print!("{}", sufficiency::markdown(&points));
+            println!("{} points in {:.1} s -> {}.md, .csv, .png, .json", points.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
         Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, .. } => {
@@ -1176,15 +1228,7 @@ fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, iteration
     use kite_core::latent::{data::BodyData, train};
     let info = train::Checkpoint::read_info(ck)?;
     let r = info.recipe.clone();
-    let recipe_dir = PathBuf::from("recipes");
-    let paths: Vec<PathBuf> = r.family.iter().map(|f| recipe_dir.join(f)).collect();
-    let mut fam_paths = Vec::new();
-    for m in &info.family {
-        let p = paths.iter().find(|p| Embodiment::load(p).map(|b| b.model.name == m.name).unwrap_or(false)).cloned()
-            .unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)));
-        fam_paths.push(p);
-    }
-    let fam = load_family(&fam_paths)?;
+    let fam = load_family(&train::checkpoint_family_paths(&info, std::path::Path::new("recipes")))?;
     let data: Vec<BodyData> = fam.bodies.iter().zip(&fam.templates).map(|(b, t)| BodyData::new(b, t, &r.model, r.seed)).collect();
     let members = train::family_members(&data);
     train::check_family(ck, &info, &members, false)?;

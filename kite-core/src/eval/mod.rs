@@ -21,6 +21,7 @@
 //! fewer than a million episodes).
 
 pub mod robustness;
+pub mod sufficiency;
 pub mod table;
 
 use std::path::{Path, PathBuf};

@@ -177,6 +177,12 @@ pub struct BodyData<'a> {
     pub plan: FkPlan<f64>,
     /// Stream seed for this body's training examples.
     pub seed: u64,
+    /// Pairs from this body's own task demonstrations, mixed into its training
+    /// batches (the kinematics-sufficiency study, paper Sec. 4.4); empty for
+    /// every recipe: the decoders train on synthesized pairs only.
+    pub demo_pairs: Vec<Example>,
+    /// The share of each training batch drawn from `demo_pairs` (when it is not empty).
+    pub demo_fraction: f64,
 }
 
 /// Seed of body `name`'s example stream under the recipe seed (independent of the family's order).
@@ -192,6 +198,8 @@ pub fn body_seed(seed: u64, name: &str) -> u64 {
 
 /// Held-out examples come from another stream than training ones.
 pub const EVAL_STREAM: u64 = 0x5EED_E7A1_0000_0000;
+/// The stream that picks demonstration pairs for training batches.
+const DEMO_STREAM: u64 = 0xDE30_5EED_0000_0000;
 
 impl<'a> BodyData<'a> {
     /// `model` sets how many template points the decoder's correspondence uses
@@ -209,7 +217,33 @@ impl<'a> BodyData<'a> {
             sampler: Sampler::new(&body.model, template),
             plan: body.model.fk_plan(),
             seed: body_seed(seed, &body.model.name),
+            demo_pairs: Vec::new(),
+            demo_fraction: 0.0,
         }
+    }
+
+    /// Rows of a training batch taken from `demo_pairs` out of `n`: none without
+    /// pairs, else `demo_fraction` of the batch, at least one and at most `n`.
+    pub fn demo_rows(&self, n: usize) -> usize {
+        if self.demo_pairs.is_empty() || self.demo_fraction <= 0.0 {
+            0
+        } else {
+            ((n as f64 * self.demo_fraction).round() as usize).clamp(1, n)
+        }
+    }
+
+    /// The training batch of `step` (n rows): synthesized examples of the body's
+    /// stream, the last [`Self::demo_rows`] of them replaced by demonstration
+    /// pairs drawn uniformly (with replacement) from a per-step stream.
+    pub fn training_batch(&self, step: u64, n: usize) -> Batch {
+        let from_demos = self.demo_rows(n);
+        let mut examples = self.examples(self.seed, step * n as u64, n - from_demos);
+        if from_demos > 0 {
+            use rand::Rng;
+            let mut rng = Sampler::rng(self.seed ^ DEMO_STREAM, step);
+            examples.extend((0..from_demos).map(|_| self.demo_pairs[rng.random_range(0..self.demo_pairs.len())].clone()));
+        }
+        Batch::from_examples(self, examples)
     }
 
     pub fn dof(&self) -> usize {
@@ -288,12 +322,12 @@ impl<'a> BodyData<'a> {
 
     /// Examples `start..start + n` of the stream `seed`, as a batch.
     pub fn batch(&self, seed: u64, start: u64, n: usize) -> Batch {
-        let examples: Vec<Example> = (0..n)
-            .into_par_iter()
-            .with_min_len(32)
-            .map_init(Scratch::default, |sc, i| self.sampler.example(seed, start + i as u64, sc))
-            .collect();
-        Batch::from_examples(self, examples)
+        Batch::from_examples(self, self.examples(seed, start, n))
+    }
+
+    /// Synthesized examples `start..start + n` of the stream `seed`.
+    fn examples(&self, seed: u64, start: u64, n: usize) -> Vec<Example> {
+        (0..n).into_par_iter().with_min_len(32).map_init(Scratch::default, |sc, i| self.sampler.example(seed, start + i as u64, sc)).collect()
     }
 }
 

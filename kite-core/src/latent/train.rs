@@ -187,6 +187,23 @@ pub fn family_members(data: &[BodyData]) -> Vec<FamilyMember> {
         .collect()
 }
 
+/// The YAML of every body of a checkpoint's family, in its order: the recipe's
+/// family entry of that name (relative to `recipe_dir`), else
+/// `embodiments/<name>.yaml` (a body an extension added).
+pub fn checkpoint_family_paths(info: &CheckpointInfo, recipe_dir: &Path) -> Vec<PathBuf> {
+    let paths: Vec<PathBuf> = info.recipe.family.iter().map(|f| recipe_dir.join(f)).collect();
+    info.family
+        .iter()
+        .map(|m| {
+            paths
+                .iter()
+                .find(|p| crate::embodiment::Embodiment::load(p).is_ok_and(|b| b.model.name == m.name))
+                .cloned()
+                .unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)))
+        })
+        .collect()
+}
+
 /// Checks that a checkpoint's family matches bodies by name, DOF and content.
 pub fn check_family(dir: &Path, info: &CheckpointInfo, family: &[FamilyMember], allow_new: bool) -> Result<(), LatentError> {
     for m in &info.family {
@@ -301,7 +318,7 @@ pub fn train(
         let mut total: Option<Tensor<1>> = None;
         let mut losses = Vec::with_capacity(data.len());
         for (e, d) in data.iter().enumerate() {
-            let batch = d.batch(d.seed, step * b as u64, b);
+            let batch = d.training_batch(step, b);
             let (c, p, inputs, g) = batch_tensors(&batch, &dev);
             let z = model.encode(c, p);
             let pred = model.decode(e, z, inputs);
