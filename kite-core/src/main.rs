@@ -226,6 +226,11 @@ enum Cmd {
         /// Record every rollout to MCAP beside the table.
         #[arg(long)]
         record: bool,
+        /// Keep cells already measured (their <cell>.json in this mode, with the same
+        /// latent checkpoint, episode count and decoder iterations, written after the
+        /// policy) instead of rolling them out again; delete a cell's JSON to rerun it.
+        #[arg(long)]
+        reuse: bool,
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
         #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
@@ -582,7 +587,7 @@ fn run(cmd: Cmd) -> Result<()> {
                     pb.set_position(done as u64);
                     pb.set_message(format!("N_demo {n_demo}: rollouts, {successes} ok"));
                 }
-                Stage::Done(p) => pb.println(format!("N_demo {}: {} pairs, {:.0}% ({}/{})", p.n_demo, p.pairs, p.result.success_pct(), p.result.successes(), p.result.episodes.len())),
+                Stage::Done(p) => pb.suspend(|| println!("N_demo {}: {} pairs, {:.0}% ({}/{}), fine-tuned in {:.0} s", p.n_demo, p.pairs, p.result.success_pct(), p.result.successes(), p.result.episodes.len(), p.finetune_s)),
             })?;
             pb.finish_and_clear();
             print!("{}", sufficiency::markdown(&points));
@@ -618,7 +623,7 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, decoder_iterations, policy_root, .. } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, decoder_iterations, &policy_root),
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, .. } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, &policy_root),
         Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
@@ -979,7 +984,7 @@ fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&st
 }
 
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, decoder_iterations: usize, policy_root: &std::path::Path) -> Result<()> {
+fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, policy_root: &std::path::Path) -> Result<()> {
     use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
     let mut cells: Vec<Cell> = match (task, source, target) {
         (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
@@ -991,7 +996,7 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
         cells.extend(cell_list(&SELF_CELLS));
     }
     let stem = if cells.len() == 1 { format!("{}_{}_{}", cells[0].task, cells[0].source, cells[0].target) } else { "table".to_string() };
-    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, policy_root };
+    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, policy_root, reuse };
     let pb = progress_bar(episodes as u64, "episodes");
     let start = std::time::Instant::now();
     let results = kite_core::eval::run_plan(&plan, &mut |i, n, what, done, total, ok| {

@@ -154,3 +154,73 @@ fn a_retargeted_policy_drives_rollouts_and_belongs_to_its_latent_space() {
     let e = PolicyIntents::load(&work.path().join("latent"), &Checkpoint::dir(&other)).err().expect("another latent space").to_string();
     assert!(e.contains("retarget-policy"), "{e}");
 }
+
+#[test]
+fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refused() {
+    use kite_core::eval::sufficiency::{demo_pairs, run, SufficiencyOptions};
+    use kite_core::geometry::SurfaceGraph;
+    let work = tempfile::tempdir().unwrap();
+    let task = root().join("tasks/bottle_pump.yaml");
+    let demos = work.path().join("allegro.mcap");
+    kite_core::sim::demos::record(&task, "allegro", 1, 2000, &demos, None, &mut |_, _, _| {}).unwrap();
+    let ep = &kite_core::sim::demos::read_demos(&demos).unwrap().episodes[0];
+    assert!(ep.success, "the scripted Allegro pumps the bottle");
+    let body = Embodiment::load(root().join("embodiments/allegro.yaml")).unwrap();
+    let template = Template::load_or_build(&body, &default_cache_dir()).unwrap().0;
+    let graph = SurfaceGraph::build(&template, &body.model);
+    let pairs = demo_pairs(&template, &body, &graph, ep);
+    assert_eq!(pairs.len(), ep.frames.len() - 1);
+    let plan = body.model.fk_plan::<f64>();
+    for (i, p) in pairs.iter().enumerate() {
+        let (prev, now) = (&ep.frames[i], &ep.frames[i + 1]);
+        assert!((2..=6).contains(&p.k));
+        assert_eq!(p.indices, pairs[0].indices, "one selection per trajectory");
+        assert_eq!(p.q_init, prev.q);
+        assert_eq!(&p.q_goal, now.q_target.as_ref().unwrap());
+        // the contacts are the selected template points at the measured q_t, by FK here
+        let poses = plan.poses(&now.q);
+        for j in 0..p.k {
+            let t = &template.points[p.indices[j] as usize];
+            let x = poses[t.link] * nalgebra::Point3::from(t.local_position);
+            let n = poses[t.link].rotation * t.local_normal;
+            let c = p.contacts[j];
+            assert!((x - nalgebra::Point3::new(c[0], c[1], c[2])).norm() < 1e-9 && (n - nalgebra::Vector3::new(c[3], c[4], c[5])).norm() < 1e-9, "pair {i} contact {j}");
+        }
+    }
+
+    // Training batches: a quarter of the rows from the pairs, the rest the synthesized stream.
+    let r = Recipe::load(&root().join("recipes/tiny.yaml")).unwrap().0;
+    let mut data = BodyData::new(&body, &template, &r.model, r.seed);
+    assert_eq!(data.demo_rows(8), 0);
+    let plain = data.training_batch(3, 8);
+    data.demo_pairs = pairs.clone();
+    data.demo_fraction = 0.25;
+    assert_eq!(data.demo_rows(8), 2);
+    let mixed = data.training_batch(3, 8);
+    assert_eq!(mixed.examples[..6], data.batch(data.seed, 24, 6).examples[..]);
+    assert_eq!(mixed.examples[..6], plain.examples[..6]);
+    for e in &mixed.examples[6..] {
+        assert!(pairs.contains(e), "a demonstration row is one of the pairs");
+    }
+    assert_eq!(data.training_batch(3, 8).examples, mixed.examples, "deterministic per step");
+
+    // Bad input.
+    let ckpt = tiny_checkpoint(&work.path().join("latent"));
+    let opts = |n_demo: &'static [usize], demo_fraction: f64, target: &'static str| SufficiencyOptions {
+        task_path: &task,
+        source: "wuji",
+        target,
+        n_demo,
+        episodes: 2,
+        latent: &ckpt,
+        steps: 2,
+        demo_fraction,
+        decoder_iterations: 1,
+        out: work.path(),
+    };
+    let err = |o: SufficiencyOptions| run(&o, &mut |_| {}).map(|_| ()).unwrap_err().to_string();
+    assert!(err(opts(&[], 0.25, "allegro")).contains("no N_demo values"));
+    assert!(err(opts(&[0], 0.0, "allegro")).contains("expected a fraction in (0, 1]"));
+    let e = err(opts(&[0], 0.25, "allegro"));
+    assert!(e.contains("has no `allegro`") && e.contains("robotiq_2f85, barrett"), "{e}");
+}

@@ -371,6 +371,22 @@ pub struct EvalPlan<'a> {
     pub decoder_iterations: usize,
     /// Policies (`full`, `no-latent`) are `<policy_root>/<task>/<latent|contact-slots>/`.
     pub policy_root: &'a Path,
+    /// Keep a cell whose `<cell>.json` was measured in this mode with the same
+    /// latent checkpoint, episode count and decoder iterations (and, for a
+    /// policy, after the policy was last written) instead of rolling it out again.
+    pub reuse: bool,
+}
+
+/// A cell file that [`EvalPlan::reuse`] may keep, or None.
+fn reusable_cell(path: &Path, plan: &EvalPlan<'_>, latent_id: &str, policy_dir: Option<&Path>) -> Option<CellResult> {
+    let r: CellResult = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    let same = r.mode == plan.mode && r.latent_id == latent_id && r.episodes.len() + r.discarded == plan.episodes && r.decoder_iterations == plan.decoder_iterations;
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let newer_than_policy = match policy_dir {
+        None => true,
+        Some(d) => matches!((modified(path), modified(&d.join(crate::policy::retarget::RETARGET_FILE))), (Some(c), Some(p)) if c > p),
+    };
+    (same && newer_than_policy).then_some(r)
 }
 
 /// Progress of a plan: (cell index, cells, what is happening, episodes done, episodes total, successes).
@@ -394,6 +410,16 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
         let stem = format!("{}_{}_{}", c.task, c.source, c.target);
         let record = plan.record.then(|| dir.join(format!("{stem}.mcap")));
         let what = format!("{} {} -> {}: rollouts", c.task, c.source, c.target);
+        let cell_file = dir.join(format!("{stem}.json"));
+        if plan.reuse {
+            let latent_id = checkpoint_id(plan.latent).map_err(input)?;
+            let policy_dir = policy_kind.map(|k| plan.policy_root.join(&c.task).join(k));
+            if let Some(r) = reusable_cell(&cell_file, plan, &latent_id, policy_dir.as_deref()) {
+                results.push(r);
+                table::write_table(&dir, plan.table_stem, plan.mode, &results)?;
+                continue;
+            }
+        }
         let r = match policy_kind {
             None => {
                 let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
@@ -414,7 +440,7 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
             }
         };
         let json = serde_json::to_string_pretty(&r).map_err(input)?;
-        crate::io::write_atomic(&dir.join(format!("{stem}.json")), json.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+        crate::io::write_atomic(&cell_file, json.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
         results.push(r);
         table::write_table(&dir, plan.table_stem, plan.mode, &results)?;
     }
@@ -489,4 +515,59 @@ pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: 
     let title = format!("{} {} -> {}, episode {} (seed {}), step {last}: {}", task.name(), labels.meta.source, target, ep.meta.episode, ep.meta.seed, if detector.succeeded() { "success" } else { "no success yet" });
     crate::sim::picture::state_picture(&mut env, &title, &marks, "requested contacts (oracle intent)", out_png).map_err(input)?;
     Ok(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cell_is_reused_only_when_it_was_measured_the_same_way_after_its_policy() {
+        let dir = tempfile::tempdir().unwrap();
+        let ep = |i: usize| EpisodeResult {
+            episode: i,
+            seed: i as u64,
+            success: i % 2 == 0,
+            steps: 10,
+            source_frames: 11,
+            decoder_contact_mm: None,
+            measured_contact_mm: None,
+            tracking_base_mm: 0.0,
+            tracking_joint: 0.0,
+            holds: 0,
+            error: None,
+        };
+        let cell = CellResult { mode: "full".into(), task: "t".into(), source: "s".into(), target: "g".into(), episodes: (0..3).map(ep).collect(), discarded: 1, wall_s: 1.0, latent_id: "abc".into(), decoder_iterations: 4 };
+        let file = dir.path().join("cell.json");
+        std::fs::write(&file, serde_json::to_string(&cell).unwrap()).unwrap();
+        let policy = dir.path().join("policy");
+        std::fs::create_dir_all(&policy).unwrap();
+        let retarget = policy.join(crate::policy::retarget::RETARGET_FILE);
+        std::fs::write(&retarget, "{}").unwrap();
+        let at = |p: &Path, secs: u64| std::fs::File::options().write(true).open(p).unwrap().set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs)).unwrap();
+        at(&retarget, 1_000);
+        at(&file, 2_000);
+        let plan = |mode, episodes, decoder_iterations| EvalPlan {
+            mode,
+            cells: Vec::new(),
+            episodes,
+            latent: Path::new("unused"),
+            tasks_dir: Path::new("unused"),
+            out_dir: dir.path(),
+            record: false,
+            table_stem: "table",
+            decoder_iterations,
+            policy_root: dir.path(),
+            reuse: true,
+        };
+        assert_eq!(reusable_cell(&file, &plan("full", 4, 4), "abc", Some(&policy)), Some(cell.clone()));
+        assert_eq!(reusable_cell(&file, &plan("full", 4, 4), "other checkpoint", Some(&policy)), None);
+        assert_eq!(reusable_cell(&file, &plan("full", 100, 4), "abc", Some(&policy)), None);
+        assert_eq!(reusable_cell(&file, &plan("full", 4, 1), "abc", Some(&policy)), None);
+        assert_eq!(reusable_cell(&file, &plan("no-latent", 4, 4), "abc", Some(&policy)), None);
+        // a policy retrained after the cell was measured
+        at(&retarget, 3_000);
+        assert_eq!(reusable_cell(&file, &plan("full", 4, 4), "abc", Some(&policy)), None);
+        assert_eq!(reusable_cell(&file, &plan("oracle", 4, 4), "abc", None), None, "mode differs");
+    }
 }

@@ -131,7 +131,9 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
 
     // The base checkpoint's family, with the target in it.
     let base = Checkpoint::read_info(opts.latent).map_err(input)?;
-    let paths = checkpoint_family_paths(&base, Path::new("recipes"));
+    // Bodies the task knows come from its bodies directory; others as `kite eval-decoder` finds them.
+    let fallback = checkpoint_family_paths(&base, Path::new("recipes"));
+    let paths: Vec<PathBuf> = base.family.iter().zip(fallback).map(|(m, f)| task.body_path(&m.name).unwrap_or(f)).collect();
     let mut bodies = Vec::new();
     for p in &paths {
         bodies.push(Embodiment::load(p).map_err(input)?);
