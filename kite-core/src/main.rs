@@ -229,6 +229,7 @@ enum Cmd {
         /// Keep cells already measured (their <cell>.json in this mode, with the same
         /// latent checkpoint, episode count and decoder iterations, written after the
         /// policy) instead of rolling them out again; delete a cell's JSON to rerun it.
+        /// With --sufficiency: keep points measured with the same settings.
         #[arg(long)]
         reuse: bool,
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
@@ -557,7 +558,7 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("episode {n} at step {step} -> {}", png.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, .. } => {
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, .. } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
             if mode != "oracle" {
                 bail!("--sufficiency measures Oracle Intent; use --mode oracle (got `{mode}`)");
@@ -568,7 +569,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 _ => bail!("--sufficiency takes one cell (--task T --source S --target E) or none (bottle_pump wuji -> allegro)"),
             };
             let task_path = tasks.join(format!("{task}.yaml"));
-            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, out: &out };
+            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, out: &out, reuse };
             let pb = progress_bar(1, "sufficiency");
             let start = std::time::Instant::now();
             let (points, stem) = sufficiency::run(&opts, &mut |s| match s {

@@ -217,6 +217,7 @@ fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refuse
         demo_fraction,
         decoder_iterations: 1,
         out: work.path(),
+        reuse: false,
     };
     let err = |o: SufficiencyOptions| run(&o, &mut |_| {}).map(|_| ()).unwrap_err().to_string();
     assert!(err(opts(&[], 0.25, "allegro")).contains("no N_demo values"));

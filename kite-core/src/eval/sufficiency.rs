@@ -23,9 +23,10 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{eval_oracle, held_out_labels, input, CellResult, EvalError};
+use crate::contact::labels::checkpoint_id;
 use crate::contact::contacts_at;
 use crate::contact::labels::extract_episode;
 use crate::embodiment::Embodiment;
@@ -63,14 +64,21 @@ pub struct SufficiencyOptions<'a> {
     pub decoder_iterations: usize,
     /// Everything goes under `<out>/sufficiency/`.
     pub out: &'a Path,
+    /// Keep points of `<stem>.json` measured with the same settings (base
+    /// checkpoint, steps, share, episodes, decoder iterations) instead of
+    /// training and rolling them out again.
+    pub reuse: bool,
 }
 
 /// One point of the curve.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SufficiencyPoint {
     pub n_demo: usize,
     /// Decoder pairs from those demonstrations.
     pub pairs: usize,
+    /// The checkpoint fine-tuned from (content id) and the share of demonstration rows.
+    pub base_latent_id: String,
+    pub demo_fraction: f64,
     pub finetune_steps: u64,
     pub finetune_s: f64,
     pub checkpoint: PathBuf,
@@ -147,8 +155,24 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         templates.push(Template::load_or_build(b, &default_cache_dir()).map_err(input)?.0);
     }
 
+    let base_id = checkpoint_id(opts.latent).map_err(input)?;
+    let stored: Vec<SufficiencyPoint> = if opts.reuse {
+        std::fs::read_to_string(dir.join(format!("{stem}.json"))).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let same = |p: &SufficiencyPoint, n: usize| {
+        p.n_demo == n
+            && p.base_latent_id == base_id
+            && p.demo_fraction == opts.demo_fraction
+            && p.finetune_steps == opts.steps
+            && p.result.episodes.len() + p.result.discarded == opts.episodes
+            && p.result.decoder_iterations == opts.decoder_iterations
+            && p.result.source == opts.source
+            && p.result.target == opts.target
+    };
     // 1-2: the target's demonstrations, as decoder pairs per successful episode.
-    let most = opts.n_demo.iter().copied().max().unwrap_or(0);
+    let most = opts.n_demo.iter().copied().filter(|&n| !stored.iter().any(|p| same(p, n))).max().unwrap_or(0);
     let mut per_demo: Vec<Vec<Example>> = Vec::new();
     if most > 0 {
         let demos_path = dir.join(format!("{}_{}_seed{TARGET_DEMO_SEED}_n{most}.mcap", task.name(), opts.target));
@@ -176,6 +200,12 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
     recipe.train.checkpoint_every = recipe.train.checkpoint_every.min(opts.steps);
     let mut points: Vec<SufficiencyPoint> = Vec::new();
     for &n in opts.n_demo {
+        if let Some(p) = stored.iter().find(|p| same(p, n)) {
+            points.push(p.clone());
+            progress(Stage::Done(points.last().expect("just pushed")));
+            write_points(&dir, &stem, &points)?;
+            continue;
+        }
         // 3: fine-tune the family with the first n demonstrations' pairs on the target.
         let mut data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, &recipe.model, recipe.seed)).collect();
         data[target_index].demo_pairs = per_demo.iter().take(n).flatten().cloned().collect();
@@ -196,7 +226,7 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let result = eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, None, &mut |done, total, successes| {
             progress(Stage::Rollouts { n_demo: n, done, total, successes })
         })?;
-        points.push(SufficiencyPoint { n_demo: n, pairs, finetune_steps: steps, finetune_s: summary.seconds, checkpoint, result });
+        points.push(SufficiencyPoint { n_demo: n, pairs, base_latent_id: base_id.clone(), demo_fraction: opts.demo_fraction, finetune_steps: steps, finetune_s: summary.seconds, checkpoint, result });
         progress(Stage::Done(points.last().expect("just pushed")));
         write_points(&dir, &stem, &points)?;
     }
@@ -255,12 +285,12 @@ fn write_points(dir: &Path, stem: &str, points: &[SufficiencyPoint]) -> Result<(
     let json = serde_json::to_string_pretty(points).map_err(input)?;
     write_atomic(&dir.join(format!("{stem}.json")), json.as_bytes()).map_err(io)?;
     let chart = BarChart {
-        title: format!("Target demonstrations added to the decoder (Oracle Intent, {cell})"),
+        title: format!("Target demonstrations in the decoder's training (Oracle Intent, {cell})"),
         y_label: "success (%)".into(),
         series: vec![("ours (this machine)".into(), super::table::OURS_RGB)],
         groups: points.iter().map(|p| BarGroup { label: format!("N_demo = {}", p.n_demo), values: vec![Some(p.result.success_pct())] }).collect(),
         y_max: 100.0,
         y_step: 20.0,
     };
-    bar_chart(&chart, 160 + 120 * points.len() as u32, 440, &dir.join(format!("{stem}.png"))).map_err(input)
+    bar_chart(&chart, (160 + 150 * points.len() as u32).max(900), 440, &dir.join(format!("{stem}.png"))).map_err(input)
 }
