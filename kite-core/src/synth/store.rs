@@ -246,13 +246,19 @@ fn write_shards(
         let tmp = temp_path(&final_path);
         // No fsync per shard: the rename is atomic for readers, and the manifest's
         // SHA-256 of every shard (Dataset::verify) catches a shard damaged by a crash.
-        if let Err(e) = std::fs::write(&tmp, &bytes) {
+        // The hash runs beside the write (both only read the bytes).
+        let (written, sha256) = std::thread::scope(|scope| {
+            let hash = scope.spawn(|| sha256_hex(&bytes));
+            let written = std::fs::write(&tmp, &bytes);
+            (written, hash.join().expect("hashing does not panic"))
+        });
+        if let Err(e) = written {
             let _ = std::fs::remove_file(&tmp);
             remove_temps(&temps);
             return Err(io_err(&tmp, format!("cannot write shard {name}: {e}")));
         }
         temps.push((tmp, final_path));
-        shards.push(ShardInfo { file: name, n: count as u64, sha256: sha256_hex(&bytes) });
+        shards.push(ShardInfo { file: name, n: count as u64, sha256 });
         progress(s as u64 * shard_size + count as u64);
     }
     Ok((temps, shards))
