@@ -223,6 +223,9 @@ fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// What the writing stage leaves: (temp, final) path of every shard written, and their records.
+type Written = (Vec<(PathBuf, PathBuf)>, Vec<ShardInfo>);
+
 fn remove_temps(temps: &[(PathBuf, PathBuf)]) {
     for (t, _) in temps {
         let _ = std::fs::remove_file(t);
@@ -237,7 +240,7 @@ fn write_shards(
     rx: std::sync::mpsc::Receiver<(usize, usize, Vec<u8>)>,
     shard_size: u64,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<(Vec<(PathBuf, PathBuf)>, Vec<ShardInfo>), SynthError> {
+) -> Result<Written, SynthError> {
     let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
     let mut shards = Vec::new();
     for (s, count, bytes) in rx {
@@ -287,7 +290,7 @@ pub fn synthesize(
     let n_shards = opts.n.div_ceil(opts.shard_size as u64) as usize;
     // A pipeline of two stages: while the writer thread writes and hashes shard
     // s, rayon's pool generates shard s + 1 into the same reused buffers.
-    let (temps, shards) = std::thread::scope(|scope| -> Result<(Vec<(PathBuf, PathBuf)>, Vec<ShardInfo>), SynthError> {
+    let (temps, shards) = std::thread::scope(|scope| -> Result<Written, SynthError> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, usize, Vec<u8>)>(1);
         let writer = scope.spawn(move || write_shards(dir, rx, opts.shard_size as u64, progress));
         let mut shard = Shard::empty(sampler.dof());
