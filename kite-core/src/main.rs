@@ -255,10 +255,10 @@ enum Cmd {
         /// Without --task: bottle_pump wuji -> allegro, as in the paper.
         #[arg(long, conflicts_with_all = ["table", "self_cells", "picture", "init_robustness"])]
         sufficiency: bool,
-        /// With --sufficiency: the N_demo values.
+        /// With --sufficiency: the N_demo values, comma-separated (e.g. 0,10,50,200).
         #[arg(long, value_delimiter = ',', default_values_t = kite_core::eval::sufficiency::PAPER_N_DEMO, requires = "sufficiency")]
         n_demo: Vec<usize>,
-        /// With --sufficiency: fine-tuning steps per N_demo (the base checkpoint's recipe otherwise).
+        /// With --sufficiency: fine-tuning steps per N_demo (every other training setting is the base checkpoint's recipe).
         #[arg(long, default_value_t = kite_core::eval::sufficiency::DEFAULT_FINETUNE_STEPS, requires = "sufficiency")]
         finetune_steps: u64,
         /// With --sufficiency: the share of the target's training batch taken from demonstration pairs.
