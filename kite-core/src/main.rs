@@ -560,14 +560,7 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, .. } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
-            if mode != "oracle" {
-                bail!("--sufficiency measures Oracle Intent; use --mode oracle (got `{mode}`)");
-            }
-            let (task, source, target) = match (task, source, target) {
-                (Some(t), Some(s), Some(g)) => (t, s, g),
-                (None, None, None) => ("bottle_pump".to_string(), "wuji".to_string(), "allegro".to_string()),
-                _ => bail!("--sufficiency takes one cell (--task T --source S --target E) or none (bottle_pump wuji -> allegro)"),
-            };
+            let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, out: &out, reuse };
             let pb = progress_bar(1, "sufficiency");
@@ -596,14 +589,7 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, .. } => {
-            if mode != "oracle" {
-                bail!("--init-robustness replays Oracle intents; use --mode oracle (got `{mode}`)");
-            }
-            let (task, source, target) = match (task, source, target) {
-                (Some(t), Some(s), Some(g)) => (t, s, g),
-                (None, None, None) => ("keyboard_press".to_string(), "wuji".to_string(), "wuji".to_string()),
-                _ => bail!("--init-robustness takes one cell (--task T --source S --target E) or none (keyboard_press wuji -> wuji)"),
-            };
+            let (task, source, target) = oracle_study_cell("--init-robustness", &mode, task, source, target, ["keyboard_press", "wuji", "wuji"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let pb = progress_bar(episodes as u64, "episodes");
             let what = format!("{task} {source}: source demonstrations");
@@ -982,6 +968,19 @@ fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&st
     println!("  contact slots per trajectory: {}; mean components per contact frame {mean_comp:.2}; two-from-one-cluster fallback {fallback}", ks.join(", "));
     println!("  latent {} ({}) -> {} in {:.1} s", latent.display(), kite_core::plugin::runtime::short(&m.latent_id), out.display(), start.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// The cell of an Oracle study (`flag`): --task/--source/--target, or all three
+/// left out for `default` (task, source, target); refused in another mode.
+fn oracle_study_cell(flag: &str, mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, default: [&str; 3]) -> Result<(String, String, String)> {
+    if mode != "oracle" {
+        bail!("{flag} replays Oracle intents; use --mode oracle (got `{mode}`)");
+    }
+    match (task, source, target) {
+        (Some(t), Some(s), Some(g)) => Ok((t, s, g)),
+        (None, None, None) => Ok((default[0].to_string(), default[1].to_string(), default[2].to_string())),
+        _ => bail!("{flag} takes one cell (--task T --source S --target E) or none ({} {} -> {})", default[0], default[1], default[2]),
+    }
 }
 
 #[allow(clippy::too_many_arguments)]

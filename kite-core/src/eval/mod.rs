@@ -405,16 +405,17 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let mut results = Vec::new();
     let n = plan.cells.len();
+    // The checkpoint's content id, hashed once, when measured cells may be kept.
+    let reuse_latent_id = if plan.reuse { Some(checkpoint_id(plan.latent).map_err(input)?) } else { None };
     for (i, c) in plan.cells.iter().enumerate() {
         let task_path = plan.tasks_dir.join(format!("{}.yaml", c.task));
         let stem = format!("{}_{}_{}", c.task, c.source, c.target);
         let record = plan.record.then(|| dir.join(format!("{stem}.mcap")));
         let what = format!("{} {} -> {}: rollouts", c.task, c.source, c.target);
         let cell_file = dir.join(format!("{stem}.json"));
-        if plan.reuse {
-            let latent_id = checkpoint_id(plan.latent).map_err(input)?;
+        if let Some(latent_id) = &reuse_latent_id {
             let policy_dir = policy_kind.map(|k| plan.policy_root.join(&c.task).join(k));
-            if let Some(r) = reusable_cell(&cell_file, plan, &latent_id, policy_dir.as_deref()) {
+            if let Some(r) = reusable_cell(&cell_file, plan, latent_id, policy_dir.as_deref()) {
                 results.push(r);
                 table::write_table(&dir, plan.table_stem, plan.mode, &results)?;
                 continue;

@@ -95,7 +95,7 @@ pub fn markdown(rows: &[(InitPerturbation, CellResult)]) -> String {
     let _ = writeln!(s, "| initialization | ours: success | paper | decoder contact error (mm) | measured contact error (mm) |");
     let _ = writeln!(s, "|---|---|---|---|---|");
     for (p, r) in rows {
-        let mm = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "-".into());
+        let mm = |v| super::table::opt(v, 1);
         let _ = writeln!(
             s,
             "| {} | **{:.0}%** ({}/{}) | {:.0}% | {} | {} |",
@@ -120,7 +120,7 @@ pub fn write_rows(dir: &Path, stem: &str, rows: &[(InitPerturbation, CellResult)
     write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(io)?;
     let mut csv = String::from("initialization,shift_m,rotation_deg,flip,episodes,successes,success_pct,paper_pct,decoder_contact_mm,measured_contact_mm\n");
     for (p, r) in rows {
-        let mm = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_default();
+        let mm = super::table::csv_opt;
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{:.2},{},{},{}",

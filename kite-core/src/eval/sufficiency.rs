@@ -139,9 +139,11 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
 
     // The base checkpoint's family, with the target in it.
     let base = Checkpoint::read_info(opts.latent).map_err(input)?;
-    // Bodies the task knows come from its bodies directory; others as `kite eval-decoder` finds them.
-    let fallback = checkpoint_family_paths(&base, Path::new("recipes"));
-    let paths: Vec<PathBuf> = base.family.iter().zip(fallback).map(|(m, f)| task.body_path(&m.name).unwrap_or(f)).collect();
+    // Bodies the task knows come from its bodies directory; others (if any) as `kite eval-decoder` finds them.
+    let paths: Vec<PathBuf> = match base.family.iter().map(|m| task.body_path(&m.name).ok()).collect::<Option<Vec<_>>>() {
+        Some(p) => p,
+        None => checkpoint_family_paths(&base, Path::new("recipes")),
+    };
     let mut bodies = Vec::new();
     for p in &paths {
         bodies.push(Embodiment::load(p).map_err(input)?);
@@ -212,7 +214,6 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         data[target_index].demo_fraction = opts.demo_fraction;
         let pairs = data[target_index].demo_pairs.len();
         let run_dir = dir.join(format!("{stem}_n{n}"));
-        let steps = opts.steps;
         let summary = {
             // the trainer's callback is Fn; `progress` is FnMut
             let report = std::cell::RefCell::new(&mut *progress);
@@ -226,7 +227,7 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let result = eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, None, &mut |done, total, successes| {
             progress(Stage::Rollouts { n_demo: n, done, total, successes })
         })?;
-        points.push(SufficiencyPoint { n_demo: n, pairs, base_latent_id: base_id.clone(), demo_fraction: opts.demo_fraction, finetune_steps: steps, finetune_s: summary.seconds, checkpoint, result });
+        points.push(SufficiencyPoint { n_demo: n, pairs, base_latent_id: base_id.clone(), demo_fraction: opts.demo_fraction, finetune_steps: opts.steps, finetune_s: summary.seconds, checkpoint, result });
         progress(Stage::Done(points.last().expect("just pushed")));
         write_points(&dir, &stem, &points)?;
     }
@@ -240,7 +241,7 @@ pub fn markdown(points: &[SufficiencyPoint]) -> String {
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     for p in points {
         let r = &p.result;
-        let mm = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "-".into());
+        let mm = |v| super::table::opt(v, 1);
         let _ = writeln!(
             s,
             "| {} | {} | **{:.0}%** ({}/{}) | {} | {} | {} steps, {:.0} s |",
@@ -266,7 +267,7 @@ fn write_points(dir: &Path, stem: &str, points: &[SufficiencyPoint]) -> Result<(
     let mut csv = String::from("n_demo,pairs,episodes,successes,success_pct,decoder_contact_mm,measured_contact_mm,finetune_steps,finetune_s\n");
     for p in points {
         let r = &p.result;
-        let mm = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_default();
+        let mm = super::table::csv_opt;
         let _ = writeln!(
             csv,
             "{},{},{},{},{:.2},{},{},{},{:.1}",

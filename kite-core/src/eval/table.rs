@@ -88,8 +88,14 @@ fn paper_for(mode: &str, r: &CellResult) -> Option<f64> {
     TABLE1.iter().position(|&(t, s, g)| t == r.task && s == r.source && g == r.target).map(|i| row[i])
 }
 
-fn opt(v: Option<f64>, decimals: usize) -> String {
+/// A Markdown cell of an optional figure: `decimals` places, `-` when absent.
+pub(crate) fn opt(v: Option<f64>, decimals: usize) -> String {
     v.map(|v| format!("{v:.decimals$}")).unwrap_or_else(|| "-".into())
+}
+
+/// A CSV field of an optional figure: 3 places, empty when absent.
+pub(crate) fn csv_opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.3}")).unwrap_or_default()
 }
 
 /// Markdown of the cells (Table 1 cells first, then any others) with the paper's figure beside ours.
@@ -133,8 +139,8 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.episodes.len(),
             r.successes(),
             r.success_pct(),
-            r.mean_decoder_contact_mm().map(|v| format!("{v:.3}")).unwrap_or_default(),
-            r.mean_measured_contact_mm().map(|v| format!("{v:.3}")).unwrap_or_default(),
+            csv_opt(r.mean_decoder_contact_mm()),
+            csv_opt(r.mean_measured_contact_mm()),
             r.mean_tracking_base_mm(),
             r.episodes_per_min(),
             r.discarded,

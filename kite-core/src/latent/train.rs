@@ -191,16 +191,17 @@ pub fn family_members(data: &[BodyData]) -> Vec<FamilyMember> {
 /// family entry of that name (relative to `recipe_dir`), else
 /// `embodiments/<name>.yaml` (a body an extension added).
 pub fn checkpoint_family_paths(info: &CheckpointInfo, recipe_dir: &Path) -> Vec<PathBuf> {
-    let paths: Vec<PathBuf> = info.recipe.family.iter().map(|f| recipe_dir.join(f)).collect();
+    // Each recipe entry is loaded once, for its body's name.
+    let named: Vec<(String, PathBuf)> = info
+        .recipe
+        .family
+        .iter()
+        .map(|f| recipe_dir.join(f))
+        .filter_map(|p| crate::embodiment::Embodiment::load(&p).ok().map(|b| (b.model.name, p)))
+        .collect();
     info.family
         .iter()
-        .map(|m| {
-            paths
-                .iter()
-                .find(|p| crate::embodiment::Embodiment::load(p).is_ok_and(|b| b.model.name == m.name))
-                .cloned()
-                .unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)))
-        })
+        .map(|m| named.iter().find(|(n, _)| *n == m.name).map(|(_, p)| p.clone()).unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name))))
         .collect()
 }
 
