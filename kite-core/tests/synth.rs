@@ -95,9 +95,9 @@ fn stored_contacts_are_fk_of_the_template_and_goals_follow_the_mask() {
     }
 }
 
-/// In f64, before storage: masked slots of q_goal are q_contact's, the others q_init's, and for a
-/// rigid body FK of q_goal at the selected points is exactly FK of q_contact (the mask covers
-/// every joint on their chains).
+/// Masked slots of q_goal are q_contact's, the others q_init's; the contacts are f64 FK of the
+/// example's q_contact to within the sampler's f32 arithmetic; and for a rigid body FK of q_goal
+/// at the selected points is exactly FK of q_contact (the mask covers every joint on their chains).
 #[test]
 fn goal_equals_contact_on_masked_slots_and_reproduces_c() {
     for name in ["wuji", "barrett", "allegro"] {
@@ -107,7 +107,7 @@ fn goal_equals_contact_on_masked_slots_and_reproduces_c() {
         let mut partial = 0;
         let plan = m.fk_plan::<f64>();
         let mut sc = kite_core::synth::Scratch::default();
-        let mut max_err: f64 = 0.0;
+        let (mut max_err, mut max_c): (f64, f64) = (0.0, 0.0);
         for i in 0..500 {
             let e = s.example(9, i, &mut sc);
             for sl in 0..m.dof() {
@@ -122,13 +122,15 @@ fn goal_equals_contact_on_masked_slots_and_reproduces_c() {
                 let p = e.indices[j] as usize;
                 max_err = max_err.max((xc[p] - xg[p]).norm());
                 let c = Point3::new(e.contacts[j][0], e.contacts[j][1], e.contacts[j][2]);
-                assert!((c - xc[p]).norm() < 1e-12);
+                max_c = max_c.max((c - xc[p]).norm());
             }
             partial += e.mask.iter().any(|&x| !x) as usize;
         }
         assert!(partial > 100, "{name}: only {partial} of 500 masks leave a joint frozen");
-        println!("{name}: max |FK_T(q_goal) - FK_T(q_contact)| at the selected points = {max_err:.2e} m");
+        println!("{name}: max |FK_T(q_goal) - FK_T(q_contact)| at the selected points = {max_err:.2e} m; max |c - FK_T(q_contact)| = {max_c:.2e} m");
         assert!(max_err < 1e-12);
+        // f32 FK through a floating base and a finger chain (about 1 m of lever arm at most).
+        assert!(max_c < 2e-6, "{name}: contact {max_c} m from f64 FK");
     }
 }
 
@@ -190,18 +192,25 @@ fn joint_and_translation_noise_have_the_stated_sd() {
     let (b, t) = load("allegro");
     let m = &b.model;
     let s = Sampler::new(m, &t);
-    let mut rng = Sampler::rng(3, 0);
+    let mut sc = kite_core::synth::Scratch::default();
     let n = 20_000;
     let dof = m.dof();
     let mut sq = vec![0.0; dof];
     let mut tr = 0.0;
-    for _ in 0..n {
-        let q = m.sample_configuration(&mut rng, 0.4);
-        let (qi, noise) = s.perturb(&q, &mut rng, false);
+    for i in 0..n {
+        // The noise the sampler drew before clamping, and the (never clamped) base translation.
+        let noise = s.joint_noise(3, i, &mut sc);
         for (a, v) in sq.iter_mut().zip(&noise) {
             *a += v * v;
         }
-        tr += (0..3).map(|a| (qi[a] - q[a]).powi(2)).sum::<f64>();
+        let e = s.example(3, i, &mut sc);
+        tr += (0..3).map(|a| (e.q_init[a] - e.q_contact[a]).powi(2)).sum::<f64>();
+        // q_init is q_contact plus that noise, clamped to the limits.
+        for sl in 9..dof {
+            let slot = &m.layout.slots[sl];
+            let want = ((e.q_contact[sl] as f32 + noise[sl] as f32) as f64).clamp(slot.lower, slot.upper);
+            assert!((e.q_init[sl] - want).abs() < 1e-6, "slot {sl}: q_init {} vs {want}", e.q_init[sl]);
+        }
     }
     let mut worst: f64 = 0.0;
     for sl in 9..dof {
@@ -214,6 +223,24 @@ fn joint_and_translation_noise_have_the_stated_sd() {
     println!("joint noise sd: worst relative deviation {worst:.4}; translation sd {tsd:.5} m");
     assert!(worst < 0.05, "joint noise sd off by {worst}");
     assert!((tsd / SD_TRANSLATION_M - 1.0).abs() < 0.05);
+}
+
+/// The shard writer (blocks of 64 lanes, SIMD) and `Sampler::example` (one lane) give the same
+/// bits for every example, including a last partial block and a start that is not a block boundary.
+#[test]
+fn shard_rows_are_bit_identical_to_single_examples() {
+    use kite_core::synth::store::Shard;
+    for name in ["wuji", "human", "robotiq_stick"] {
+        let (b, t) = load(name);
+        let s = Sampler::new(&b.model, &t);
+        let shard = Shard::generate(&s, 7, 1000 + 13, 1500);
+        let rows = shard.examples();
+        let mut sc = kite_core::synth::Scratch::default();
+        for (i, row) in rows.iter().enumerate() {
+            let e = s.example(7, 1013 + i as u64, &mut sc);
+            assert_eq!(&e, row, "{name}: example {i}");
+        }
+    }
 }
 
 #[test]

@@ -269,3 +269,151 @@ impl<T: Real> FkPlan<T> {
         out
     }
 }
+
+/// World poses of one link for the `L` configurations of a block (one per
+/// lane), f32: `r[3 * i + j][lane]` is R_ij and `t[i][lane]` the translation
+/// (metres) of `world_T_link`.
+#[derive(Clone, Copy)]
+pub struct LanePose<const L: usize> {
+    pub r: [[f32; L]; 9],
+    pub t: [[f32; L]; 3],
+}
+
+impl<const L: usize> LanePose<L> {
+    pub const IDENTITY: Self = {
+        let mut r = [[0.0; L]; 9];
+        r[0] = [1.0; L];
+        r[4] = [1.0; L];
+        r[8] = [1.0; L];
+        LanePose { r, t: [[0.0; L]; 3] }
+    };
+
+    /// `out = self * (R, t)` for a transform that is the same in every lane.
+    #[inline(always)]
+    fn compose_const(&self, r: &Matrix3<f32>, t: &Vector3<f32>, out: &mut Self) {
+        for i in 0..3 {
+            for j in 0..3 {
+                let (a, b, c) = (r[(0, j)], r[(1, j)], r[(2, j)]);
+                for l in 0..L {
+                    out.r[3 * i + j][l] = self.r[3 * i][l] * a + self.r[3 * i + 1][l] * b + self.r[3 * i + 2][l] * c;
+                }
+            }
+            for l in 0..L {
+                out.t[i][l] = self.t[i][l] + (self.r[3 * i][l] * t.x + self.r[3 * i + 1][l] * t.y + self.r[3 * i + 2][l] * t.z);
+            }
+        }
+    }
+
+    /// `out = self * (R_lane, t)` for a rotation that varies by lane and a constant translation.
+    #[inline(always)]
+    fn compose_lanes(&self, r: &[[f32; L]; 9], t: &Vector3<f32>, out: &mut Self) {
+        for i in 0..3 {
+            for j in 0..3 {
+                for l in 0..L {
+                    out.r[3 * i + j][l] = self.r[3 * i][l] * r[j][l] + self.r[3 * i + 1][l] * r[3 + j][l] + self.r[3 * i + 2][l] * r[6 + j][l];
+                }
+            }
+            for l in 0..L {
+                out.t[i][l] = self.t[i][l] + (self.r[3 * i][l] * t.x + self.r[3 * i + 1][l] * t.y + self.r[3 * i + 2][l] * t.z);
+            }
+        }
+    }
+}
+
+/// `(sin x, cos x)` in f32 for every lane, branch-free so that it vectorizes:
+/// x is reduced by the nearest multiple of pi/2 (Cody-Waite, pi/2 split in
+/// three parts), then the minimax polynomials of Cephes' `sinf`/`cosf` on
+/// [-pi/4, pi/4]. Absolute error below 1e-6 for |x| < 1e4
+/// (`lane_sin_cos_matches_f64` checks it).
+#[inline(always)]
+pub fn lane_sin_cos<const L: usize>(x: &[f32; L], s: &mut [f32; L], c: &mut [f32; L]) {
+    // 1.5 * 2^23: adding and subtracting it rounds an f32 to the nearest integer.
+    const ROUND: f32 = 12_582_912.0;
+    const PIO2_1: f32 = 1.570_312_5;
+    const PIO2_2: f32 = 4.837_513e-4;
+    const PIO2_3: f32 = 7.549_79e-8;
+    for l in 0..L {
+        let y = x[l] * std::f32::consts::FRAC_2_PI + ROUND;
+        let jf = y - ROUND;
+        // y's low mantissa bits are 2^22 + j, so they give j mod 4 without a conversion.
+        let j = y.to_bits();
+        let r = ((x[l] - jf * PIO2_1) - jf * PIO2_2) - jf * PIO2_3;
+        let z = r * r;
+        let sr = r + r * z * (-1.666_665_5e-1 + z * (8.332_161e-3 + z * -1.951_529_6e-4));
+        let cr = 1.0 - 0.5 * z + z * z * (4.166_664_6e-2 + z * (-1.388_731_6e-3 + z * 2.443_315_7e-5));
+        // sin(r + j pi/2), cos(r + j pi/2)
+        let odd = j & 1 != 0;
+        let (s1, c1) = if odd { (cr, -sr) } else { (sr, cr) };
+        let neg = j & 2 != 0;
+        s[l] = if neg { -s1 } else { s1 };
+        c[l] = if neg { -c1 } else { c1 };
+    }
+}
+
+impl FkPlan<f32> {
+    /// Whether [`FkPlan::forward_lanes`] handles every link (fixed, revolute
+    /// and prismatic joints; a ball joint needs the scalar path).
+    pub fn supports_lanes(&self) -> bool {
+        self.steps.iter().all(|s| !matches!(s.motion, Motion::Ball { .. }))
+    }
+
+    /// FK of the `L` configurations of a block: `q[slot][lane]`, the base pose
+    /// per lane already in `out[0]` (the caller has its rotation matrix), and
+    /// every link whose `needed` entry is set (the set must hold the ancestors
+    /// of its links) written to `out`. Requires [`FkPlan::supports_lanes`].
+    #[inline(always)]
+    pub fn forward_lanes<const L: usize>(&self, q: &[[f32; L]], needed: &[bool], out: &mut [LanePose<L>]) {
+        let mut v = [0.0f32; L];
+        let (mut s, mut c) = ([0.0f32; L], [0.0f32; L]);
+        let mut r = [[0.0f32; L]; 9];
+        for (i, step) in self.steps.iter().enumerate() {
+            if !needed[i + 1] {
+                continue;
+            }
+            let (done, rest) = out.split_at_mut(i + 1);
+            let (parent, dst) = (&done[step.parent], &mut rest[0]);
+            let value = |src: &Source<f32>, v: &mut [f32; L]| match *src {
+                Source::Config(k) => *v = q[k],
+                Source::Mimic { slot, multiplier, offset } => {
+                    for l in 0..L {
+                        v[l] = multiplier * q[slot][l] + offset;
+                    }
+                }
+                Source::Const(x) => *v = [x; L],
+            };
+            let o = &step.origin;
+            match &step.motion {
+                Motion::Fixed | Motion::Ball { .. } => parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst),
+                Motion::Revolute { b, c: cm, src } => {
+                    match *src {
+                        Source::Config(k) => lane_sin_cos(&q[k], &mut s, &mut c),
+                        _ => {
+                            value(src, &mut v);
+                            lane_sin_cos(&v, &mut s, &mut c);
+                        }
+                    }
+                    let a = o.rotation.matrix();
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            let (a, b, cc) = (a[(i, j)], b[(i, j)], cm[(i, j)]);
+                            for l in 0..L {
+                                r[3 * i + j][l] = a + s[l] * b + (1.0 - c[l]) * cc;
+                            }
+                        }
+                    }
+                    parent.compose_lanes(&r, &o.translation.vector, dst)
+                }
+                Motion::Prismatic { axis, src } => {
+                    value(src, &mut v);
+                    let d = o.rotation * *axis;
+                    parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst);
+                    for i in 0..3 {
+                        for l in 0..L {
+                            dst.t[i][l] += v[l] * (parent.r[3 * i][l] * d.x + parent.r[3 * i + 1][l] * d.y + parent.r[3 * i + 2][l] * d.z);
+                        }
+                    }
+                }
+            };
+        }
+    }
+}

@@ -17,17 +17,18 @@
 //! SplitMix64 from the dataset seed and i), so the data is identical whatever
 //! the number of threads, and any example can be regenerated alone.
 
+pub mod kernel;
 pub mod preview;
 pub mod store;
 
-use nalgebra::{Rotation3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use rand_distr::{Distribution, StandardNormal};
 
-use crate::embodiment::model::Pose64;
-use crate::embodiment::{rotation_from_6d, rotation_to_6d, BaseKind, FkPlan, KinematicModel, FLOATING_BASE_DOF};
+use crate::embodiment::{FkPlan, KinematicModel};
 use crate::geometry::Template;
+
+pub use kernel::LANES;
+use kernel::{Block, SlotConstants};
 
 /// Half extent of the floating-base translation box, metres (appendix A.1.1).
 pub const BASE_HALF_EXTENT_M: f64 = 0.40;
@@ -41,7 +42,7 @@ pub const SD_JOINT_FRACTION_OF_RANGE: f64 = 0.05;
 /// Values per contact: position (3, metres, world) + outward normal (3).
 pub const CONTACT_FEATURES: usize = 6;
 
-/// One synthesized pair.
+/// One synthesized pair (the stored f32 values, widened).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Example {
     pub k: usize,
@@ -55,46 +56,156 @@ pub struct Example {
     pub mask: Vec<bool>,
 }
 
-/// Per-thread scratch for [`Sampler::example_into`].
+/// Per-thread scratch for [`Sampler::example`].
 #[derive(Default)]
-pub struct Scratch {
-    pub q_contact: Vec<f64>,
-    pub q_init: Vec<f64>,
-    poses: Vec<Pose64>,
-    mask_words: Vec<u64>,
-}
+pub struct Scratch(Box<Block<1>>);
 
-/// Where one example is written (f32 / u8 storage rows).
-pub struct ExampleOut<'a> {
+/// Where examples are written: storage rows (f32 / u8), `n` examples.
+pub struct Rows<'a> {
+    /// `[n, K_MAX * CONTACT_FEATURES]`
     pub contacts: &'a mut [f32],
-    pub k: &'a mut u8,
+    pub k: &'a mut [u8],
+    /// `[n, K_MAX]`
     pub indices: &'a mut [i32],
+    /// `[n, dof]` each.
     pub q_contact: &'a mut [f32],
     pub q_init: &'a mut [f32],
     pub q_goal: &'a mut [f32],
     pub mask: &'a mut [u8],
 }
 
+/// Rows `0..n` of a row-major `[n, dof]` array from a block's slot-major
+/// arrays (`src[slot][lane]`, lanes `0..n`); `avx2`: the CPU has AVX2.
+#[inline(always)]
+fn transpose_into<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize, avx2: bool) {
+    let dof = src.len();
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller has checked that the CPU has AVX2.
+        done = unsafe { transpose8_avx2(src, dst, n) };
+    }
+    let _ = avx2;
+    for l in 0..n {
+        for s in done..dof {
+            dst[l * dof + s] = src[s][l];
+        }
+    }
+}
+
+/// The 8 x 8 tiles of [`transpose_into`] with AVX2 shuffles; returns how many
+/// leading slots of every row it wrote (a multiple of 8).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) -> usize {
+    use std::arch::x86_64::*;
+    let dof = src.len();
+    let (full_s, full_l) = (dof / 8 * 8, n / 8 * 8);
+    for l0 in (0..full_l).step_by(8) {
+        for s0 in (0..full_s).step_by(8) {
+            // SAFETY: each source slice has at least 8 lanes from l0 (l0 + 8 <= n <= L).
+            let v: [__m256; 8] = std::array::from_fn(|k| unsafe { _mm256_loadu_ps(src[s0 + k][l0..l0 + 8].as_ptr()) });
+            let t = [
+                _mm256_unpacklo_ps(v[0], v[1]),
+                _mm256_unpackhi_ps(v[0], v[1]),
+                _mm256_unpacklo_ps(v[2], v[3]),
+                _mm256_unpackhi_ps(v[2], v[3]),
+                _mm256_unpacklo_ps(v[4], v[5]),
+                _mm256_unpackhi_ps(v[4], v[5]),
+                _mm256_unpacklo_ps(v[6], v[7]),
+                _mm256_unpackhi_ps(v[6], v[7]),
+            ];
+            let u = [
+                _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+                _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+                _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+                _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+                _mm256_shuffle_ps::<0x44>(t[4], t[6]),
+                _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
+                _mm256_shuffle_ps::<0x44>(t[5], t[7]),
+                _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
+            ];
+            let r = [
+                _mm256_permute2f128_ps::<0x20>(u[0], u[4]),
+                _mm256_permute2f128_ps::<0x20>(u[1], u[5]),
+                _mm256_permute2f128_ps::<0x20>(u[2], u[6]),
+                _mm256_permute2f128_ps::<0x20>(u[3], u[7]),
+                _mm256_permute2f128_ps::<0x31>(u[0], u[4]),
+                _mm256_permute2f128_ps::<0x31>(u[1], u[5]),
+                _mm256_permute2f128_ps::<0x31>(u[2], u[6]),
+                _mm256_permute2f128_ps::<0x31>(u[3], u[7]),
+            ];
+            for (i, r) in r.into_iter().enumerate() {
+                let o = &mut dst[(l0 + i) * dof + s0..(l0 + i) * dof + s0 + 8];
+                // SAFETY: `o` holds exactly 8 f32.
+                unsafe { _mm256_storeu_ps(o.as_mut_ptr(), r) };
+            }
+        }
+    }
+    for l in full_l..n {
+        for s in 0..full_s {
+            dst[l * dof + s] = src[s][l];
+        }
+    }
+    full_s
+}
+
+/// `dst = src` (same length), non-temporal 32-byte stores where `dst` is aligned.
+#[inline(always)]
+fn stream_copy(dst: &mut [u8], src: &[u8]) {
+    assert_eq!(dst.len(), src.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let head = dst.as_ptr().align_offset(32).min(dst.len());
+        let body = (dst.len() - head) / 32 * 32;
+        dst[..head].copy_from_slice(&src[..head]);
+        for o in (head..head + body).step_by(32) {
+            // SAFETY: o + 32 <= dst.len() == src.len(); dst + o is 32-byte aligned; only
+            // reached from the AVX2 path (AVX implies SSE2's streaming stores on x86_64).
+            unsafe { _mm256_stream_si256(dst.as_mut_ptr().add(o) as *mut __m256i, _mm256_loadu_si256(src.as_ptr().add(o) as *const __m256i)) };
+        }
+        dst[head + body..].copy_from_slice(&src[head + body..]);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    dst.copy_from_slice(src);
+}
+
+/// Byte i of entry b is bit i of b (a mask byte spread over eight u8 slots).
+const BIT_BYTES: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut i = 0;
+        while i < 8 {
+            t[b] |= ((b as u64 >> i) & 1) << (8 * i);
+            i += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Per-thread scratch for [`Sampler::fill_rows`].
+#[derive(Default)]
+pub struct RowScratch(Box<Block<LANES>>, Vec<f32>);
+
 /// Draws examples for one body.
 pub struct Sampler<'a> {
     pub model: &'a KinematicModel,
     pub template: &'a Template,
     plan: FkPlan<f64>,
+    plan32: FkPlan<f32>,
+    /// Whether the f32 lane FK evaluates this body (rigid, no ball joints).
+    lanes_fk: bool,
+    /// Links that hold a template point or are an ancestor of one.
+    needed_links: Vec<bool>,
+    /// Each template point: its link, local position and local normal (f32).
+    points32: Vec<(usize, [f32; 3], [f32; 3])>,
     /// Slots that move each template point, as bit words (`words` per point).
     point_mask: Vec<u64>,
     words: usize,
-    /// Links to evaluate for each point (its chain to the root), when the
-    /// body is rigid with at most 64 links; None means full FK.
-    point_links: Option<Vec<u64>>,
-    sd_joint: Vec<f64>,
-}
-
-/// SplitMix64 (Steele, Lea, Flood 2014): mixes the seed and example index into one state word.
-fn splitmix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    slots: SlotConstants,
 }
 
 impl<'a> Sampler<'a> {
@@ -110,146 +221,133 @@ impl<'a> Sampler<'a> {
             }
         }
         let plan = model.fk_plan::<f64>();
-        let point_links = (model.skin.is_none() && plan.n_links() <= 64).then(|| {
-            let parents = plan.parents();
-            template
-                .points
-                .iter()
-                .map(|p| {
-                    let mut bits = 1u64;
-                    let mut l = Some(p.link);
-                    while let Some(x) = l {
-                        bits |= 1 << x;
-                        l = parents[x];
-                    }
-                    bits
-                })
-                .collect()
-        });
-        let sd_joint = model
+        let plan32 = model.fk_plan::<f32>();
+        let parents = plan.parents();
+        let mut needed_links = vec![false; plan.n_links()];
+        for p in &template.points {
+            let mut l = Some(p.link);
+            while let Some(x) = l {
+                needed_links[x] = true;
+                l = parents[x];
+            }
+        }
+        let f3 = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        let points32 = template.points.iter().map(|p| (p.link, f3(&p.local_position), f3(&p.local_normal))).collect();
+        let sd_joint: Vec<f64> = model
             .layout
             .slots
             .iter()
             .map(|s| if s.lower.is_finite() && s.upper.is_finite() { SD_JOINT_FRACTION_OF_RANGE * (s.upper - s.lower) } else { 0.0 })
             .collect();
-        Sampler { model, template, plan, point_mask, words, point_links, sd_joint }
+        let lanes_fk = model.skin.is_none() && plan32.supports_lanes();
+        Sampler {
+            model,
+            template,
+            plan,
+            plan32,
+            lanes_fk,
+            needed_links,
+            points32,
+            point_mask,
+            words,
+            slots: SlotConstants::new(&model.layout.slots, &sd_joint),
+        }
     }
 
     pub fn dof(&self) -> usize {
         self.model.dof()
     }
 
-    /// The random stream of example `index` under `seed`.
+    /// A random stream for work beside the dataset (xoshiro256++ from the
+    /// same per-example starting word as example `index` of `seed`).
     pub fn rng(seed: u64, index: u64) -> Xoshiro256PlusPlus {
-        Xoshiro256PlusPlus::seed_from_u64(splitmix64(seed) ^ splitmix64(index ^ 0xD1B5_4A32_D192_ED03))
+        Xoshiro256PlusPlus::seed_from_u64(kernel::stream_word(seed, index))
     }
 
-    /// Example `index` of the dataset with `seed`, in f64.
+    /// Example `index` of the dataset with `seed` (the same values the shard
+    /// writer stores, widened to f64).
     pub fn example(&self, seed: u64, index: u64, scratch: &mut Scratch) -> Example {
-        let (k, indices, contacts) = self.draw(seed, index, scratch);
+        let b = &mut *scratch.0;
+        self.block::<1>(seed, index, b);
         let dof = self.dof();
-        let mask: Vec<bool> = (0..dof).map(|s| scratch.mask_words[s / 64] >> (s % 64) & 1 == 1).collect();
-        let q_goal = (0..dof).map(|s| if mask[s] { scratch.q_contact[s] } else { scratch.q_init[s] }).collect();
-        Example { k, indices, contacts, q_contact: scratch.q_contact.clone(), q_init: scratch.q_init.clone(), q_goal, mask }
-    }
-
-    /// Example `index` written straight into storage rows (no allocation).
-    #[inline]
-    pub fn example_into(&self, seed: u64, index: u64, scratch: &mut Scratch, out: ExampleOut<'_>) {
-        let (k, indices, contacts) = self.draw(seed, index, scratch);
-        *out.k = k as u8;
-        out.indices.copy_from_slice(&indices);
-        for (o, v) in out.contacts.iter_mut().zip(contacts.iter().flatten()) {
-            *o = *v as f32;
-        }
-        for s in 0..self.dof() {
-            let m = scratch.mask_words[s / 64] >> (s % 64) & 1 == 1;
-            let (c, i) = (scratch.q_contact[s] as f32, scratch.q_init[s] as f32);
-            out.q_contact[s] = c;
-            out.q_init[s] = i;
-            out.q_goal[s] = if m { c } else { i };
-            out.mask[s] = m as u8;
-        }
-    }
-
-    /// The appendix's sampler: fills `scratch.q_contact`, `scratch.q_init` and
-    /// `scratch.mask_words`; returns K, the indices and the contacts.
-    fn draw(&self, seed: u64, index: u64, sc: &mut Scratch) -> (usize, [i32; K_MAX], [[f64; CONTACT_FEATURES]; K_MAX]) {
-        let mut rng = Self::rng(seed, index);
-        let dof = self.dof();
-        sc.q_contact.resize(dof, 0.0);
-        self.model.sample_configuration_into(&mut rng, BASE_HALF_EXTENT_M, &mut sc.q_contact);
-        let k = rng.random_range(K_MIN..=K_MAX);
-        let r = self.template.len();
-        let mut chosen = [0usize; K_MAX];
-        for j in 0..k {
-            chosen[j] = loop {
-                let x = rng.random_range(0..r);
-                if !chosen[..j].contains(&x) {
-                    break x;
-                }
-            };
-        }
-        sc.q_init.clear();
-        sc.q_init.extend_from_slice(&sc.q_contact);
-        self.perturb_in_place(&mut sc.q_init, &mut rng, true, None);
-
-        sc.poses.resize(self.plan.n_links(), Pose64::identity());
-        match &self.point_links {
-            Some(bits) => {
-                let needed = chosen[..k].iter().fold(0u64, |a, &p| a | bits[p]);
-                self.plan.forward_links(&sc.q_contact, needed, &mut sc.poses);
-            }
-            None => self.plan.forward(&sc.q_contact, &mut sc.poses),
-        }
-        let skin = self.template.skin_state(self.model, &sc.q_contact, &sc.poses);
-        let mut indices = [-1i32; K_MAX];
+        let mask: Vec<bool> = (0..dof).map(|s| b.mask[s / 64][0] >> (s % 64) & 1 == 1).collect();
+        let q_contact: Vec<f64> = b.q_contact.iter().map(|q| q[0] as f64).collect();
+        let q_init: Vec<f64> = b.q_init.iter().map(|q| q[0] as f64).collect();
+        let q_goal: Vec<f64> = b.q_goal.iter().map(|q| q[0] as f64).collect();
         let mut contacts = [[0.0; CONTACT_FEATURES]; K_MAX];
-        sc.mask_words.clear();
-        sc.mask_words.resize(self.words, 0);
-        for (j, &p) in chosen[..k].iter().enumerate() {
-            indices[j] = p as i32;
-            let (x, n) = self.template.world_point(self.model, &sc.poses, skin.as_ref(), p);
-            contacts[j] = [x.x, x.y, x.z, n.x, n.y, n.z];
-            for (w, m) in sc.mask_words.iter_mut().zip(&self.point_mask[p * self.words..(p + 1) * self.words]) {
-                *w |= m;
+        for (j, c) in contacts.iter_mut().enumerate() {
+            for (f, v) in c.iter_mut().enumerate() {
+                *v = b.contacts[0][j * CONTACT_FEATURES + f] as f64;
             }
         }
-        (k, indices, contacts)
+        Example { k: b.k[0], indices: b.indices[0], contacts, q_contact, q_init, q_goal, mask }
     }
 
-    /// `q_init` from `q_contact`: the appendix's Gaussian perturbation, then (if
-    /// `clamp`) clamping to the joint limits. Also returns the raw noise added
-    /// to each joint slot before clamping (0 for base slots).
-    pub fn perturb<R: Rng + ?Sized>(&self, q: &[f64], rng: &mut R, clamp: bool) -> (Vec<f64>, Vec<f64>) {
-        let mut out = q.to_vec();
-        let mut noise = vec![0.0; q.len()];
-        self.perturb_in_place(&mut out, rng, clamp, Some(&mut noise));
-        (out, noise)
+    /// The joint noise example `index` of `seed` drew before clamping (zero
+    /// on base slots), for tests of the sampler's distributions.
+    pub fn joint_noise(&self, seed: u64, index: u64, scratch: &mut Scratch) -> Vec<f64> {
+        let b = &mut *scratch.0;
+        self.block::<1>(seed, index, b);
+        b.noise.iter().map(|n| n[0] as f64).collect()
     }
 
-    fn perturb_in_place<R: Rng + ?Sized>(&self, out: &mut [f64], rng: &mut R, clamp: bool, mut noise: Option<&mut [f64]>) {
-        let j0 = self.model.layout.joint_offset();
-        if self.model.layout.base == BaseKind::Floating {
-            for v in out.iter_mut().take(3) {
-                let e: f64 = StandardNormal.sample(rng);
-                *v += SD_TRANSLATION_M * e;
-            }
-            let sd = SD_ROTATION_DEG.to_radians();
-            let mut normal = || -> f64 { StandardNormal.sample(rng) };
-            let w = Vector3::new(sd * normal(), sd * normal(), sd * normal());
-            let r = rotation_from_6d(&out[3..FLOATING_BASE_DOF]) * Rotation3::new(w).matrix();
-            out[3..FLOATING_BASE_DOF].copy_from_slice(&rotation_to_6d(&r));
+    /// Examples `first..first + n` written into storage rows, in blocks of
+    /// [`LANES`] (AVX2 when the CPU has it; the same bits either way).
+    pub fn fill_rows(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.fill_rows_avx2(seed, first, rows, scratch) };
         }
-        for (s, slot) in self.model.layout.slots.iter().enumerate().skip(j0) {
-            let e: f64 = StandardNormal.sample(rng);
-            let d = self.sd_joint[s] * e;
-            if let Some(n) = noise.as_deref_mut() {
-                n[s] = d;
+        self.fill_rows_any(seed, first, rows, scratch, false)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn fill_rows_avx2(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch) {
+        self.fill_rows_any(seed, first, rows, scratch, true);
+        // Order the non-temporal stores before whatever the thread does next.
+        std::arch::x86_64::_mm_sfence();
+    }
+
+    #[inline(always)]
+    /// `avx2`: the CPU has AVX2 (the caller checked).
+    fn fill_rows_any(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch, avx2: bool) {
+        let b = &mut *scratch.0;
+        let dof = self.dof();
+        let cf = K_MAX * CONTACT_FEATURES;
+        let n = rows.k.len();
+        let _ = stream_copy;
+        for start in (0..n).step_by(LANES) {
+            self.block::<LANES>(seed, first + start as u64, b);
+            let m = LANES.min(n - start);
+            let (rq, rm) = (start * dof..(start + m) * dof, start..start + m);
+            if avx2 {
+                // Rows are assembled in cache (the block's staging rows) and streamed to
+                // the shard with non-temporal stores.
+                let st = &mut scratch.1;
+                st.resize(m * dof, 0.0);
+                for (src, dst) in [(&b.q_contact, &mut rows.q_contact[rq.clone()]), (&b.q_init, &mut rows.q_init[rq.clone()]), (&b.q_goal, &mut rows.q_goal[rq.clone()])] {
+                    transpose_into(src, st, m, true);
+                    stream_copy(bytemuck::cast_slice_mut(dst), bytemuck::cast_slice(st));
+                }
+                stream_copy(bytemuck::cast_slice_mut(&mut rows.contacts[rm.start * cf..rm.end * cf]), bytemuck::cast_slice(&b.contacts.as_flattened()[..m * cf]));
+                stream_copy(bytemuck::cast_slice_mut(&mut rows.indices[rm.start * K_MAX..rm.end * K_MAX]), bytemuck::cast_slice(&b.indices.as_flattened()[..m * K_MAX]));
+            } else {
+                transpose_into(&b.q_contact, &mut rows.q_contact[rq.clone()], m, false);
+                transpose_into(&b.q_init, &mut rows.q_init[rq.clone()], m, false);
+                transpose_into(&b.q_goal, &mut rows.q_goal[rq], m, false);
+                rows.contacts[rm.start * cf..rm.end * cf].copy_from_slice(&b.contacts.as_flattened()[..m * cf]);
+                rows.indices[rm.start * K_MAX..rm.end * K_MAX].copy_from_slice(&b.indices.as_flattened()[..m * K_MAX]);
             }
-            out[s] += d;
-            if clamp {
-                out[s] = out[s].clamp(slot.lower, slot.upper);
+            for l in 0..m {
+                let i = start + l;
+                rows.k[i] = b.k[l] as u8;
+                // The mask's bits as bytes, eight at a time.
+                for (j, out) in rows.mask[i * dof..(i + 1) * dof].chunks_mut(8).enumerate() {
+                    let byte = (b.mask[j / 8][l] >> (8 * (j % 8))) as u8;
+                    out.copy_from_slice(&BIT_BYTES[byte as usize].to_le_bytes()[..out.len()]);
+                }
             }
         }
     }

@@ -22,12 +22,17 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{ExampleOut, Sampler, Scratch, CONTACT_FEATURES, K_MAX};
+use super::{RowScratch, Rows, Sampler, CONTACT_FEATURES, K_MAX};
 use crate::embodiment::Embodiment;
 use crate::geometry::Template;
 use crate::io::{safetensors_bytes, temp_path, write_atomic, Tensor, TensorFile};
 
 pub const MANIFEST: &str = "manifest.json";
+
+thread_local! {
+    /// Each worker thread's block arrays, kept between chunks and shards.
+    static ROW_SCRATCH: std::cell::RefCell<RowScratch> = std::cell::RefCell::default();
+}
 pub const FORMAT: u32 = 1;
 pub const DEFAULT_SHARD_SIZE: usize = 65_536;
 
@@ -125,31 +130,21 @@ impl Shard {
             q.resize(n * dof, 0.0);
         }
         s.mask.resize(n * dof, 0);
-        const BLOCK: usize = 512;
+        const CHUNK: usize = 512;
         (
-            s.contacts.par_chunks_mut(BLOCK * cf),
-            s.k.par_chunks_mut(BLOCK),
-            s.indices.par_chunks_mut(BLOCK * K_MAX),
-            s.q_contact.par_chunks_mut(BLOCK * dof),
-            s.q_init.par_chunks_mut(BLOCK * dof),
-            s.q_goal.par_chunks_mut(BLOCK * dof),
-            s.mask.par_chunks_mut(BLOCK * dof),
+            s.contacts.par_chunks_mut(CHUNK * cf),
+            s.k.par_chunks_mut(CHUNK),
+            s.indices.par_chunks_mut(CHUNK * K_MAX),
+            s.q_contact.par_chunks_mut(CHUNK * dof),
+            s.q_init.par_chunks_mut(CHUNK * dof),
+            s.q_goal.par_chunks_mut(CHUNK * dof),
+            s.mask.par_chunks_mut(CHUNK * dof),
         )
             .into_par_iter()
             .enumerate()
-            .for_each_init(Scratch::default, |sc, (b, (c, k, ix, qc, qi, qg, m))| {
-                for j in 0..k.len() {
-                    let out = ExampleOut {
-                        contacts: &mut c[j * cf..(j + 1) * cf],
-                        k: &mut k[j],
-                        indices: &mut ix[j * K_MAX..(j + 1) * K_MAX],
-                        q_contact: &mut qc[j * dof..(j + 1) * dof],
-                        q_init: &mut qi[j * dof..(j + 1) * dof],
-                        q_goal: &mut qg[j * dof..(j + 1) * dof],
-                        mask: &mut m[j * dof..(j + 1) * dof],
-                    };
-                    sampler.example_into(seed, start + (b * BLOCK + j) as u64, sc, out);
-                }
+            .for_each(|(b, (contacts, k, indices, q_contact, q_init, q_goal, mask))| {
+                let rows = Rows { contacts, k, indices, q_contact, q_init, q_goal, mask };
+                ROW_SCRATCH.with_borrow_mut(|sc| sampler.fill_rows(seed, start + (b * CHUNK) as u64, rows, sc));
             });
     }
 
