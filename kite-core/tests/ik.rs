@@ -222,10 +222,10 @@ fn degenerate_inputs_do_not_panic() {
     assert_eq!(r.q, e.q_init);
     assert_eq!((r.iterations, r.max_error_m), (0, 0.0));
 
-    // Already at the solution: no iteration.
+    // Already at the solution (the sampler's f32 contacts are within 2e-6 m of f64 FK): no iteration.
     let r = dls_ik(m, &t, &e.q_contact, &idx, &x, &opts);
     assert_eq!(r.iterations, 0);
-    assert!(r.max_error_m < 1e-12);
+    assert!(r.max_error_m < 2e-6, "{}", r.max_error_m);
 
     // Two points pulled 10 m apart: unreachable; terminates with a finite, in-limit result.
     let far = [Point3::new(5.0, 0.0, 0.0), Point3::new(-5.0, 0.0, 0.0)];

@@ -36,7 +36,10 @@ enum Motion<T: Real> {
     /// `origin.R * Rot(axis, a) = A + sin(a) * B + (1 - cos(a)) * C` with
     /// `A = origin.R`, `B = A K`, `C = A K^2` and `K` the axis' cross-product
     /// matrix (Rodrigues' formula folded into the joint origin, precomputed).
-    Revolute { b: Matrix3<T>, c: Matrix3<T>, src: Source<T> },
+    ///
+    /// `aligned`: the axis is `sign * e_axis` (as in most URDFs), which the
+    /// lane FK turns into a rotation of two columns of `parent * origin`.
+    Revolute { b: Matrix3<T>, c: Matrix3<T>, src: Source<T>, aligned: Option<(usize, T)> },
     Prismatic { axis: Vector3<T>, src: Source<T> },
     Ball { offset: usize },
 }
@@ -133,7 +136,8 @@ impl KinematicModel {
                     JointKind::Revolute { axis } | JointKind::Continuous { axis } => {
                         let k = Unit::new_normalize(vec3(axis)).cross_matrix();
                         let a = *origin.rotation.matrix();
-                        Motion::Revolute { b: a * k, c: a * k * k, src: source(&j.drive) }
+                        let aligned = (0..3).find(|&i| axis[i].abs() == 1.0 && (0..3).all(|o| o == i || axis[o] == 0.0)).map(|i| (i, T::of(axis[i])));
+                        Motion::Revolute { b: a * k, c: a * k * k, src: source(&j.drive), aligned }
                     }
                     JointKind::Prismatic { axis } => Motion::Prismatic { axis: vec3(axis), src: source(&j.drive) },
                     JointKind::Ball => match j.drive {
@@ -211,7 +215,7 @@ impl<T: Real> FkPlan<T> {
     fn local(&self, step: &Step<T>, q: &[T]) -> IsometryMatrix3<T> {
         match &step.motion {
             Motion::Fixed => step.origin,
-            Motion::Revolute { b, c, src } => {
+            Motion::Revolute { b, c, src, .. } => {
                 let (sin, cos) = src.value(q).sin_cos();
                 let r = step.origin.rotation.matrix() + b * sin + c * (T::one() - cos);
                 IsometryMatrix3::from_parts(step.origin.translation, Rotation3::from_matrix_unchecked(r))
@@ -384,24 +388,40 @@ impl FkPlan<f32> {
             let o = &step.origin;
             match &step.motion {
                 Motion::Fixed | Motion::Ball { .. } => parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst),
-                Motion::Revolute { b, c: cm, src } => {
-                    match *src {
-                        Source::Config(k) => lane_sin_cos(&q[k], &mut s, &mut c),
+                Motion::Revolute { b, c: cm, src, aligned } => {
+                    let angle = match *src {
+                        Source::Config(k) => &q[k],
                         _ => {
                             value(src, &mut v);
-                            lane_sin_cos(&v, &mut s, &mut c);
+                            &v
                         }
-                    }
+                    };
+                    lane_sin_cos(angle, &mut s, &mut c);
                     let a = o.rotation.matrix();
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            let (a, b, cc) = (a[(i, j)], b[(i, j)], cm[(i, j)]);
+                    if let Some((axis, sign)) = *aligned {
+                        // parent * origin * Rot(sign e_axis, q): columns i, j = the two other
+                        // axes (cyclic) turn by the angle.
+                        parent.compose_const(a, &o.translation.vector, dst);
+                        let (ci, cj) = ((axis + 1) % 3, (axis + 2) % 3);
+                        for row in 0..3 {
+                            let (xi, xj) = (dst.r[3 * row + ci], dst.r[3 * row + cj]);
                             for l in 0..L {
-                                r[3 * i + j][l] = a + s[l] * b + (1.0 - c[l]) * cc;
+                                let sl = sign * s[l];
+                                dst.r[3 * row + ci][l] = c[l] * xi[l] + sl * xj[l];
+                                dst.r[3 * row + cj][l] = c[l] * xj[l] - sl * xi[l];
                             }
                         }
+                    } else {
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                let (a, b, cc) = (a[(i, j)], b[(i, j)], cm[(i, j)]);
+                                for l in 0..L {
+                                    r[3 * i + j][l] = a + s[l] * b + (1.0 - c[l]) * cc;
+                                }
+                            }
+                        }
+                        parent.compose_lanes(&r, &o.translation.vector, dst)
                     }
-                    parent.compose_lanes(&r, &o.translation.vector, dst)
                 }
                 Motion::Prismatic { axis, src } => {
                     value(src, &mut v);
