@@ -121,6 +121,8 @@ pub struct SynthBenchOptions {
     pub body: PathBuf,
     pub n: u64,
     pub seed: u64,
+    /// Timed in-memory runs of each side; medians are compared.
+    pub repeats: usize,
     pub out: Option<PathBuf>,
     pub python: Option<PathBuf>,
     pub reference_script: PathBuf,
@@ -132,12 +134,17 @@ pub struct SynthBenchReport {
     pub dof: usize,
     pub n: u64,
     pub threads: usize,
+    /// Median of the in-memory runs.
     pub kite_generate_s: f64,
+    pub kite_generate_runs_s: Vec<f64>,
     pub kite_write_s: f64,
     pub bytes_written: u64,
+    /// The reference's median in-memory run (its JSON line).
     pub numpy: Option<serde_json::Value>,
+    /// Seconds of each in-memory reference run.
+    pub numpy_runs_s: Vec<f64>,
     pub numpy_write: Option<serde_json::Value>,
-    /// KITE pairs/s over NumPy pairs/s, both in memory.
+    /// KITE pairs/s over NumPy pairs/s, both in memory (medians).
     pub ratio_generate: Option<f64>,
     /// Both generating and writing shards to disk.
     pub ratio_write: Option<f64>,
@@ -180,20 +187,27 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
     if opts.n == 0 {
         anyhow::bail!("--n must be at least 1");
     }
+    if opts.repeats == 0 {
+        anyhow::bail!("--repeats must be at least 1");
+    }
     let body = Embodiment::load(&opts.body)?;
     let (template, _) = Template::load_or_build(&body, &default_cache_dir())?;
     let sampler = Sampler::new(&body.model, &template);
     // In memory: the same shards synthesize() writes, into one reused shard as there.
-    let t = Instant::now();
-    let mut start = 0u64;
     let mut shard = Shard::empty(sampler.dof());
-    while start < opts.n {
-        let count = (opts.n - start).min(DEFAULT_SHARD_SIZE as u64) as usize;
-        shard.generate_into(&sampler, opts.seed, start, count);
-        std::hint::black_box(&shard);
-        start += count as u64;
+    let mut generate_runs = Vec::with_capacity(opts.repeats);
+    for _ in 0..opts.repeats {
+        let t = Instant::now();
+        let mut start = 0u64;
+        while start < opts.n {
+            let count = (opts.n - start).min(DEFAULT_SHARD_SIZE as u64) as usize;
+            shard.generate_into(&sampler, opts.seed, start, count);
+            std::hint::black_box(&shard);
+            start += count as u64;
+        }
+        generate_runs.push(t.elapsed().as_secs_f64());
     }
-    let generate_s = t.elapsed().as_secs_f64();
+    let generate_s = median(&generate_runs);
     let tmp = std::env::temp_dir().join(format!("kite-bench-synth-{}", std::process::id()));
     let out = opts.out.clone().unwrap_or_else(|| tmp.clone());
     let t = Instant::now();
@@ -203,7 +217,7 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
     if opts.out.is_none() {
         let _ = std::fs::remove_dir_all(&tmp);
     }
-    let (mut numpy, mut numpy_write) = (None, None);
+    let (mut numpy, mut numpy_write, mut numpy_runs) = (None, None, Vec::new());
     if let Some(py) = &opts.python {
         let json_path = std::env::temp_dir().join(format!("kite-bench-template-{}.json", std::process::id()));
         std::fs::write(&json_path, serde_json::to_string(&template_json(&body, &template)?)?)?;
@@ -223,7 +237,11 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
             let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
             Ok(serde_json::from_str(line)?)
         };
-        numpy = Some(run(&[])?);
+        let mut runs: Vec<serde_json::Value> = (0..opts.repeats).map(|_| run(&[])).collect::<anyhow::Result<_>>()?;
+        let secs = |v: &serde_json::Value| v.get("seconds").and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+        numpy_runs = runs.iter().map(secs).collect();
+        runs.sort_by(|a, b| secs(a).total_cmp(&secs(b)));
+        numpy = Some(runs.swap_remove(runs.len() / 2));
         let wdir = std::env::temp_dir().join(format!("kite-bench-numpy-{}", std::process::id()));
         std::fs::create_dir_all(&wdir)?;
         numpy_write = Some(run(&["--write", wdir.to_str().unwrap_or(".")])?);
@@ -239,11 +257,13 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
         n: opts.n,
         threads: rayon::current_num_threads(),
         kite_generate_s: generate_s,
+        kite_generate_runs_s: generate_runs,
         kite_write_s: write_s,
         bytes_written: bytes,
         ratio_generate: rate(&numpy).map(|r| kite_rate / r),
         ratio_write: rate(&numpy_write).map(|r| kite_wrate / r),
         numpy,
+        numpy_runs_s: numpy_runs,
         numpy_write,
     })
 }
@@ -499,4 +519,11 @@ pub fn policy(recipe: &crate::policy::PolicyRecipe, target_dim: usize, train_ste
         one_core,
         all_cores,
     })
+}
+
+/// The middle value of `v` (the upper of the two middle ones for an even count).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
 }

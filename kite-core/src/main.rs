@@ -479,6 +479,9 @@ enum BenchCmd {
         n: u64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Timed in-memory runs of each side (KITE and the NumPy reference); the ratio is of medians.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
         /// Where the timed run writes its shards (default: a temp directory, removed after).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -708,19 +711,27 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Bench { which: BenchCmd::Synth { body, n, seed, out, python, reference_script, json } } => {
-            let r = bench::synth(&bench::SynthBenchOptions { body, n, seed, out, python, reference_script })?;
+        Cmd::Bench { which: BenchCmd::Synth { body, n, seed, repeats, out, python, reference_script, json } } => {
+            let r = bench::synth(&bench::SynthBenchOptions { body, n, seed, repeats, out, python, reference_script })?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
                 return Ok(());
             }
             println!("synthesis benchmark: {} pairs of {} ({} DOF), {} threads", r.n, r.body, r.dof, r.threads);
-            println!("  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s)", r.kite_generate_s, r.n as f64 / r.kite_generate_s);
+            let runs = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", ");
+            println!("  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s; median of {} runs: {} s)", r.kite_generate_s, r.n as f64 / r.kite_generate_s, r.kite_generate_runs_s.len(), runs(&r.kite_generate_runs_s));
             println!("  KITE, generate + write shards {:>8.3} s  ({:.0} pairs/s, {:.0} MB)", r.kite_write_s, r.n as f64 / r.kite_write_s, r.bytes_written as f64 / 1e6);
             match (&r.numpy, r.ratio_generate, r.ratio_write) {
                 (Some(p), Some(g), w) => {
                     let v = |k: &str| p.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
-                    println!("  NumPy {} reference, same sampler in memory: {:.3} s ({:.0} pairs/s)", p.get("numpy").and_then(|v| v.as_str()).unwrap_or("?"), v("seconds"), v("pairs_per_s"));
+                    println!(
+                        "  NumPy {} reference, same sampler in memory: {:.3} s ({:.0} pairs/s; median of {} runs: {} s)",
+                        p.get("numpy").and_then(|v| v.as_str()).unwrap_or("?"),
+                        v("seconds"),
+                        v("pairs_per_s"),
+                        r.numpy_runs_s.len(),
+                        runs(&r.numpy_runs_s)
+                    );
                     println!("  ratio KITE / NumPy (in memory): {g:.1}x (target: at least 20x)");
                     if let Some(w) = w {
                         println!("  ratio KITE / NumPy (both writing to disk): {w:.1}x");

@@ -404,11 +404,11 @@ impl FkPlan<f32> {
                         parent.compose_const(a, &o.translation.vector, dst);
                         let (ci, cj) = ((axis + 1) % 3, (axis + 2) % 3);
                         for row in 0..3 {
-                            let (xi, xj) = (dst.r[3 * row + ci], dst.r[3 * row + cj]);
+                            let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
                             for l in 0..L {
-                                let sl = sign * s[l];
-                                dst.r[3 * row + ci][l] = c[l] * xi[l] + sl * xj[l];
-                                dst.r[3 * row + cj][l] = c[l] * xj[l] - sl * xi[l];
+                                let (a, b, sl) = (xi[l], xj[l], sign * s[l]);
+                                xi[l] = c[l] * a + sl * b;
+                                xj[l] = c[l] * b - sl * a;
                             }
                         }
                     } else {

@@ -8,8 +8,9 @@
 //!
 //! Each lane consumes its own stream in the same order whatever L is, and
 //! f32 arithmetic is exact IEEE (no fused or reassociated operations), so an
-//! example is the same bits in a block of 16 (the shard writer, AVX2 when the
-//! CPU has it) and in a block of 1 (`Sampler::example`); a test checks it.
+//! example is the same bits in a block of [`LANES`] (the shard writer, AVX2
+//! when the CPU has it) and in a block of 1 (`Sampler::example`); a test
+//! checks it. 64 lanes measured fastest here (16: 25% slower, 32: 4%, 128: 5%).
 //!
 //! Random numbers per example, in order: uniforms for q_contact (two 24-bit
 //! uniforms per 64-bit draw), standard normals for the noise (Box-Muller, two

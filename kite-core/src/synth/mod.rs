@@ -15,7 +15,10 @@
 //!
 //! Example i is drawn from its own random stream (xoshiro256++ seeded through
 //! SplitMix64 from the dataset seed and i), so the data is identical whatever
-//! the number of threads, and any example can be regenerated alone.
+//! the number of threads, and any example can be regenerated alone. The
+//! sampler ([`kernel`]) computes in f32, the storage precision, 64 examples at
+//! a time in SIMD lanes; `Sampler::example` runs the same code on one lane and
+//! gives the same bits.
 
 pub mod kernel;
 pub mod preview;
@@ -317,7 +320,6 @@ impl<'a> Sampler<'a> {
         let dof = self.dof();
         let cf = K_MAX * CONTACT_FEATURES;
         let n = rows.k.len();
-        let _ = stream_copy;
         for start in (0..n).step_by(LANES) {
             self.block::<LANES>(seed, first + start as u64, b);
             let m = LANES.min(n - start);
@@ -344,9 +346,17 @@ impl<'a> Sampler<'a> {
                 let i = start + l;
                 rows.k[i] = b.k[l] as u8;
                 // The mask's bits as bytes, eight at a time.
-                for (j, out) in rows.mask[i * dof..(i + 1) * dof].chunks_mut(8).enumerate() {
-                    let byte = (b.mask[j / 8][l] >> (8 * (j % 8))) as u8;
-                    out.copy_from_slice(&BIT_BYTES[byte as usize].to_le_bytes()[..out.len()]);
+                let byte = |j: usize| BIT_BYTES[(b.mask[j / 8][l] >> (8 * (j % 8))) as u8 as usize].to_le_bytes();
+                let mut out = rows.mask[i * dof..(i + 1) * dof].chunks_exact_mut(8);
+                let mut j = 0;
+                for o in &mut out {
+                    o.copy_from_slice(&byte(j));
+                    j += 1;
+                }
+                let rest = out.into_remainder();
+                let last = byte(j);
+                for (o, v) in rest.iter_mut().zip(last) {
+                    *o = v;
                 }
             }
         }
