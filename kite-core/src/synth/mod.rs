@@ -362,3 +362,36 @@ impl<'a> Sampler<'a> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::embodiment::Embodiment;
+
+    /// The shard writer's portable path (no AVX2: scalar transposition, plain stores) and the path
+    /// this CPU takes give the same bytes.
+    #[test]
+    fn portable_and_dispatched_rows_are_the_same_bytes() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../embodiments/allegro.yaml");
+        let body = Embodiment::load(&root).unwrap();
+        let template = Template::build(&body, 256, 0).unwrap();
+        let s = Sampler::new(&body.model, &template);
+        let (n, dof) = (200, s.dof());
+        let fill = |portable: bool| {
+            let (mut c, mut k, mut ix) = (vec![0f32; n * K_MAX * CONTACT_FEATURES], vec![0u8; n], vec![0i32; n * K_MAX]);
+            let (mut qc, mut qi, mut qg, mut m) = (vec![0f32; n * dof], vec![0f32; n * dof], vec![0f32; n * dof], vec![0u8; n * dof]);
+            let rows = Rows { contacts: &mut c, k: &mut k, indices: &mut ix, q_contact: &mut qc, q_init: &mut qi, q_goal: &mut qg, mask: &mut m };
+            let mut sc = RowScratch::default();
+            if portable {
+                s.fill_rows_any(3, 77, rows, &mut sc, false);
+            } else {
+                s.fill_rows(3, 77, rows, &mut sc);
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            (bits(&c), k, ix, bits(&qc), bits(&qi), bits(&qg), m)
+        };
+        let (a, b) = (fill(true), fill(false));
+        assert!(a == b, "the portable rows differ from the dispatched ones");
+        assert!(a.1.iter().all(|&k| (K_MIN as u8..=K_MAX as u8).contains(&k)));
+    }
+}
