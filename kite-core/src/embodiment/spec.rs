@@ -365,8 +365,9 @@ impl EmbodimentSpec {
                 return Err(err(other, format!("a `{other}:` section does not belong to a `kind: {need}` body")));
             }
         }
-        if self.template.points < 2 {
-            return Err(err("template.points", format!("{} template points; expected at least 2", self.template.points)));
+        // Synthesis draws up to K_MAX = 6 distinct template points per example (appendix A.1.1).
+        if self.template.points < crate::synth::K_MAX {
+            return Err(err("template.points", format!("{} template points; expected at least {}", self.template.points, crate::synth::K_MAX)));
         }
         if self.tokens.count == 0 || self.tokens.count > self.template.points {
             return Err(err(

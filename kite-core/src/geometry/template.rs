@@ -100,8 +100,9 @@ impl Template {
     /// Builds the template of `body` with `n_points` points.
     pub fn build(body: &Embodiment, n_points: usize, seed: u64) -> Result<Template, GeometryError> {
         let model = &body.model;
-        if n_points < 2 {
-            return Err(GeometryError::Invalid(format!("{} template points; expected at least 2", n_points)));
+        // Synthesis draws up to K_MAX = 6 distinct points per example (appendix A.1.1).
+        if n_points < crate::synth::K_MAX {
+            return Err(GeometryError::Invalid(format!("{} template points; expected at least {}", n_points, crate::synth::K_MAX)));
         }
         let q0 = model.neutral_configuration();
         let poses = model.fk_plan::<f64>().poses(&q0);
