@@ -226,10 +226,13 @@ impl Sampler<'_> {
         let (mut r, mut th, mut sn, mut cs) = ([0.0f32; L], [0.0f32; L], [0.0f32; L], [0.0f32; L]);
         for p in 0..pairs {
             next_all(rng, draws);
+            // Two passes, so that the f32 pass runs at full f32 vector width.
             for l in 0..L {
-                let (x, y) = halves(draws[l]);
-                r[l] = (-2.0 * ln((x + 1.0) * INV_2_24)).sqrt();
-                th[l] = std::f32::consts::TAU * (y * INV_2_24);
+                (r[l], th[l]) = halves(draws[l]);
+            }
+            for l in 0..L {
+                r[l] = (-2.0 * ln((r[l] + 1.0) * INV_2_24)).sqrt();
+                th[l] = std::f32::consts::TAU * (th[l] * INV_2_24);
             }
             lane_sin_cos(&th, &mut sn, &mut cs);
             let (lo, hi) = nz.split_at_mut(2 * p + 1);
