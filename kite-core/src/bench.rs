@@ -148,6 +148,11 @@ pub struct SynthBenchReport {
     pub ratio_generate: Option<f64>,
     /// Both generating and writing shards to disk.
     pub ratio_write: Option<f64>,
+    /// The reference with `--dtype float32` (KITE's arithmetic precision): median run and every run.
+    pub numpy_f32: Option<serde_json::Value>,
+    pub numpy_f32_runs_s: Vec<f64>,
+    /// KITE over the float32 reference, in memory (medians).
+    pub ratio_generate_f32: Option<f64>,
 }
 
 /// The template and model as JSON for `scripts/synth_reference.py`.
@@ -218,6 +223,7 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
         let _ = std::fs::remove_dir_all(&tmp);
     }
     let (mut numpy, mut numpy_write, mut numpy_runs) = (None, None, Vec::new());
+    let (mut numpy_f32, mut numpy_f32_runs) = (None, Vec::new());
     if let Some(py) = &opts.python {
         let json_path = std::env::temp_dir().join(format!("kite-bench-template-{}.json", std::process::id()));
         std::fs::write(&json_path, serde_json::to_string(&template_json(&body, &template)?)?)?;
@@ -237,11 +243,19 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
             let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
             Ok(serde_json::from_str(line)?)
         };
-        let mut runs: Vec<serde_json::Value> = (0..opts.repeats).map(|_| run(&[])).collect::<anyhow::Result<_>>()?;
         let secs = |v: &serde_json::Value| v.get("seconds").and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
-        numpy_runs = runs.iter().map(secs).collect();
-        runs.sort_by(|a, b| secs(a).total_cmp(&secs(b)));
-        numpy = Some(runs.swap_remove(runs.len() / 2));
+        // The median of `repeats` in-memory runs, and every run's seconds.
+        let median_run = |extra: &[&str]| -> anyhow::Result<(serde_json::Value, Vec<f64>)> {
+            let mut runs: Vec<serde_json::Value> = (0..opts.repeats).map(|_| run(extra)).collect::<anyhow::Result<_>>()?;
+            let all = runs.iter().map(secs).collect();
+            runs.sort_by(|a, b| secs(a).total_cmp(&secs(b)));
+            Ok((runs.swap_remove(runs.len() / 2), all))
+        };
+        let (m, all) = median_run(&[])?;
+        (numpy, numpy_runs) = (Some(m), all);
+        // KITE computes in f32, so the reference in float32 arithmetic too.
+        let (m, all) = median_run(&["--dtype", "float32"])?;
+        (numpy_f32, numpy_f32_runs) = (Some(m), all);
         let wdir = std::env::temp_dir().join(format!("kite-bench-numpy-{}", std::process::id()));
         std::fs::create_dir_all(&wdir)?;
         numpy_write = Some(run(&["--write", wdir.to_str().unwrap_or(".")])?);
@@ -261,6 +275,9 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
         kite_write_s: write_s,
         bytes_written: bytes,
         ratio_generate: rate(&numpy).map(|r| kite_rate / r),
+        ratio_generate_f32: rate(&numpy_f32).map(|r| kite_rate / r),
+        numpy_f32,
+        numpy_f32_runs_s: numpy_f32_runs,
         ratio_write: rate(&numpy_write).map(|r| kite_wrate / r),
         numpy,
         numpy_runs_s: numpy_runs,

@@ -733,6 +733,15 @@ fn run(cmd: Cmd) -> Result<()> {
                         runs(&r.numpy_runs_s)
                     );
                     println!("  ratio KITE / NumPy (in memory): {g:.1}x (target: at least 20x)");
+                    if let (Some(p32), Some(g32)) = (&r.numpy_f32, r.ratio_generate_f32) {
+                        let v = |k: &str| p32.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+                        println!(
+                            "  NumPy reference with float32 arithmetic (KITE computes in f32): {:.3} s (median of {} runs: {} s); ratio {g32:.1}x",
+                            v("seconds"),
+                            r.numpy_f32_runs_s.len(),
+                            runs(&r.numpy_f32_runs_s)
+                        );
+                    }
                     if let Some(w) = w {
                         println!("  ratio KITE / NumPy (both writing to disk): {w:.1}x");
                     }
