@@ -246,10 +246,11 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
         let secs = |v: &serde_json::Value| v.get("seconds").and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
         // The median of `repeats` in-memory runs, and every run's seconds.
         let median_run = |extra: &[&str]| -> anyhow::Result<(serde_json::Value, Vec<f64>)> {
-            let mut runs: Vec<serde_json::Value> = (0..opts.repeats).map(|_| run(extra)).collect::<anyhow::Result<_>>()?;
-            let all = runs.iter().map(secs).collect();
-            runs.sort_by(|a, b| secs(a).total_cmp(&secs(b)));
-            Ok((runs.swap_remove(runs.len() / 2), all))
+            let runs: Vec<serde_json::Value> = (0..opts.repeats).map(|_| run(extra)).collect::<anyhow::Result<_>>()?;
+            let all: Vec<f64> = runs.iter().map(secs).collect();
+            let mid = median(&all);
+            let pick = runs.into_iter().find(|r| secs(r).total_cmp(&mid).is_eq()).expect("the median is one of the runs");
+            Ok((pick, all))
         };
         let (m, all) = median_run(&[])?;
         (numpy, numpy_runs) = (Some(m), all);

@@ -190,27 +190,6 @@ impl<T: Real> FkPlan<T> {
         }
     }
 
-    /// FK of only the links whose bit is set in `needed` (bit l = link l; the
-    /// set must contain every ancestor of its links, and the plan at most 64
-    /// links). Other entries of `out` are left as they were.
-    #[inline]
-    pub fn forward_links(&self, q: &[T], needed: u64, out: &mut [Pose<T>]) {
-        debug_assert!(self.n_links() <= 64);
-        out[0] = match self.base {
-            BaseKind::Fixed => Pose::identity(),
-            BaseKind::Floating => IsometryMatrix3::from_parts(
-                Translation3::new(q[0], q[1], q[2]),
-                Rotation3::from_matrix_unchecked(rotation_from_6d(&q[3..FLOATING_BASE_DOF])),
-            ),
-        };
-        let mut rest = needed & !1;
-        while rest != 0 {
-            let l = rest.trailing_zeros() as usize;
-            rest &= rest - 1;
-            out[l] = out[self.steps[l - 1].parent] * self.local(&self.steps[l - 1], q);
-        }
-    }
-
     #[inline(always)]
     fn local(&self, step: &Step<T>, q: &[T]) -> IsometryMatrix3<T> {
         match &step.motion {

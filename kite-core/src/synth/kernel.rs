@@ -23,7 +23,7 @@ use crate::embodiment::fk::{lane_sin_cos, LanePose};
 use crate::embodiment::model::Pose64;
 use crate::embodiment::{BaseKind, FLOATING_BASE_DOF};
 
-use super::{Sampler, BASE_HALF_EXTENT_M, CONTACT_FEATURES, K_MAX, K_MIN, SD_ROTATION_DEG, SD_TRANSLATION_M};
+use super::{Sampler, BASE_HALF_EXTENT_M, CONTACT_FEATURES, K_MAX, K_MIN, SD_JOINT_FRACTION_OF_RANGE, SD_ROTATION_DEG, SD_TRANSLATION_M};
 
 /// Lanes of the block the shard writer uses.
 pub const LANES: usize = 64;
@@ -170,12 +170,14 @@ pub(super) struct SlotConstants {
 }
 
 impl SlotConstants {
-    pub(super) fn new(sampler_slots: &[crate::embodiment::model::ConfigSlot], sd: &[f64]) -> Self {
+    pub(super) fn new(slots: &[crate::embodiment::model::ConfigSlot]) -> Self {
+        let bounded: Vec<bool> = slots.iter().map(|s| s.lower.is_finite() && s.upper.is_finite()).collect();
         SlotConstants {
-            lower: sampler_slots.iter().map(|s| if s.lower.is_finite() { f32_at_least(s.lower) } else { 0.0 }).collect(),
-            upper: sampler_slots.iter().map(|s| if s.upper.is_finite() { f32_at_most(s.upper) } else { 0.0 }).collect(),
-            bounded: sampler_slots.iter().map(|s| s.lower.is_finite() && s.upper.is_finite()).collect(),
-            sd: sd.iter().map(|&v| v as f32).collect(),
+            lower: slots.iter().map(|s| if s.lower.is_finite() { f32_at_least(s.lower) } else { 0.0 }).collect(),
+            upper: slots.iter().map(|s| if s.upper.is_finite() { f32_at_most(s.upper) } else { 0.0 }).collect(),
+            // Joint noise sd: 0.05 x the range (appendix A.1.1); none without finite limits.
+            sd: slots.iter().zip(&bounded).map(|(s, &b)| if b { (SD_JOINT_FRACTION_OF_RANGE * (s.upper - s.lower)) as f32 } else { 0.0 }).collect(),
+            bounded,
         }
     }
 }

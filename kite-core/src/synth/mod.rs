@@ -108,36 +108,19 @@ fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) 
         for s0 in (0..full_s).step_by(8) {
             // SAFETY: each source slice has at least 8 lanes from l0 (l0 + 8 <= n <= L).
             let v: [__m256; 8] = std::array::from_fn(|k| unsafe { _mm256_loadu_ps(src[s0 + k][l0..l0 + 8].as_ptr()) });
-            let t = [
-                _mm256_unpacklo_ps(v[0], v[1]),
-                _mm256_unpackhi_ps(v[0], v[1]),
-                _mm256_unpacklo_ps(v[2], v[3]),
-                _mm256_unpackhi_ps(v[2], v[3]),
-                _mm256_unpacklo_ps(v[4], v[5]),
-                _mm256_unpackhi_ps(v[4], v[5]),
-                _mm256_unpacklo_ps(v[6], v[7]),
-                _mm256_unpackhi_ps(v[6], v[7]),
-            ];
-            let u = [
-                _mm256_shuffle_ps::<0x44>(t[0], t[2]),
-                _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
-                _mm256_shuffle_ps::<0x44>(t[1], t[3]),
-                _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
-                _mm256_shuffle_ps::<0x44>(t[4], t[6]),
-                _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
-                _mm256_shuffle_ps::<0x44>(t[5], t[7]),
-                _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
-            ];
-            let r = [
-                _mm256_permute2f128_ps::<0x20>(u[0], u[4]),
-                _mm256_permute2f128_ps::<0x20>(u[1], u[5]),
-                _mm256_permute2f128_ps::<0x20>(u[2], u[6]),
-                _mm256_permute2f128_ps::<0x20>(u[3], u[7]),
-                _mm256_permute2f128_ps::<0x31>(u[0], u[4]),
-                _mm256_permute2f128_ps::<0x31>(u[1], u[5]),
-                _mm256_permute2f128_ps::<0x31>(u[2], u[6]),
-                _mm256_permute2f128_ps::<0x31>(u[3], u[7]),
-            ];
+            // The standard 8 x 8 transpose: interleave pairs, then quads, then 128-bit halves.
+            let t: [__m256; 8] = std::array::from_fn(|k| {
+                let (a, b) = (v[k & !1], v[k | 1]);
+                if k % 2 == 0 { _mm256_unpacklo_ps(a, b) } else { _mm256_unpackhi_ps(a, b) }
+            });
+            let u: [__m256; 8] = std::array::from_fn(|k| {
+                let (a, b) = (t[k / 4 * 4 + k / 2 % 2], t[k / 4 * 4 + k / 2 % 2 + 2]);
+                if k % 2 == 0 { _mm256_shuffle_ps::<0x44>(a, b) } else { _mm256_shuffle_ps::<0xEE>(a, b) }
+            });
+            let r: [__m256; 8] = std::array::from_fn(|k| {
+                let (a, b) = (u[k % 4], u[k % 4 + 4]);
+                if k < 4 { _mm256_permute2f128_ps::<0x20>(a, b) } else { _mm256_permute2f128_ps::<0x31>(a, b) }
+            });
             for (i, r) in r.into_iter().enumerate() {
                 let o = &mut dst[(l0 + i) * dof + s0..(l0 + i) * dof + s0 + 8];
                 // SAFETY: `o` holds exactly 8 f32.
@@ -236,12 +219,6 @@ impl<'a> Sampler<'a> {
         }
         let f3 = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
         let points32 = template.points.iter().map(|p| (p.link, f3(&p.local_position), f3(&p.local_normal))).collect();
-        let sd_joint: Vec<f64> = model
-            .layout
-            .slots
-            .iter()
-            .map(|s| if s.lower.is_finite() && s.upper.is_finite() { SD_JOINT_FRACTION_OF_RANGE * (s.upper - s.lower) } else { 0.0 })
-            .collect();
         let lanes_fk = model.skin.is_none() && plan32.supports_lanes();
         Sampler {
             model,
@@ -253,7 +230,7 @@ impl<'a> Sampler<'a> {
             points32,
             point_mask,
             words,
-            slots: SlotConstants::new(&model.layout.slots, &sd_joint),
+            slots: SlotConstants::new(&model.layout.slots),
         }
     }
 
