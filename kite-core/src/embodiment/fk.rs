@@ -66,6 +66,9 @@ impl<T: Real> Source<T> {
 struct Step<T: Real> {
     parent: usize,
     origin: IsometryMatrix3<T>,
+    /// The origin's rotation is exactly the identity (the lane FK then skips
+    /// the rotation product).
+    origin_unrotated: bool,
     motion: Motion<T>,
 }
 
@@ -158,7 +161,8 @@ impl KinematicModel {
                     }
                     _ => (origin, motion),
                 };
-                Step { parent: j.parent_link, origin, motion }
+                let origin_unrotated = *origin.rotation.matrix() == Matrix3::identity();
+                Step { parent: j.parent_link, origin, origin_unrotated, motion }
             })
             .collect();
         FkPlan { base: self.layout.base, dof: self.dof(), steps }
@@ -274,15 +278,29 @@ impl<const L: usize> LanePose<L> {
     /// `out = self * (R, t)` for a transform that is the same in every lane.
     #[inline(always)]
     fn compose_const(&self, r: &Matrix3<f32>, t: &Vector3<f32>, out: &mut Self) {
+        // Row by row, so that each row of `self` is loaded once for its four outputs.
+        let col = |j: usize| [r[(0, j)], r[(1, j)], r[(2, j)]];
+        let (c0, c1, c2, ct) = (col(0), col(1), col(2), [t.x, t.y, t.z]);
         for i in 0..3 {
-            for j in 0..3 {
-                let (a, b, c) = (r[(0, j)], r[(1, j)], r[(2, j)]);
-                for l in 0..L {
-                    out.r[3 * i + j][l] = self.r[3 * i][l] * a + self.r[3 * i + 1][l] * b + self.r[3 * i + 2][l] * c;
-                }
-            }
+            let (x, y, z) = (&self.r[3 * i], &self.r[3 * i + 1], &self.r[3 * i + 2]);
+            let [o0, o1, o2] = out.r.get_disjoint_mut([3 * i, 3 * i + 1, 3 * i + 2]).expect("three distinct entries");
+            let (ot, st) = (&mut out.t[i], &self.t[i]);
             for l in 0..L {
-                out.t[i][l] = self.t[i][l] + (self.r[3 * i][l] * t.x + self.r[3 * i + 1][l] * t.y + self.r[3 * i + 2][l] * t.z);
+                let (a, b, c) = (x[l], y[l], z[l]);
+                o0[l] = dot3(a, b, c, c0);
+                o1[l] = dot3(a, b, c, c1);
+                o2[l] = dot3(a, b, c, c2);
+                ot[l] = c.mul_add(ct[2], b.mul_add(ct[1], a.mul_add(ct[0], st[l])));
+            }
+        }
+    }
+
+    /// `out.t = self * t` for a translation that is the same in every lane.
+    #[inline(always)]
+    fn translate_const(&self, t: &Vector3<f32>, out: &mut Self) {
+        for i in 0..3 {
+            for l in 0..L {
+                out.t[i][l] = self.r[3 * i + 2][l].mul_add(t.z, self.r[3 * i + 1][l].mul_add(t.y, self.r[3 * i][l].mul_add(t.x, self.t[i][l])));
             }
         }
     }
@@ -303,6 +321,13 @@ impl<const L: usize> LanePose<L> {
     }
 }
 
+/// `a x + b y + c z` for `col = (x, y, z)`, fused multiply-adds (exact on any
+/// CPU; one instruction where the caller enables FMA).
+#[inline(always)]
+fn dot3(a: f32, b: f32, c: f32, col: [f32; 3]) -> f32 {
+    c.mul_add(col[2], b.mul_add(col[1], a * col[0]))
+}
+
 /// `(sin x, cos x)` in f32 for every lane, branch-free so that it vectorizes:
 /// x is reduced by the nearest multiple of pi/2 (Cody-Waite, pi/2 split in
 /// three parts), then the minimax polynomials of Cephes' `sinf`/`cosf` on
@@ -320,10 +345,10 @@ pub fn lane_sin_cos<const L: usize>(x: &[f32; L], s: &mut [f32; L], c: &mut [f32
         let jf = y - ROUND;
         // y's low mantissa bits are 2^22 + j, so they give j mod 4 without a conversion.
         let j = y.to_bits();
-        let r = ((x[l] - jf * PIO2_1) - jf * PIO2_2) - jf * PIO2_3;
+        let r = (-jf).mul_add(PIO2_3, (-jf).mul_add(PIO2_2, (-jf).mul_add(PIO2_1, x[l])));
         let z = r * r;
-        let sr = r + r * z * (-1.666_665_5e-1 + z * (8.332_161e-3 + z * -1.951_529_6e-4));
-        let cr = 1.0 - 0.5 * z + z * z * (4.166_664_6e-2 + z * (-1.388_731_6e-3 + z * 2.443_315_7e-5));
+        let sr = (r * z).mul_add(z.mul_add(z.mul_add(-1.951_529_6e-4, 8.332_161e-3), -1.666_665_5e-1), r);
+        let cr = (z * z).mul_add(z.mul_add(z.mul_add(2.443_315_7e-5, -1.388_731_6e-3), 4.166_664_6e-2), (-0.5f32).mul_add(z, 1.0));
         // sin(r + j pi/2), cos(r + j pi/2)
         let odd = j & 1 != 0;
         let (s1, c1) = if odd { (cr, -sr) } else { (sr, cr) };
@@ -366,6 +391,10 @@ impl FkPlan<f32> {
             };
             let o = &step.origin;
             match &step.motion {
+                Motion::Fixed | Motion::Ball { .. } if step.origin_unrotated => {
+                    dst.r = parent.r;
+                    parent.translate_const(&o.translation.vector, dst);
+                }
                 Motion::Fixed | Motion::Ball { .. } => parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst),
                 Motion::Revolute { b, c: cm, src, aligned } => {
                     let angle = match *src {
@@ -380,14 +409,28 @@ impl FkPlan<f32> {
                     if let Some((axis, sign)) = *aligned {
                         // parent * origin * Rot(sign e_axis, q): columns i, j = the two other
                         // axes (cyclic) turn by the angle.
-                        parent.compose_const(a, &o.translation.vector, dst);
                         let (ci, cj) = ((axis + 1) % 3, (axis + 2) % 3);
-                        for row in 0..3 {
-                            let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
+                        let turn = |xi: &[f32; L], xj: &[f32; L], yi: &mut [f32; L], yj: &mut [f32; L]| {
                             for l in 0..L {
                                 let (a, b, sl) = (xi[l], xj[l], sign * s[l]);
-                                xi[l] = c[l] * a + sl * b;
-                                xj[l] = c[l] * b - sl * a;
+                                yi[l] = c[l].mul_add(a, sl * b);
+                                yj[l] = c[l].mul_add(b, -(sl * a));
+                            }
+                        };
+                        if step.origin_unrotated {
+                            // parent * origin = parent's rotation: turn its columns directly.
+                            parent.translate_const(&o.translation.vector, dst);
+                            for row in 0..3 {
+                                dst.r[3 * row + axis] = parent.r[3 * row + axis];
+                                let [yi, yj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
+                                turn(&parent.r[3 * row + ci], &parent.r[3 * row + cj], yi, yj);
+                            }
+                        } else {
+                            parent.compose_const(a, &o.translation.vector, dst);
+                            for row in 0..3 {
+                                let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
+                                let (xa, xb) = (*xi, *xj);
+                                turn(&xa, &xb, xi, xj);
                             }
                         }
                     } else {

@@ -7,10 +7,11 @@
 //! gathering of the selected points run lane by lane.
 //!
 //! Each lane consumes its own stream in the same order whatever L is, and
-//! f32 arithmetic is exact IEEE (no fused or reassociated operations), so an
-//! example is the same bits in a block of [`LANES`] (the shard writer, AVX2
-//! when the CPU has it) and in a block of 1 (`Sampler::example`); a test
-//! checks it. 64 lanes measured fastest here (16: 25% slower, 32: 4%, 128: 5%).
+//! f32 arithmetic is exact IEEE: no reassociation, and the fused multiply-adds
+//! are written out (`mul_add`, correctly rounded on every CPU: one instruction
+//! where FMA is enabled, a libm call elsewhere). So an example is the same
+//! bits in a block of [`LANES`] (the shard writer, AVX2 and FMA when the CPU
+//! has them) and in a block of 1 (`Sampler::example`); tests check both. 64 lanes measured fastest here (16: 25% slower, 32: 4%, 128: 5%).
 //!
 //! Random numbers per example, in order: uniforms for q_contact (two 24-bit
 //! uniforms per 64-bit draw), standard normals for the noise (Box-Muller, two
@@ -85,7 +86,13 @@ pub(super) fn splitmix64(mut z: u64) -> u64 {
 
 /// The stream's starting word for example `index` of dataset `seed`.
 pub(super) fn stream_word(seed: u64, index: u64) -> u64 {
-    splitmix64(seed) ^ splitmix64(index ^ 0xD1B5_4A32_D192_ED03)
+    stream_word_of(splitmix64(seed), index)
+}
+
+/// [`stream_word`] from the dataset's word `splitmix64(seed)`.
+#[inline(always)]
+fn stream_word_of(seed_word: u64, index: u64) -> u64 {
+    seed_word ^ splitmix64(index ^ 0xD1B5_4A32_D192_ED03)
 }
 
 /// One xoshiro256++ step (Blackman and Vigna 2019) of lane `l`.
@@ -138,14 +145,14 @@ fn ln(x: f32) -> f32 {
     let e = if small { e0 - 1 } else { e0 } as f32;
     let f = if small { m + m - 1.0 } else { m - 1.0 };
     let z = f * f;
-    let mut y = 7.037_683_6e-2;
+    let mut y: f32 = 7.037_683_6e-2;
     for c in [-1.151_461e-1, 1.167_699_9e-1, -1.242_014_1e-1, 1.424_932_3e-1, -1.666_805_8e-1, 2.000_071_5e-1, -2.499_999_4e-1, 3.333_333e-1] {
-        y = y * f + c;
+        y = y.mul_add(f, c);
     }
-    y = y * f * z;
-    y += e * -2.121_944_4e-4;
-    y += -0.5 * z;
-    f + y + e * 0.693_359_4
+    y = (y * f) * z;
+    y = e.mul_add(-2.121_944_4e-4, y);
+    y = (-0.5f32).mul_add(z, y);
+    e.mul_add(0.693_359_4, f + y)
 }
 
 /// The largest f32 that is at most `x` / the smallest that is at least `x`
@@ -207,8 +214,9 @@ impl Sampler<'_> {
         let (u, nz) = (&mut uniforms[..], &mut normals[..]);
         let (qc, qi, qg, noise, mask) = (&mut q_contact[..], &mut q_init[..], &mut q_goal[..], &mut noise[..], &mut mask[..]);
 
+        let seed_word = splitmix64(seed);
         for l in 0..L {
-            let mut st = stream_word(seed, first + l as u64);
+            let mut st = stream_word_of(seed_word, first + l as u64);
             for w in 0..4 {
                 rng[w][l] = splitmix64(st);
                 st = st.wrapping_add(GOLDEN_GAMMA);
@@ -388,8 +396,8 @@ impl Sampler<'_> {
                     let o = &mut out[j * cfe..(j + 1) * cfe];
                     for i in 0..3 {
                         let (r0, r1, r2) = (pose.r[3 * i][l], pose.r[3 * i + 1][l], pose.r[3 * i + 2][l]);
-                        o[i] = r0 * x[0] + r1 * x[1] + r2 * x[2] + pose.t[i][l];
-                        o[3 + i] = r0 * n[0] + r1 * n[1] + r2 * n[2];
+                        o[i] = r2.mul_add(x[2], r1.mul_add(x[1], r0.mul_add(x[0], pose.t[i][l])));
+                        o[3 + i] = r2.mul_add(n[2], r1.mul_add(n[1], r0 * n[0]));
                     }
                     for (w, m) in mask.iter_mut().zip(&self.point_mask[p * words..(p + 1) * words]) {
                         w[l] |= m;

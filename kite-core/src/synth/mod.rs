@@ -208,18 +208,34 @@ impl<'a> Sampler<'a> {
         }
         let plan = model.fk_plan::<f64>();
         let plan32 = model.fk_plan::<f32>();
+        let lanes_fk = model.skin.is_none() && plan32.supports_lanes();
+        // The lane FK's points: a point on a link hanging from a fixed joint (a
+        // fingertip, say) is expressed in the frame of the nearest link that moves, so
+        // that the fixed link needs no FK of its own.
+        let f3 = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        let points32: Vec<(usize, [f32; 3], [f32; 3])> = template
+            .points
+            .iter()
+            .map(|p| {
+                let (mut link, mut x, mut n) = (p.link, p.local_position, p.local_normal);
+                while let Some(j) = model.links[link].parent_joint.map(|j| &model.joints[j]) {
+                    if !lanes_fk || !matches!(j.kind, crate::embodiment::model::JointKind::Fixed) {
+                        break;
+                    }
+                    (link, x, n) = (j.parent_link, (j.origin * nalgebra::Point3::from(x)).coords, j.origin.rotation * n);
+                }
+                (link, f3(&x), f3(&n))
+            })
+            .collect();
         let parents = plan.parents();
         let mut needed_links = vec![false; plan.n_links()];
-        for p in &template.points {
-            let mut l = Some(p.link);
+        for &(link, ..) in &points32 {
+            let mut l = Some(link);
             while let Some(x) = l {
                 needed_links[x] = true;
                 l = parents[x];
             }
         }
-        let f3 = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
-        let points32 = template.points.iter().map(|p| (p.link, f3(&p.local_position), f3(&p.local_normal))).collect();
-        let lanes_fk = model.skin.is_none() && plan32.supports_lanes();
         Sampler {
             model,
             template,
@@ -248,7 +264,7 @@ impl<'a> Sampler<'a> {
     /// writer stores, widened to f64).
     pub fn example(&self, seed: u64, index: u64, scratch: &mut Scratch) -> Example {
         let b = &mut *scratch.0;
-        self.block::<1>(seed, index, b);
+        self.block_of_one(seed, index, b);
         let dof = self.dof();
         let mask: Vec<bool> = (0..dof).map(|s| b.mask[s / 64][0] >> (s % 64) & 1 == 1).collect();
         let q_contact: Vec<f64> = b.q_contact.iter().map(|q| q[0] as f64).collect();
@@ -267,23 +283,40 @@ impl<'a> Sampler<'a> {
     /// on base slots), for tests of the sampler's distributions.
     pub fn joint_noise(&self, seed: u64, index: u64, scratch: &mut Scratch) -> Vec<f64> {
         let b = &mut *scratch.0;
-        self.block::<1>(seed, index, b);
+        self.block_of_one(seed, index, b);
         b.noise.iter().map(|n| n[0] as f64).collect()
     }
 
+    /// Example `index` alone (FMA instructions where the CPU has them; the
+    /// kernel's fused multiply-adds are exact, so the bits are the same either way).
+    fn block_of_one(&self, seed: u64, index: u64, b: &mut Block<1>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has FMA (checked just above).
+            return unsafe { self.block_of_one_fma(seed, index, b) };
+        }
+        self.block::<1>(seed, index, b)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "fma")]
+    fn block_of_one_fma(&self, seed: u64, index: u64, b: &mut Block<1>) {
+        self.block::<1>(seed, index, b)
+    }
+
     /// Examples `first..first + n` written into storage rows, in blocks of
-    /// [`LANES`] (AVX2 when the CPU has it; the same bits either way).
+    /// [`LANES`] (AVX2 and FMA when the CPU has them; the same bits either way).
     pub fn fill_rows(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch) {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
             return unsafe { self.fill_rows_avx2(seed, first, rows, scratch) };
         }
         self.fill_rows_any(seed, first, rows, scratch, false)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     fn fill_rows_avx2(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch) {
         self.fill_rows_any(seed, first, rows, scratch, true);
         // Order the non-temporal stores before whatever the thread does next.
@@ -291,7 +324,7 @@ impl<'a> Sampler<'a> {
     }
 
     #[inline(always)]
-    /// `avx2`: the CPU has AVX2 (the caller checked).
+    /// `avx2`: the CPU has AVX2 and FMA (the caller checked).
     fn fill_rows_any(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch, avx2: bool) {
         let b = &mut *scratch.0;
         let dof = self.dof();
@@ -345,8 +378,8 @@ mod tests {
     use super::*;
     use crate::embodiment::Embodiment;
 
-    /// The shard writer's portable path (no AVX2: scalar transposition, plain stores) and the path
-    /// this CPU takes give the same bytes.
+    /// The shard writer's portable path (no AVX2 or FMA instructions: scalar transposition, plain
+    /// stores, libm's fused multiply-adds) and the path this CPU takes give the same bytes.
     #[test]
     fn portable_and_dispatched_rows_are_the_same_bytes() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../embodiments/allegro.yaml");
