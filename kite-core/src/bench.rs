@@ -116,12 +116,18 @@ fn run_pinocchio(python: &Path, script: &Path, urdf: &Path, n: usize) -> anyhow:
     serde_json::from_str(line).map_err(|e| anyhow::anyhow!("the pinocchio reference printed no JSON result ({e}): {text}"))
 }
 
+/// KITE's in-memory runs per NumPy run in `kite bench synth`: each is about
+/// 1/15 as long as NumPy's, on two threads, so a short disturbance on either
+/// core moves it more; more runs make its median as steady.
+pub const KITE_RUNS_PER_REPEAT: usize = 5;
+
 #[derive(Debug, Clone)]
 pub struct SynthBenchOptions {
     pub body: PathBuf,
     pub n: u64,
     pub seed: u64,
-    /// Timed in-memory runs of each side; medians are compared.
+    /// Timed in-memory runs of the NumPy reference; KITE's are
+    /// [`KITE_RUNS_PER_REPEAT`] times as many. Medians are compared.
     pub repeats: usize,
     pub out: Option<PathBuf>,
     pub python: Option<PathBuf>,
@@ -200,8 +206,8 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
     let sampler = Sampler::new(&body.model, &template);
     // In memory: the same shards synthesize() writes, into one reused shard as there.
     let mut shard = Shard::empty(sampler.dof());
-    let mut generate_runs = Vec::with_capacity(opts.repeats);
-    for _ in 0..opts.repeats {
+    let mut generate_runs = Vec::with_capacity(KITE_RUNS_PER_REPEAT * opts.repeats);
+    for _ in 0..KITE_RUNS_PER_REPEAT * opts.repeats {
         let t = Instant::now();
         let mut start = 0u64;
         while start < opts.n {

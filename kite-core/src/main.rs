@@ -479,7 +479,8 @@ enum BenchCmd {
         n: u64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Timed in-memory runs of each side (KITE and the NumPy reference); the ratio is of medians.
+        /// Timed in-memory runs of the NumPy reference, and 5 times as many of KITE (each
+        /// about 1/15 as long, so more exposed to the host's noise); the ratio is of medians.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
         /// Where the timed run writes its shards (default: a temp directory, removed after).
@@ -719,7 +720,8 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             println!("synthesis benchmark: {} pairs of {} ({} DOF), {} threads", r.n, r.body, r.dof, r.threads);
             let runs = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", ");
-            println!("  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s; median of {} runs: {} s)", r.kite_generate_s, r.n as f64 / r.kite_generate_s, r.kite_generate_runs_s.len(), runs(&r.kite_generate_runs_s));
+            let (lo, hi) = r.kite_generate_runs_s.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+            println!("  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s; median of {} runs, {lo:.3}-{hi:.3} s)", r.kite_generate_s, r.n as f64 / r.kite_generate_s, r.kite_generate_runs_s.len());
             println!("  KITE, generate + write shards {:>8.3} s  ({:.0} pairs/s, {:.0} MB)", r.kite_write_s, r.n as f64 / r.kite_write_s, r.bytes_written as f64 / 1e6);
             match (&r.numpy, r.ratio_generate, r.ratio_write) {
                 (Some(p), Some(g), w) => {
