@@ -410,27 +410,28 @@ impl FkPlan<f32> {
                         // parent * origin * Rot(sign e_axis, q): columns i, j = the two other
                         // axes (cyclic) turn by the angle.
                         let (ci, cj) = ((axis + 1) % 3, (axis + 2) % 3);
-                        let turn = |xi: &[f32; L], xj: &[f32; L], yi: &mut [f32; L], yj: &mut [f32; L]| {
-                            for l in 0..L {
-                                let (a, b, sl) = (xi[l], xj[l], sign * s[l]);
-                                yi[l] = c[l].mul_add(a, sl * b);
-                                yj[l] = c[l].mul_add(b, -(sl * a));
-                            }
+                        let turned = |l: usize, a: f32, b: f32| {
+                            let sl = sign * s[l];
+                            (c[l].mul_add(a, sl * b), c[l].mul_add(b, -(sl * a)))
                         };
                         if step.origin_unrotated {
                             // parent * origin = parent's rotation: turn its columns directly.
                             parent.translate_const(&o.translation.vector, dst);
                             for row in 0..3 {
+                                let (pi, pj) = (&parent.r[3 * row + ci], &parent.r[3 * row + cj]);
                                 dst.r[3 * row + axis] = parent.r[3 * row + axis];
                                 let [yi, yj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
-                                turn(&parent.r[3 * row + ci], &parent.r[3 * row + cj], yi, yj);
+                                for l in 0..L {
+                                    (yi[l], yj[l]) = turned(l, pi[l], pj[l]);
+                                }
                             }
                         } else {
                             parent.compose_const(a, &o.translation.vector, dst);
                             for row in 0..3 {
                                 let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
-                                let (xa, xb) = (*xi, *xj);
-                                turn(&xa, &xb, xi, xj);
+                                for l in 0..L {
+                                    (xi[l], xj[l]) = turned(l, xi[l], xj[l]);
+                                }
                             }
                         }
                     } else {
