@@ -10,8 +10,10 @@
 //! f32 arithmetic is exact IEEE: no reassociation, and the fused multiply-adds
 //! are written out (`mul_add`, correctly rounded on every CPU: one instruction
 //! where FMA is enabled, a libm call elsewhere). So an example is the same
-//! bits in a block of [`LANES`] (the shard writer, AVX2 and FMA when the CPU
-//! has them) and in a block of 1 (`Sampler::example`); tests check both. 64 lanes measured fastest here (16: 25% slower, 32: 4%, 128: 5%).
+//! bits in a block of [`LANES`] (the shard writer, compiled for AVX-512 or
+//! AVX2 with FMA when the CPU has them) and in a block of 1
+//! (`Sampler::example`); tests check both. 64 lanes measured fastest here
+//! (AVX2: 16 lanes 25% slower, 32 4%, 128 5%; AVX-512: 128 lanes 8% slower).
 //!
 //! Random numbers per example, in order: uniforms for q_contact (two 24-bit
 //! uniforms per 64-bit draw), standard normals for the noise (Box-Muller, two
