@@ -78,7 +78,8 @@ pub struct Rows<'a> {
 }
 
 /// Rows `0..n` of a row-major `[n, dof]` array from a block's slot-major
-/// arrays (`src[slot][lane]`, lanes `0..n`); `avx2`: the CPU has AVX2.
+/// arrays (`src[slot][lane]`, lanes `0..n`); `avx2`: the CPU has AVX2. `dst`
+/// may be longer than `n * dof` (slack the AVX2 tiles use).
 #[inline(always)]
 fn transpose_into<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize, avx2: bool) {
     let dof = src.len();
@@ -86,7 +87,7 @@ fn transpose_into<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize, a
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the caller has checked that the CPU has AVX2.
-        done = unsafe { transpose8_avx2(src, dst, n) };
+        done = unsafe { if dst.len() >= n * dof + 8 { transpose8_avx2::<L, true>(src, dst, n) } else { transpose8_avx2::<L, false>(src, dst, n) } };
     }
     let _ = avx2;
     for l in 0..n {
@@ -97,17 +98,26 @@ fn transpose_into<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize, a
 }
 
 /// The 8 x 8 tiles of [`transpose_into`] with AVX2 shuffles; returns how many
-/// leading slots of every row it wrote (a multiple of 8).
+/// leading slots of every row it wrote. With `TAIL` and 8 floats of slack
+/// after the `n` rows in `dst`, the last partial tile of slots is written too
+/// (first, as whole 8-float rows whose spill into the next row is then
+/// overwritten), and every slot of rows `0..n / 8 * 8` is done.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) -> usize {
+fn transpose8_avx2<const L: usize, const TAIL: bool>(src: &[[f32; L]], dst: &mut [f32], n: usize) -> usize {
     use std::arch::x86_64::*;
     let dof = src.len();
     let (full_s, full_l) = (dof / 8 * 8, n / 8 * 8);
+    let tail = TAIL && full_s < dof;
+    if tail {
+        assert!(dst.len() >= n * dof + 8, "the staging rows need 8 floats of slack");
+    }
     for l0 in (0..full_l).step_by(8) {
-        for s0 in (0..full_s).step_by(8) {
-            // SAFETY: each source slice has at least 8 lanes from l0 (l0 + 8 <= n <= L).
-            let v: [__m256; 8] = std::array::from_fn(|k| unsafe { _mm256_loadu_ps(src[s0 + k][l0..l0 + 8].as_ptr()) });
+        let first = if tail { full_s } else { 0 };
+        for s0 in std::iter::once(first).chain((0..full_s).step_by(8)).skip(if tail { 0 } else { 1 }) {
+            // SAFETY: each source slice has at least 8 lanes from l0 (l0 + 8 <= n <= L). Past
+            // the last slot the tail tile repeats it; those values are overwritten.
+            let v: [__m256; 8] = std::array::from_fn(|k| unsafe { _mm256_loadu_ps(src[(s0 + k).min(dof - 1)][l0..l0 + 8].as_ptr()) });
             // The standard 8 x 8 transpose: interleave pairs, then quads, then 128-bit halves.
             let t: [__m256; 8] = std::array::from_fn(|k| {
                 let (a, b) = (v[k & !1], v[k | 1]);
@@ -133,7 +143,16 @@ fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) 
             dst[l * dof + s] = src[s][l];
         }
     }
-    full_s
+    if tail {
+        for l in full_l..n {
+            for s in full_s..dof {
+                dst[l * dof + s] = src[s][l];
+            }
+        }
+        dof
+    } else {
+        full_s
+    }
 }
 
 /// `dst = src` (same length), non-temporal 32-byte stores where `dst` is aligned.
@@ -377,10 +396,11 @@ impl<'a> Sampler<'a> {
                 // Rows are assembled in cache (the block's staging rows) and streamed to
                 // the shard with non-temporal stores.
                 let st = &mut scratch.1;
-                st.resize(m * dof, 0.0);
+                // (8 floats of slack for the transposition's last tile.)
+                st.resize(m * dof + 8, 0.0);
                 for (src, dst) in [(&b.q_contact, &mut rows.q_contact[rq.clone()]), (&b.q_init, &mut rows.q_init[rq.clone()]), (&b.q_goal, &mut rows.q_goal[rq.clone()])] {
                     transpose_into(src, st, m, true);
-                    stream_copy(bytemuck::cast_slice_mut(dst), bytemuck::cast_slice(st));
+                    stream_copy(bytemuck::cast_slice_mut(dst), bytemuck::cast_slice(&st[..m * dof]));
                 }
                 stream_copy(bytemuck::cast_slice_mut(&mut rows.contacts[rm.start * cf..rm.end * cf]), bytemuck::cast_slice(&b.contacts.as_flattened()[..m * cf]));
                 stream_copy(bytemuck::cast_slice_mut(&mut rows.indices[rm.start * K_MAX..rm.end * K_MAX]), bytemuck::cast_slice(&b.indices.as_flattened()[..m * K_MAX]));
