@@ -364,7 +364,7 @@ impl<'a> Sampler<'a> {
     }
 
     /// The kernel compiled for AVX-512 (512-bit lanes, 64-bit rotates and
-    /// multiplies for the random streams); about 7% faster than AVX2 here.
+    /// multiplies for the random streams); 3-9% faster than AVX2 on this machine.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512dq,avx512bw")]
     fn fill_rows_avx512(&self, seed: u64, first: u64, rows: Rows<'_>, scratch: &mut RowScratch) {
