@@ -295,6 +295,19 @@ impl<const L: usize> LanePose<L> {
         }
     }
 
+    /// `out = self * step.origin`, without the rotation product where the
+    /// origin has no rotation.
+    #[inline(always)]
+    fn compose_origin(&self, step: &Step<f32>, out: &mut Self) {
+        let o = &step.origin;
+        if step.origin_unrotated {
+            out.r = self.r;
+            self.translate_const(&o.translation.vector, out);
+        } else {
+            self.compose_const(o.rotation.matrix(), &o.translation.vector, out);
+        }
+    }
+
     /// `out.t = self * t` for a translation that is the same in every lane.
     #[inline(always)]
     fn translate_const(&self, t: &Vector3<f32>, out: &mut Self) {
@@ -391,11 +404,7 @@ impl FkPlan<f32> {
             };
             let o = &step.origin;
             match &step.motion {
-                Motion::Fixed | Motion::Ball { .. } if step.origin_unrotated => {
-                    dst.r = parent.r;
-                    parent.translate_const(&o.translation.vector, dst);
-                }
-                Motion::Fixed | Motion::Ball { .. } => parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst),
+                Motion::Fixed | Motion::Ball { .. } => parent.compose_origin(step, dst),
                 Motion::Revolute { b, c: cm, src, aligned } => {
                     let angle = match *src {
                         Source::Config(k) => &q[k],
@@ -410,28 +419,13 @@ impl FkPlan<f32> {
                         // parent * origin * Rot(sign e_axis, q): columns i, j = the two other
                         // axes (cyclic) turn by the angle.
                         let (ci, cj) = ((axis + 1) % 3, (axis + 2) % 3);
-                        let turned = |l: usize, a: f32, b: f32| {
-                            let sl = sign * s[l];
-                            (c[l].mul_add(a, sl * b), c[l].mul_add(b, -(sl * a)))
-                        };
-                        if step.origin_unrotated {
-                            // parent * origin = parent's rotation: turn its columns directly.
-                            parent.translate_const(&o.translation.vector, dst);
-                            for row in 0..3 {
-                                let (pi, pj) = (&parent.r[3 * row + ci], &parent.r[3 * row + cj]);
-                                dst.r[3 * row + axis] = parent.r[3 * row + axis];
-                                let [yi, yj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
-                                for l in 0..L {
-                                    (yi[l], yj[l]) = turned(l, pi[l], pj[l]);
-                                }
-                            }
-                        } else {
-                            parent.compose_const(a, &o.translation.vector, dst);
-                            for row in 0..3 {
-                                let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
-                                for l in 0..L {
-                                    (xi[l], xj[l]) = turned(l, xi[l], xj[l]);
-                                }
+                        parent.compose_origin(step, dst);
+                        for row in 0..3 {
+                            let [xi, xj] = dst.r.get_disjoint_mut([3 * row + ci, 3 * row + cj]).expect("two distinct columns");
+                            for l in 0..L {
+                                let (x, y, sl) = (xi[l], xj[l], sign * s[l]);
+                                xi[l] = c[l].mul_add(x, sl * y);
+                                xj[l] = c[l].mul_add(y, -(sl * x));
                             }
                         }
                     } else {
@@ -449,7 +443,7 @@ impl FkPlan<f32> {
                 Motion::Prismatic { axis, src } => {
                     value(src, &mut v);
                     let d = o.rotation * *axis;
-                    parent.compose_const(o.rotation.matrix(), &o.translation.vector, dst);
+                    parent.compose_origin(step, dst);
                     for i in 0..3 {
                         for l in 0..L {
                             dst.t[i][l] += v[l] * (parent.r[3 * i][l] * d.x + parent.r[3 * i + 1][l] * d.y + parent.r[3 * i + 2][l] * d.z);

@@ -78,45 +78,39 @@ pub struct Rows<'a> {
 }
 
 /// Rows `0..n` of a row-major `[n, dof]` array from a block's slot-major
-/// arrays (`src[slot][lane]`, lanes `0..n`); `avx2`: the CPU has AVX2. `dst`
-/// may be longer than `n * dof` (slack the AVX2 tiles use).
+/// arrays (`src[slot][lane]`, lanes `0..n`); `avx2`: the CPU has AVX2, and
+/// `dst` has 8 floats of slack after the `n` rows (see [`transpose8_avx2`]).
 #[inline(always)]
 fn transpose_into<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize, avx2: bool) {
-    let dof = src.len();
-    let mut done = 0;
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the caller has checked that the CPU has AVX2.
-        done = unsafe { if dst.len() >= n * dof + 8 { transpose8_avx2::<L, true>(src, dst, n) } else { transpose8_avx2::<L, false>(src, dst, n) } };
+        return unsafe { transpose8_avx2(src, dst, n) };
     }
     let _ = avx2;
+    let dof = src.len();
     for l in 0..n {
-        for s in done..dof {
+        for s in 0..dof {
             dst[l * dof + s] = src[s][l];
         }
     }
 }
 
-/// The 8 x 8 tiles of [`transpose_into`] with AVX2 shuffles; returns how many
-/// leading slots of every row it wrote. With `TAIL` and 8 floats of slack
-/// after the `n` rows in `dst`, the last partial tile of slots is written too
-/// (first, as whole 8-float rows whose spill into the next row is then
-/// overwritten), and every slot of rows `0..n / 8 * 8` is done.
+/// [`transpose_into`] in 8 x 8 tiles with AVX2 shuffles. A last partial tile of
+/// slots is written first, as whole 8-float rows whose spill into the next row
+/// that row's tiles then overwrite (the last row's lands in the 8 floats of slack
+/// `dst` must have); lanes past a multiple of 8 are copied one by one.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn transpose8_avx2<const L: usize, const TAIL: bool>(src: &[[f32; L]], dst: &mut [f32], n: usize) -> usize {
+fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) {
     use std::arch::x86_64::*;
     let dof = src.len();
     let (full_s, full_l) = (dof / 8 * 8, n / 8 * 8);
-    let tail = TAIL && full_s < dof;
-    if tail {
-        assert!(dst.len() >= n * dof + 8, "the staging rows need 8 floats of slack");
-    }
+    assert!(dst.len() >= n * dof + 8, "the staging rows need 8 floats of slack");
     for l0 in (0..full_l).step_by(8) {
-        let first = if tail { full_s } else { 0 };
-        for s0 in std::iter::once(first).chain((0..full_s).step_by(8)).skip(if tail { 0 } else { 1 }) {
+        for s0 in (full_s < dof).then_some(full_s).into_iter().chain((0..full_s).step_by(8)) {
             // SAFETY: each source slice has at least 8 lanes from l0 (l0 + 8 <= n <= L). Past
-            // the last slot the tail tile repeats it; those values are overwritten.
+            // the last slot the partial tile repeats it; those values are overwritten.
             let v: [__m256; 8] = std::array::from_fn(|k| unsafe { _mm256_loadu_ps(src[(s0 + k).min(dof - 1)][l0..l0 + 8].as_ptr()) });
             // The standard 8 x 8 transpose: interleave pairs, then quads, then 128-bit halves.
             let t: [__m256; 8] = std::array::from_fn(|k| {
@@ -139,19 +133,9 @@ fn transpose8_avx2<const L: usize, const TAIL: bool>(src: &[[f32; L]], dst: &mut
         }
     }
     for l in full_l..n {
-        for s in 0..full_s {
+        for s in 0..dof {
             dst[l * dof + s] = src[s][l];
         }
-    }
-    if tail {
-        for l in full_l..n {
-            for s in full_s..dof {
-                dst[l * dof + s] = src[s][l];
-            }
-        }
-        dof
-    } else {
-        full_s
     }
 }
 
@@ -335,8 +319,8 @@ impl<'a> Sampler<'a> {
     /// kernel's fused multiply-adds are exact, so the bits are the same either way).
     fn block_of_one(&self, seed: u64, index: u64, b: &mut Block<1>) {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU has FMA (checked just above).
+        if Simd::detect() != Simd::Portable {
+            // SAFETY: both SIMD paths imply FMA (Simd::detect).
             return unsafe { self.block_of_one_fma(seed, index, b) };
         }
         self.block::<1>(seed, index, b)
