@@ -93,19 +93,85 @@ pub struct SynthOptions {
 pub struct Shard {
     pub n: usize,
     pub dof: usize,
-    pub contacts: Vec<f32>,
-    pub k: Vec<u8>,
-    pub indices: Vec<i32>,
-    pub q_contact: Vec<f32>,
-    pub q_init: Vec<f32>,
-    pub q_goal: Vec<f32>,
-    pub mask: Vec<u8>,
+    pub contacts: LineBuf<f32>,
+    pub k: LineBuf<u8>,
+    pub indices: LineBuf<i32>,
+    pub q_contact: LineBuf<f32>,
+    pub q_init: LineBuf<f32>,
+    pub q_goal: LineBuf<f32>,
+    pub mask: LineBuf<u8>,
+}
+
+/// 64 bytes on a 64-byte boundary: one cache line.
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([u8; 64]);
+// SAFETY: 64 bytes with no padding (size equals alignment), valid for any bits.
+unsafe impl bytemuck::Zeroable for Line {}
+// SAFETY: as above; Copy and 'static.
+unsafe impl bytemuck::Pod for Line {}
+
+/// A resizable buffer of `T` (f32, i32 or u8) that starts on a cache line. The
+/// shard writer's non-temporal stores then fill whole lines: a `Vec`'s large
+/// buffer starts 16 bytes into a page, so every block's rows would begin and end
+/// in lines shared with the next block (5-8% slower in memory here).
+#[derive(Clone, Default)]
+pub struct LineBuf<T> {
+    lines: Vec<Line>,
+    len: usize,
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T: bytemuck::Pod> LineBuf<T> {
+    /// `len` copies of `value`.
+    pub fn filled(len: usize, value: T) -> Self {
+        let mut b = LineBuf { lines: Vec::new(), len: 0, _t: std::marker::PhantomData };
+        b.resize(len, value);
+        b
+    }
+
+    /// Like [`Vec::resize`].
+    pub fn resize(&mut self, len: usize, value: T) {
+        let old = self.len;
+        self.lines.resize((len * std::mem::size_of::<T>()).div_ceil(64), Line([0; 64]));
+        self.len = len;
+        if len > old {
+            self[old..].fill(value);
+        }
+    }
+}
+
+impl<T: bytemuck::Pod> From<Vec<T>> for LineBuf<T> {
+    fn from(v: Vec<T>) -> Self {
+        let mut b = LineBuf::filled(v.len(), T::zeroed());
+        b.copy_from_slice(&v);
+        b
+    }
+}
+
+impl<T: bytemuck::Pod> std::ops::Deref for LineBuf<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &bytemuck::cast_slice(&self.lines)[..self.len]
+    }
+}
+
+impl<T: bytemuck::Pod> std::ops::DerefMut for LineBuf<T> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut bytemuck::cast_slice_mut(&mut self.lines)[..self.len]
+    }
+}
+
+impl<T: bytemuck::Pod + std::fmt::Debug> std::fmt::Debug for LineBuf<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
 }
 
 impl Shard {
     /// A shard with no examples, to be filled by [`Shard::generate_into`].
     pub fn empty(dof: usize) -> Shard {
-        Shard { n: 0, dof, contacts: Vec::new(), k: Vec::new(), indices: Vec::new(), q_contact: Vec::new(), q_init: Vec::new(), q_goal: Vec::new(), mask: Vec::new() }
+        Shard { n: 0, dof, contacts: LineBuf::default(), k: LineBuf::default(), indices: LineBuf::default(), q_contact: LineBuf::default(), q_init: LineBuf::default(), q_goal: LineBuf::default(), mask: LineBuf::default() }
     }
 
     /// Generates examples `start..start + n` (in parallel on rayon's pool).
@@ -206,7 +272,7 @@ impl Shard {
         if qs != [n, dof] || contacts.len() != n * K_MAX * CONTACT_FEATURES || indices.len() != n * K_MAX || mask.len() != n * dof {
             return Err(io_err(path, format!("tensor shapes disagree with {n} examples of {dof} DOF")));
         }
-        Ok(Shard { n, dof, contacts, k, indices, q_contact, q_init, q_goal, mask })
+        Ok(Shard { n, dof, contacts: contacts.into(), k: k.into(), indices: indices.into(), q_contact: q_contact.into(), q_init: q_init.into(), q_goal: q_goal.into(), mask: mask.into() })
     }
 }
 
@@ -409,5 +475,29 @@ impl Dataset {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LineBuf;
+
+    #[test]
+    fn line_buffers_start_on_a_cache_line_and_resize_like_a_vec() {
+        let mut b = LineBuf::filled(5, 1.5f32);
+        let mut v = vec![1.5f32; 5];
+        for (len, value) in [(100_000, 2.0), (3, 9.0), (17, -1.0), (0, 4.0), (40, 0.25)] {
+            b.resize(len, value);
+            v.resize(len, value);
+            assert_eq!(&b[..], &v[..]);
+            assert_eq!(b.as_ptr() as usize % 64, 0, "len {len}");
+        }
+        b[7] = 3.0;
+        v[7] = 3.0;
+        let c = LineBuf::from(v.clone());
+        assert_eq!((&b[..], &c[..]), (&v[..], &v[..]));
+        assert_eq!(c.as_ptr() as usize % 64, 0);
+        let bytes = LineBuf::filled(65, 7u8);
+        assert_eq!((bytes.len(), bytes.iter().all(|&x| x == 7)), (65, true));
     }
 }
