@@ -128,12 +128,20 @@ fn halves(x: u64) -> (f32, f32) {
 #[inline(always)]
 fn below<const L: usize>(s: &mut [[u64; L]; 4], l: usize, n: u32) -> u32 {
     loop {
-        let m = (next_lane(s, l) >> 32) * n as u64;
-        let low = m as u32;
-        if low >= n || low >= n.wrapping_neg() % n {
-            return (m >> 32) as u32;
+        let (v, rejected) = bounded(next_lane(s, l), n, n.wrapping_neg() % n);
+        if !rejected {
+            return v;
         }
     }
+}
+
+/// One step of Lemire's method on a draw: the value in `0..n`, and whether the
+/// draw must be rejected (and another one taken) to keep the result unbiased;
+/// `threshold` is `n.wrapping_neg() % n` (2^32 mod n).
+#[inline(always)]
+fn bounded(draw: u64, n: u32, threshold: u32) -> (u32, bool) {
+    let m = (draw >> 32) * n as u64;
+    ((m >> 32) as u32, (m as u32) < threshold)
 }
 
 /// Natural logarithm in f32 for x in (0, 1] (Cephes' `logf`: x = m 2^e with m
@@ -254,13 +262,53 @@ impl Sampler<'_> {
                 nb[l] = r[l] * sn[l];
             }
         }
-        // K and the distinct template points, lane by lane.
+        // K and the distinct template points (the example's last draws): for all lanes
+        // at once, K and then K_MAX candidates, each by Lemire's method. A lane where
+        // a draw would be rejected or whose first K candidates repeat one is drawn
+        // again one by one from its saved stream (about 1.5% of lanes for 1024 points),
+        // which gives exactly the values of drawing every lane one by one.
         let n_points = self.template.len() as u32;
+        let k_range = (K_MAX - K_MIN + 1) as u32;
+        let (k_threshold, n_threshold) = (k_range.wrapping_neg() % k_range, n_points.wrapping_neg() % n_points);
+        let saved = *rng;
+        let (mut kd, mut redo) = ([0u32; L], [false; L]);
+        next_all(rng, draws);
         for l in 0..L {
-            let k = K_MIN + below(rng, l, (K_MAX - K_MIN + 1) as u32) as usize;
-            ks[l] = k;
+            let (v, rejected) = bounded(draws[l], k_range, k_threshold);
+            (kd[l], redo[l]) = (v, rejected);
+        }
+        let mut cand = [[0u32; L]; K_MAX];
+        for c in cand.iter_mut() {
+            next_all(rng, draws);
+            for l in 0..L {
+                let (v, rejected) = bounded(draws[l], n_points, n_threshold);
+                c[l] = v;
+                redo[l] |= rejected;
+            }
+        }
+        for b in 1..K_MAX {
+            for a in 0..b {
+                for l in 0..L {
+                    redo[l] |= (b as u32) < K_MIN as u32 + kd[l] && cand[a][l] == cand[b][l];
+                }
+            }
+        }
+        for l in 0..L {
             let ix = &mut indices[l];
             *ix = [-1; K_MAX];
+            if !redo[l] {
+                let k = K_MIN + kd[l] as usize;
+                ks[l] = k;
+                for j in 0..k {
+                    ix[j] = cand[j][l] as i32;
+                }
+                continue;
+            }
+            for w in 0..4 {
+                rng[w][l] = saved[w][l];
+            }
+            let k = K_MIN + below(rng, l, k_range) as usize;
+            ks[l] = k;
             for j in 0..k {
                 ix[j] = loop {
                     let x = below(rng, l, n_points) as i32;

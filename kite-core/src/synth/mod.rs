@@ -466,6 +466,50 @@ mod tests {
     use super::*;
     use crate::embodiment::Embodiment;
 
+    /// K and the template indices against a plain one-by-one draw from the example's
+    /// stream (Lemire's method, rejection for repeats), on a template of 8 points, where
+    /// most lanes repeat a candidate and are drawn again on their own.
+    #[test]
+    fn k_and_indices_are_the_one_by_one_draws() {
+        use rand::RngCore;
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../embodiments/allegro.yaml");
+        let body = Embodiment::load(&root).unwrap();
+        let template = Template::build(&body, 8, 0).unwrap();
+        let s = Sampler::new(&body.model, &template);
+        let floating = body.model.layout.base == crate::embodiment::BaseKind::Floating;
+        let draws_before = 2 * ((if floating { 6 } else { 0 }) + s.dof() - body.model.layout.joint_offset()).div_ceil(2);
+        let below = |r: &mut Xoshiro256PlusPlus, n: u32| loop {
+            let m = (r.next_u64() >> 32) * n as u64;
+            if (m as u32) >= n.wrapping_neg() % n {
+                break (m >> 32) as i32;
+            }
+        };
+        let (n, seed, first) = (700, 11, 5);
+        let shard = store::Shard::generate(&s, seed, first, n);
+        let mut repeats = 0;
+        for i in 0..n {
+            let mut r = Sampler::rng(seed, first + i as u64);
+            for _ in 0..draws_before {
+                r.next_u64();
+            }
+            let k = K_MIN + below(&mut r, (K_MAX - K_MIN + 1) as u32) as usize;
+            let mut ix = vec![-1; K_MAX];
+            for j in 0..k {
+                ix[j] = loop {
+                    let x = below(&mut r, 8);
+                    if ix[..j].contains(&x) {
+                        repeats += 1;
+                    } else {
+                        break x;
+                    }
+                };
+            }
+            assert_eq!(shard.k[i] as usize, k, "example {i}");
+            assert_eq!(&shard.indices[i * K_MAX..(i + 1) * K_MAX], &ix[..], "example {i}");
+        }
+        assert!(repeats > n / 2, "the template is small enough that candidates repeat ({repeats})");
+    }
+
     /// Every path of the shard writer this CPU can run (portable: no AVX2 or FMA instructions,
     /// scalar transposition, plain stores, libm's fused multiply-adds; AVX2; AVX-512) gives the
     /// same bytes.
