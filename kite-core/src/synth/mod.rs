@@ -177,6 +177,25 @@ fn stream_copy_lines(dst: &mut [u8], src: &[u8]) {
     dst[head + body..].copy_from_slice(&src[head + body..]);
 }
 
+/// The block's mask rows as 0/1 bytes (`m` rows of `dof`) from its bit words, 64
+/// slots per instruction. Rows are written in whole 64-byte pieces: a row's spill
+/// into the next is overwritten by that row, the last one's lands in the 64 bytes
+/// of slack `out` must have.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+fn mask_bytes_avx512<const L: usize>(words: &[[u64; L]], m: usize, dof: usize, out: &mut [u8]) {
+    use std::arch::x86_64::*;
+    assert!(m <= L && words.len() == dof.div_ceil(64) && out.len() >= m * dof + 64);
+    for l in 0..m {
+        for (w, word) in words.iter().enumerate() {
+            let o = l * dof + 64 * w;
+            // SAFETY: 64 w < dof, so o + 64 <= (l + 1) dof + 64 <= m dof + 64 <= out.len().
+            unsafe { _mm512_storeu_si512(out.as_mut_ptr().add(o) as *mut __m512i, _mm512_maskz_mov_epi8(word[l], _mm512_set1_epi8(1))) };
+        }
+    }
+}
+
 /// The instruction sets [`Sampler::fill_rows`] picks between (the same bits on each).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Simd {
@@ -424,8 +443,8 @@ impl<'a> Sampler<'a> {
             // streamed like the rest on the SIMD paths.
             let mc = self.mask_chunks;
             let (kb, mb) = if avx2 {
-                // (32 bytes of slack: each row is written in whole 32-byte chunks.)
-                scratch.2.resize(m * (dof + 1) + 32, 0);
+                // (64 bytes of slack: rows are written in whole 32- or 64-byte pieces.)
+                scratch.2.resize(m * (dof + 1) + 64, 0);
                 let (kb, mb) = scratch.2.split_at_mut(m);
                 (kb, mb)
             } else {
@@ -433,6 +452,13 @@ impl<'a> Sampler<'a> {
             };
             for l in 0..m {
                 kb[l] = b.k[l] as u8;
+            }
+            #[cfg(target_arch = "x86_64")]
+            if lines {
+                // SAFETY: `lines` is set only by the AVX-512 path (AVX-512F and BW).
+                unsafe { mask_bytes_avx512(&b.mask, m, dof, mb) };
+            }
+            for l in (0..m).filter(|_| !lines) {
                 let ix = &b.indices[l][..b.k[l]];
                 for c in 0..mc {
                     let mut a = [0u8; 32];
