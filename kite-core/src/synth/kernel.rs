@@ -124,6 +124,52 @@ fn halves(x: u64) -> (f32, f32) {
     ((x >> 40) as i32 as f32, ((x >> 16) & 0xFF_FFFF) as i32 as f32)
 }
 
+/// The uniforms (`2 pairs` rows) and then the normals' raw halves (`2 pairs` rows
+/// of 24-bit integers as f32) of a block: the same draws as [`next_all`] and
+/// [`halves`] `2 pairs` times, with each group of eight lanes' streams held in
+/// registers throughout.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq")]
+fn draw_halves_avx512<const L: usize>(rng: &mut [[u64; L]; 4], pairs: usize, u: &mut [[f32; L]], raw: &mut [[f32; L]]) {
+    use std::arch::x86_64::*;
+    assert!(L % 8 == 0 && u.len() >= 2 * pairs && raw.len() >= 2 * pairs);
+    let next = |s: &mut [__m512i; 4]| {
+        let out = _mm512_add_epi64(_mm512_rol_epi64::<23>(_mm512_add_epi64(s[0], s[3])), s[0]);
+        let t = _mm512_slli_epi64::<17>(s[1]);
+        s[2] = _mm512_xor_si512(s[2], s[0]);
+        s[3] = _mm512_xor_si512(s[3], s[1]);
+        s[1] = _mm512_xor_si512(s[1], s[2]);
+        s[0] = _mm512_xor_si512(s[0], s[3]);
+        s[2] = _mm512_xor_si512(s[2], t);
+        s[3] = _mm512_rol_epi64::<45>(s[3]);
+        out
+    };
+    // (bits 40..64, bits 16..40) as f32, like `halves`.
+    let halves8 = |x: __m512i| (_mm512_cvtepi64_ps(_mm512_srli_epi64::<40>(x)), _mm512_cvtepi64_ps(_mm512_and_si512(_mm512_srli_epi64::<16>(x), _mm512_set1_epi64(0xFF_FFFF))));
+    let scale = _mm256_set1_ps(INV_2_24);
+    for g in (0..L).step_by(8) {
+        // SAFETY (loads and stores): g + 8 <= L for every row touched.
+        let mut s: [__m512i; 4] = std::array::from_fn(|w| unsafe { _mm512_loadu_si512(rng[w][g..g + 8].as_ptr() as *const __m512i) });
+        for p in 0..pairs {
+            let (x, y) = halves8(next(&mut s));
+            unsafe {
+                _mm256_storeu_ps(u[2 * p][g..g + 8].as_mut_ptr(), _mm256_mul_ps(x, scale));
+                _mm256_storeu_ps(u[2 * p + 1][g..g + 8].as_mut_ptr(), _mm256_mul_ps(y, scale));
+            }
+        }
+        for p in 0..pairs {
+            let (x, y) = halves8(next(&mut s));
+            unsafe {
+                _mm256_storeu_ps(raw[2 * p][g..g + 8].as_mut_ptr(), x);
+                _mm256_storeu_ps(raw[2 * p + 1][g..g + 8].as_mut_ptr(), y);
+            }
+        }
+        for (w, v) in s.iter().enumerate() {
+            unsafe { _mm512_storeu_si512(rng[w][g..g + 8].as_mut_ptr() as *mut __m512i, *v) };
+        }
+    }
+}
+
 /// Uniform integer in `0..n` from lane `l`'s stream (Lemire 2019, unbiased).
 #[inline(always)]
 fn below<const L: usize>(s: &mut [[u64; L]; 4], l: usize, n: u32) -> u32 {
@@ -202,7 +248,10 @@ impl SlotConstants {
 impl Sampler<'_> {
     /// Examples `first..first + L` of dataset `seed` into `b`.
     #[inline(always)]
-    pub(super) fn block<const L: usize>(&self, seed: u64, first: u64, b: &mut Block<L>) {
+    ///
+    /// `avx512`: the caller runs with AVX-512 F and DQ (the random streams then
+    /// advance eight lanes at a time in registers).
+    pub(super) fn block<const L: usize>(&self, seed: u64, first: u64, b: &mut Block<L>, avx512: bool) {
         let dof = self.dof();
         let words = self.words;
         let floating = self.model.layout.base == BaseKind::Floating;
@@ -232,23 +281,41 @@ impl Sampler<'_> {
                 st = st.wrapping_add(GOLDEN_GAMMA);
             }
         }
-        for p in 0..pairs {
-            next_all(rng, draws);
-            let (lo, hi) = u.split_at_mut(2 * p + 1);
-            let (ua, ub) = (&mut lo[2 * p], &mut hi[0]);
-            for l in 0..L {
-                let (x, y) = halves(draws[l]);
-                ua[l] = x * INV_2_24;
-                ub[l] = y * INV_2_24;
+        // The uniforms' draws, then the normals' (their two 24-bit halves, kept in the
+        // normals' rows until Box-Muller turns them into normals).
+        #[cfg(target_arch = "x86_64")]
+        let in_registers = avx512 && L % 8 == 0;
+        #[cfg(not(target_arch = "x86_64"))]
+        let in_registers = { let _ = avx512; false };
+        if in_registers {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the caller runs with AVX-512 F and DQ.
+            unsafe {
+                draw_halves_avx512(rng, pairs, u, nz)
+            };
+        } else {
+            for p in 0..pairs {
+                next_all(rng, draws);
+                let (lo, hi) = u.split_at_mut(2 * p + 1);
+                let (ua, ub) = (&mut lo[2 * p], &mut hi[0]);
+                for l in 0..L {
+                    let (x, y) = halves(draws[l]);
+                    ua[l] = x * INV_2_24;
+                    ub[l] = y * INV_2_24;
+                }
             }
         }
         // Box-Muller.
         let (mut r, mut th, mut sn, mut cs) = ([0.0f32; L], [0.0f32; L], [0.0f32; L], [0.0f32; L]);
         for p in 0..pairs {
-            next_all(rng, draws);
-            // Two passes, so that the f32 pass runs at full f32 vector width.
-            for l in 0..L {
-                (r[l], th[l]) = halves(draws[l]);
+            if in_registers {
+                (r, th) = (nz[2 * p], nz[2 * p + 1]);
+            } else {
+                next_all(rng, draws);
+                // Two passes, so that the f32 pass runs at full f32 vector width.
+                for l in 0..L {
+                    (r[l], th[l]) = halves(draws[l]);
+                }
             }
             for l in 0..L {
                 r[l] = (-2.0 * ln((r[l] + 1.0) * INV_2_24)).sqrt();

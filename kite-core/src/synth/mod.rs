@@ -356,13 +356,13 @@ impl<'a> Sampler<'a> {
             // SAFETY: both SIMD paths imply FMA (Simd::detect).
             return unsafe { self.block_of_one_fma(seed, index, b) };
         }
-        self.block::<1>(seed, index, b)
+        self.block::<1>(seed, index, b, false)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "fma")]
     fn block_of_one_fma(&self, seed: u64, index: u64, b: &mut Block<1>) {
-        self.block::<1>(seed, index, b)
+        self.block::<1>(seed, index, b, false)
     }
 
     /// Examples `first..first + n` written into storage rows, in blocks of
@@ -417,7 +417,7 @@ impl<'a> Sampler<'a> {
         let cf = K_MAX * CONTACT_FEATURES;
         let n = rows.k.len();
         for start in (0..n).step_by(LANES) {
-            self.block::<LANES>(seed, first + start as u64, b);
+            self.block::<LANES>(seed, first + start as u64, b, lines);
             let m = LANES.min(n - start);
             let (rq, rm) = (start * dof..(start + m) * dof, start..start + m);
             if avx2 {
