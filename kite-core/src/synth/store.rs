@@ -130,14 +130,24 @@ impl<T: bytemuck::Pod> LineBuf<T> {
         b
     }
 
-    /// Like [`Vec::resize`].
+    /// Like [`Vec::resize`] (the storage never shrinks, like a `Vec`'s capacity).
     pub fn resize(&mut self, len: usize, value: T) {
         let old = self.len;
-        self.lines.resize((len * std::mem::size_of::<T>()).div_ceil(64), Line([0; 64]));
-        self.len = len;
+        self.resize_for_overwrite(len);
         if len > old {
             self[old..].fill(value);
         }
+    }
+
+    /// Sets the length without writing the elements: they hold whatever this buffer
+    /// held there before (zero where it never reached), for a caller that overwrites
+    /// them all (a reused shard need not clear 35 MB first).
+    pub fn resize_for_overwrite(&mut self, len: usize) {
+        let lines = (len * std::mem::size_of::<T>()).div_ceil(64);
+        if lines > self.lines.len() {
+            self.lines.resize(lines, Line([0; 64]));
+        }
+        self.len = len;
     }
 }
 
@@ -189,13 +199,14 @@ impl Shard {
         let s = self;
         s.n = n;
         s.dof = dof;
-        s.contacts.resize(n * cf, 0.0);
-        s.k.resize(n, 0);
-        s.indices.resize(n * K_MAX, 0);
+        // (every element is written below)
+        s.contacts.resize_for_overwrite(n * cf);
+        s.k.resize_for_overwrite(n);
+        s.indices.resize_for_overwrite(n * K_MAX);
         for q in [&mut s.q_contact, &mut s.q_init, &mut s.q_goal] {
-            q.resize(n * dof, 0.0);
+            q.resize_for_overwrite(n * dof);
         }
-        s.mask.resize(n * dof, 0);
+        s.mask.resize_for_overwrite(n * dof);
         const CHUNK: usize = 512;
         (
             s.contacts.par_chunks_mut(CHUNK * cf),
@@ -497,6 +508,10 @@ mod tests {
         let c = LineBuf::from(v.clone());
         assert_eq!((&b[..], &c[..]), (&v[..], &v[..]));
         assert_eq!(c.as_ptr() as usize % 64, 0);
+        let mut stale = LineBuf::filled(100, 5u8);
+        stale.resize_for_overwrite(10);
+        stale.resize_for_overwrite(200);
+        assert!(stale[..100].iter().all(|&x| x == 5) && stale[100..].iter().all(|&x| x == 0));
         let bytes = LineBuf::filled(65, 7u8);
         assert_eq!((bytes.len(), bytes.iter().all(|&x| x == 7)), (65, true));
     }
