@@ -247,10 +247,10 @@ impl SlotConstants {
 
 impl Sampler<'_> {
     /// Examples `first..first + L` of dataset `seed` into `b`.
-    #[inline(always)]
     ///
     /// `avx512`: the caller runs with AVX-512 F and DQ (the random streams then
     /// advance eight lanes at a time in registers).
+    #[inline(always)]
     pub(super) fn block<const L: usize>(&self, seed: u64, first: u64, b: &mut Block<L>, avx512: bool) {
         let dof = self.dof();
         let words = self.words;
@@ -332,7 +332,7 @@ impl Sampler<'_> {
         // K and the distinct template points (the example's last draws): for all lanes
         // at once, K and then K_MAX candidates, each by Lemire's method. A lane where
         // a draw would be rejected or whose first K candidates repeat one is drawn
-        // again one by one from its saved stream (about 1.5% of lanes for 1024 points),
+        // again one by one from its saved stream (0.7% of lanes for 1024 points),
         // which gives exactly the values of drawing every lane one by one.
         let n_points = self.template.len() as u32;
         let k_range = (K_MAX - K_MIN + 1) as u32;

@@ -442,8 +442,9 @@ impl<'a> Sampler<'a> {
                 rows.contacts[rm.start * cf..rm.end * cf].copy_from_slice(&b.contacts.as_flattened()[..m * cf]);
                 rows.indices[rm.start * K_MAX..rm.end * K_MAX].copy_from_slice(&b.indices.as_flattened()[..m * K_MAX]);
             }
-            // k and the mask bytes (the OR of the selected points' byte masks): staged and
-            // streamed like the rest on the SIMD paths.
+            // k and the mask bytes (from the bit words on the AVX-512 path, elsewhere the OR
+            // of the selected points' byte masks): staged and streamed like the rest on the
+            // SIMD paths.
             let mc = self.mask_chunks;
             let (kb, mb) = if avx2 {
                 // (64 bytes of slack: rows are written in whole 32- or 64-byte pieces.)
@@ -456,28 +457,31 @@ impl<'a> Sampler<'a> {
             for l in 0..m {
                 kb[l] = b.k[l] as u8;
             }
-            #[cfg(target_arch = "x86_64")]
             if lines {
+                #[cfg(target_arch = "x86_64")]
                 // SAFETY: `lines` is set only by the AVX-512 path (AVX-512F and BW).
-                unsafe { mask_bytes_avx512(&b.mask, m, dof, mb) };
-            }
-            for l in (0..m).filter(|_| !lines) {
-                let ix = &b.indices[l][..b.k[l]];
-                for c in 0..mc {
-                    let mut a = [0u8; 32];
-                    for &p in ix {
-                        let m = &self.point_mask_bytes[p as usize * mc + c];
-                        for t in 0..32 {
-                            a[t] |= m[t];
+                unsafe {
+                    mask_bytes_avx512(&b.mask, m, dof, mb)
+                };
+            } else {
+                for l in 0..m {
+                    let ix = &b.indices[l][..b.k[l]];
+                    for c in 0..mc {
+                        let mut a = [0u8; 32];
+                        for &p in ix {
+                            let m = &self.point_mask_bytes[p as usize * mc + c];
+                            for t in 0..32 {
+                                a[t] |= m[t];
+                            }
                         }
-                    }
-                    let o = l * dof + 32 * c;
-                    if avx2 {
-                        // Whole chunks; each row's spill into the next is overwritten by that row.
-                        mb[o..o + 32].copy_from_slice(&a);
-                    } else {
-                        let e = (o + 32).min((l + 1) * dof);
-                        mb[o..e].copy_from_slice(&a[..e - o]);
+                        let o = l * dof + 32 * c;
+                        if avx2 {
+                            // Whole chunks; each row's spill into the next is overwritten by that row.
+                            mb[o..o + 32].copy_from_slice(&a);
+                        } else {
+                            let e = (o + 32).min((l + 1) * dof);
+                            mb[o..e].copy_from_slice(&a[..e - o]);
+                        }
                     }
                 }
             }
