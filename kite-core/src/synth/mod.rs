@@ -139,22 +139,31 @@ fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) 
     }
 }
 
+/// `dst = src` (same length): `stream(d, s)` for every `W`-byte piece of `dst` that
+/// starts on a `W`-byte boundary, plain copies for the bytes before and after them.
+#[inline(always)]
+fn copy_aligned<const W: usize>(dst: &mut [u8], src: &[u8], stream: impl Fn(*mut u8, *const u8)) {
+    assert_eq!(dst.len(), src.len());
+    let head = dst.as_ptr().align_offset(W).min(dst.len());
+    let body = (dst.len() - head) / W * W;
+    dst[..head].copy_from_slice(&src[..head]);
+    for o in (head..head + body).step_by(W) {
+        // (o + W <= dst.len() == src.len(), and dst + o is W-byte aligned.)
+        stream(dst[o..].as_mut_ptr(), src[o..].as_ptr());
+    }
+    dst[head + body..].copy_from_slice(&src[head + body..]);
+}
+
 /// `dst = src` (same length), non-temporal 32-byte stores where `dst` is aligned.
 #[inline(always)]
 fn stream_copy(dst: &mut [u8], src: &[u8]) {
-    assert_eq!(dst.len(), src.len());
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
-        let head = dst.as_ptr().align_offset(32).min(dst.len());
-        let body = (dst.len() - head) / 32 * 32;
-        dst[..head].copy_from_slice(&src[..head]);
-        for o in (head..head + body).step_by(32) {
-            // SAFETY: o + 32 <= dst.len() == src.len(); dst + o is 32-byte aligned; only
-            // reached from the AVX2 path (AVX implies SSE2's streaming stores on x86_64).
-            unsafe { _mm256_stream_si256(dst.as_mut_ptr().add(o) as *mut __m256i, _mm256_loadu_si256(src.as_ptr().add(o) as *const __m256i)) };
-        }
-        dst[head + body..].copy_from_slice(&src[head + body..]);
+        // SAFETY: 32 readable and writable bytes, the destination 32-byte aligned
+        // (copy_aligned); only reached from the AVX2 path (AVX implies SSE2's streaming
+        // stores on x86_64).
+        copy_aligned::<32>(dst, src, |d, s| unsafe { _mm256_stream_si256(d as *mut __m256i, _mm256_loadu_si256(s as *const __m256i)) });
     }
     #[cfg(not(target_arch = "x86_64"))]
     dst.copy_from_slice(src);
@@ -166,15 +175,8 @@ fn stream_copy(dst: &mut [u8], src: &[u8]) {
 #[inline]
 fn stream_copy_lines(dst: &mut [u8], src: &[u8]) {
     use std::arch::x86_64::*;
-    assert_eq!(dst.len(), src.len());
-    let head = dst.as_ptr().align_offset(64).min(dst.len());
-    let body = (dst.len() - head) / 64 * 64;
-    dst[..head].copy_from_slice(&src[..head]);
-    for o in (head..head + body).step_by(64) {
-        // SAFETY: o + 64 <= dst.len() == src.len(); dst + o is 64-byte aligned.
-        unsafe { _mm512_stream_si512(dst.as_mut_ptr().add(o) as *mut __m512i, _mm512_loadu_si512(src.as_ptr().add(o) as *const __m512i)) };
-    }
-    dst[head + body..].copy_from_slice(&src[head + body..]);
+    // SAFETY: 64 readable and writable bytes, the destination 64-byte aligned (copy_aligned).
+    copy_aligned::<64>(dst, src, |d, s| unsafe { _mm512_stream_si512(d as *mut __m512i, _mm512_loadu_si512(s as *const __m512i)) });
 }
 
 /// The block's mask rows as 0/1 bytes (`m` rows of `dof`) from its bit words, 64
@@ -240,9 +242,6 @@ pub struct Sampler<'a> {
     /// Slots that move each template point, as bit words (`words` per point).
     point_mask: Vec<u64>,
     words: usize,
-    /// The same as 0/1 bytes (a shard's mask row), `mask_chunks` x 32 bytes per point.
-    point_mask_bytes: Vec<[u8; 32]>,
-    mask_chunks: usize,
     slots: SlotConstants,
 }
 
@@ -256,13 +255,6 @@ impl<'a> Sampler<'a> {
                 if links.iter().any(|&l| model.slot_affects[s][l]) {
                     point_mask[p * words + s / 64] |= 1 << (s % 64);
                 }
-            }
-        }
-        let mask_chunks = dof.div_ceil(32);
-        let mut point_mask_bytes = vec![[0u8; 32]; template.len() * mask_chunks];
-        for p in 0..template.len() {
-            for s in 0..dof {
-                point_mask_bytes[p * mask_chunks + s / 32][s % 32] = (point_mask[p * words + s / 64] >> (s % 64) & 1) as u8;
             }
         }
         let plan = model.fk_plan::<f64>();
@@ -305,8 +297,6 @@ impl<'a> Sampler<'a> {
             points32,
             point_mask,
             words,
-            point_mask_bytes,
-            mask_chunks,
             slots: SlotConstants::new(&model.layout.slots),
         }
     }
@@ -442,12 +432,10 @@ impl<'a> Sampler<'a> {
                 rows.contacts[rm.start * cf..rm.end * cf].copy_from_slice(&b.contacts.as_flattened()[..m * cf]);
                 rows.indices[rm.start * K_MAX..rm.end * K_MAX].copy_from_slice(&b.indices.as_flattened()[..m * K_MAX]);
             }
-            // k and the mask bytes (from the bit words on the AVX-512 path, elsewhere the OR
-            // of the selected points' byte masks): staged and streamed like the rest on the
+            // k and the mask's bits as 0/1 bytes: staged and streamed like the rest on the
             // SIMD paths.
-            let mc = self.mask_chunks;
             let (kb, mb) = if avx2 {
-                // (64 bytes of slack: rows are written in whole 32- or 64-byte pieces.)
+                // (64 bytes of slack: the AVX-512 path writes rows in whole 64-byte pieces.)
                 scratch.2.resize(m * (dof + 1) + 64, 0);
                 let (kb, mb) = scratch.2.split_at_mut(m);
                 (kb, mb)
@@ -465,23 +453,8 @@ impl<'a> Sampler<'a> {
                 };
             } else {
                 for l in 0..m {
-                    let ix = &b.indices[l][..b.k[l]];
-                    for c in 0..mc {
-                        let mut a = [0u8; 32];
-                        for &p in ix {
-                            let m = &self.point_mask_bytes[p as usize * mc + c];
-                            for t in 0..32 {
-                                a[t] |= m[t];
-                            }
-                        }
-                        let o = l * dof + 32 * c;
-                        if avx2 {
-                            // Whole chunks; each row's spill into the next is overwritten by that row.
-                            mb[o..o + 32].copy_from_slice(&a);
-                        } else {
-                            let e = (o + 32).min((l + 1) * dof);
-                            mb[o..e].copy_from_slice(&a[..e - o]);
-                        }
+                    for s in 0..dof {
+                        mb[l * dof + s] = (b.mask[s / 64][l] >> (s % 64) & 1) as u8;
                     }
                 }
             }
