@@ -345,15 +345,19 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
             model.encode(c, p)
         })
         .collect();
+    // z as the runtime gets it (the refinement, when the recipe has one, reads its anchors).
+    let z_values: Vec<Vec<f32>> = zs.iter().map(|z| z.clone().into_data().try_to_vec::<f32>().expect("f32 latents")).collect();
+    let (refinement, anchors) = (model.decoder.refinement(), model.decoder.anchor_count());
     let us = one.install(|| {
         let mut best = f64::INFINITY;
         for _ in 0..3 {
             let t = Instant::now();
-            for (e, z) in examples.iter().zip(&zs) {
+            for ((e, z), zv) in examples.iter().zip(&zs).zip(&z_values) {
                 let inputs = d.decoder_inputs(&[&e.q_init]);
                 let res = model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev));
                 let pred = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
-                std::hint::black_box(d.coding.apply(&e.q_init, &pred));
+                let q = d.coding.apply(&e.q_init, &pred);
+                std::hint::black_box(crate::latent::refine::refine_decoded(d, &refinement, anchors, zv, q));
             }
             best = best.min(t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64);
         }

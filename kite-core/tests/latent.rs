@@ -342,3 +342,84 @@ fn every_shipped_latent_recipe_loads() {
     }
     assert!(n >= 8, "found {n} recipes");
 }
+
+#[test]
+fn refinement_lands_the_best_matching_body_points_on_anchors_within_reach() {
+    use kite_core::latent::refine::{anchor_targets, refine, Refinement};
+    use nalgebra::{Point3, Vector3};
+    let r = tiny();
+    let f = fam(&["barrett"]);
+    let x = &data(&f, &r)[0];
+    let m = &x.body.model;
+    let nearest = |q: &[f64], t: &Point3<f64>| {
+        let poses = m.fk_plan::<f64>().poses(q);
+        x.template.world_all(m, q, &poses).0.iter().map(|p| (p - t).norm()).fold(f64::INFINITY, f64::min)
+    };
+    let cfg = Refinement { iterations: 3, radius_m: 0.02, normal_cost_m: 0.02, normal_weight_m: 0.0, press_m: 0.0 };
+    // Synthesized pairs: from q_init toward the contacts of q_goal (which some
+    // configuration reaches). The tiny template is sparse (256 points), so a
+    // contact's nearest point at q_init is often another one than at q_goal.
+    let (mut before, mut after) = (Vec::new(), Vec::new());
+    let examples = x.batch(21, 0, 24).examples;
+    for e in &examples {
+        let targets: Vec<(Point3<f64>, Vector3<f64>)> =
+            e.contacts[..e.k].iter().map(|c| (Point3::new(c[0], c[1], c[2]), Vector3::new(c[3], c[4], c[5]))).collect();
+        let refined = refine(x, &targets, &e.q_init, &cfg);
+        for t in &targets {
+            before.push(nearest(&e.q_init, &t.0));
+            after.push(nearest(&refined, &t.0));
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let landed = after.iter().filter(|d| **d < 0.5e-3).count();
+    let (mb, ma) = (median(&mut before), median(&mut after));
+    println!("{} contacts: median nearest body point {:.2} mm -> {:.2} mm; {landed} within 0.5 mm", before.len(), mb * 1e3, ma * 1e3);
+    // Without the refinement: the same distances, none landed.
+    assert!(mb > 3e-3 && ma < 0.5 * mb, "{mb} -> {ma}");
+    assert!(landed * 5 >= after.len(), "only {landed} of {} contacts landed", after.len());
+    // Out of reach, or no iterations: nothing moves.
+    let e = &examples[0];
+    let poses = m.fk_plan::<f64>().poses(&e.q_init);
+    let (xs, ns) = x.template.world_all(m, &e.q_init, &poses);
+    let far = vec![(xs[0] + ns[0] * 0.05, ns[0])];
+    assert_eq!(refine(x, &far, &e.q_init, &cfg), e.q_init);
+    let near: Vec<(Point3<f64>, Vector3<f64>)> = e.contacts[..e.k].iter().map(|c| (Point3::new(c[0], c[1], c[2]), Vector3::new(c[3], c[4], c[5]))).collect();
+    assert_eq!(refine(x, &near, &e.q_init, &Refinement { iterations: 0, ..cfg }), e.q_init);
+    let targets = vec![(xs[0] + ns[0] * 0.004, ns[0]), (xs[1] + ns[1] * 0.004, ns[1])];
+    // Pressing: the points go `press_m` past the anchors along their normals.
+    let pressed = refine(x, &targets[..1], &e.q_init, &Refinement { press_m: 0.002, ..cfg });
+    let want = targets[0].0 + targets[0].1 * 0.002;
+    assert!(nearest(&pressed, &want) < 0.5 * nearest(&e.q_init, &want), "pressing: {} -> {}", nearest(&e.q_init, &want), nearest(&pressed, &want));
+
+    // z's anchors: positions in units of POSITION_SCALE_M, repeats (the sorted-contact
+    // anchors cycle the contacts) dropped, directions normalised.
+    let s = kite_core::latent::model::POSITION_SCALE_M;
+    let mut z = vec![0.0f32; 96];
+    for (slot, k) in [0usize, 1, 0, 1].iter().enumerate() {
+        let (p, n) = (targets[*k].0, targets[*k].1 * 2.0);
+        z[slot * 6..slot * 6 + 6].copy_from_slice(&[p.x as f32 / s, p.y as f32 / s, p.z as f32 / s, n.x as f32, n.y as f32, n.z as f32]);
+    }
+    let a = anchor_targets(&z, 4);
+    assert_eq!(a.len(), 2, "repeated anchors are one target");
+    for (got, want) in a.iter().zip(&targets) {
+        assert!((got.0 - want.0).norm() < 1e-6 && (got.1 - want.1).norm() < 1e-6);
+    }
+}
+
+#[test]
+fn bad_refinement_settings_are_refused_with_the_field_named() {
+    let path = root().join("recipes/tiny.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("\nmodel:\n"), "tiny.yaml's model section moved");
+    for (line, field) in [("refine_press_m: -0.001", "model.refine_press_m"), ("refine_radius_m: 0", "model.refine_radius_m"), ("refine_normal_weight_m: .nan", "model.refine_normal_weight_m")] {
+        let bad = text.replacen("\nmodel:\n", &format!("\nmodel:\n  refine_iterations: 2\n  {line}\n"), 1);
+        let e = Recipe::from_yaml(&path, &bad).err().unwrap_or_else(|| panic!("`{line}` accepted")).to_string();
+        assert!(e.contains("tiny.yaml") && e.contains(field), "{e}");
+    }
+    let good = text.replacen("\nmodel:\n", "\nmodel:\n  refine_iterations: 2\n", 1);
+    let r = Recipe::from_yaml(&path, &good).unwrap().model.refinement();
+    assert_eq!((r.iterations, r.radius_m, r.press_m), (2, 0.02, 0.0));
+}

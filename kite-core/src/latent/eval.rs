@@ -24,6 +24,8 @@
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -80,10 +82,18 @@ pub struct BodyEval {
 pub fn decode_batch(model: &LatentModel, body: usize, data: &BodyData, batch: &Batch, device: &Device) -> Vec<Vec<f64>> {
     let (c, p, inputs, _) = batch_tensors(batch, device);
     let z = model.encode(c, p);
+    let zd = z.dims()[1];
+    let zv: Vec<f32> = z.clone().into_data().try_to_vec::<f32>().expect("f32 latents");
     let res = model.decode(body, z, inputs);
     let v: Vec<f32> = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
     let od = batch.out_dim;
-    batch.examples.iter().enumerate().map(|(i, e)| data.coding.apply(&e.q_init, &v[i * od..(i + 1) * od])).collect()
+    let (r, na) = (model.decoder.refinement(), model.decoder.anchor_count());
+    batch
+        .examples
+        .par_iter()
+        .enumerate()
+        .map(|(i, e)| super::refine::refine_decoded(data, &r, na, &zv[i * zd..(i + 1) * zd], data.coding.apply(&e.q_init, &v[i * od..(i + 1) * od])))
+        .collect()
 }
 
 /// Encodes contact sets (world frame: position, normal) into z.

@@ -8,6 +8,7 @@ pub mod data;
 pub mod eval;
 pub mod model;
 pub mod recipe;
+pub mod refine;
 pub mod train;
 
 #[derive(Debug, thiserror::Error)]

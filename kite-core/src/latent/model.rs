@@ -100,6 +100,31 @@ pub struct ModelConfig {
     /// How psi forms the anchors of z (see [`AnchorMode`]).
     #[serde(default)]
     pub anchors: AnchorMode,
+    /// Damped-least-squares iterations of the contact refinement after every
+    /// decoder application (0: none), see [`super::refine`]. Not trained
+    /// through: it changes what the decoder commands, not its training.
+    #[serde(default)]
+    pub refine_iterations: usize,
+    /// Anchors farther than this from their best-matching body point are not refined, metres.
+    #[serde(default = "default_refine_radius")]
+    pub refine_radius_m: f64,
+    /// Matching cost of a fully opposed normal in the refinement, as a distance, metres.
+    #[serde(default = "default_refine_normal_cost")]
+    pub refine_normal_cost_m: f64,
+    /// Weight of the normal residual in the refinement's iterations, metres per unit of normal difference (0: positions only).
+    #[serde(default)]
+    pub refine_normal_weight_m: f64,
+    /// Grip depth of the refinement: refined points go this far past their anchors along the anchor normal, metres.
+    #[serde(default)]
+    pub refine_press_m: f64,
+}
+
+fn default_refine_radius() -> f64 {
+    0.02
+}
+
+fn default_refine_normal_cost() -> f64 {
+    0.02
 }
 
 /// How psi forms the anchors it writes into z.
@@ -228,6 +253,12 @@ pub struct SharedDecoder {
     queries: usize,
     anchors: usize,
     d_model: usize,
+    /// [`ModelConfig::refine_iterations`] and the refinement's lengths (metres).
+    refine_iterations: usize,
+    refine_radius_m: f32,
+    refine_normal_cost_m: f32,
+    refine_normal_weight_m: f32,
+    refine_press_m: f32,
 }
 
 /// The action-space projectors of one body.
@@ -294,10 +325,23 @@ impl ModelConfig {
         if !(self.anchor_assignment_sigma_m >= 0.0 && self.anchor_assignment_sigma_m.is_finite()) {
             return Err(format!("model.anchor_assignment_sigma_m must be a length in metres, 0 or more, got {}", self.anchor_assignment_sigma_m));
         }
+        if !(self.refine_radius_m > 0.0 && self.refine_radius_m.is_finite()) {
+            return Err(format!("model.refine_radius_m must be a positive length in metres, got {}", self.refine_radius_m));
+        }
+        for (field, v) in [("refine_normal_cost_m", self.refine_normal_cost_m), ("refine_normal_weight_m", self.refine_normal_weight_m), ("refine_press_m", self.refine_press_m)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("model.{field} must be a length in metres, 0 or more, got {v}"));
+            }
+        }
         if !(self.correspondence_sigma_m > 0.0 && self.correspondence_sigma_m.is_finite()) {
             return Err(format!("model.correspondence_sigma_m must be a positive length in metres, got {}", self.correspondence_sigma_m));
         }
         Ok(())
+    }
+
+    /// The contact refinement's settings.
+    pub fn refinement(&self) -> super::refine::Refinement {
+        super::refine::Refinement { iterations: self.refine_iterations, radius_m: self.refine_radius_m, normal_cost_m: self.refine_normal_cost_m, normal_weight_m: self.refine_normal_weight_m, press_m: self.refine_press_m }
     }
 
     /// Anchors carried by z: queries x anchors_per_query.
@@ -366,6 +410,11 @@ impl ModelConfig {
             queries: self.queries,
             anchors: self.anchors_per_query,
             d_model: d,
+            refine_iterations: self.refine_iterations,
+            refine_radius_m: self.refine_radius_m as f32,
+            refine_normal_cost_m: self.refine_normal_cost_m as f32,
+            refine_normal_weight_m: self.refine_normal_weight_m as f32,
+            refine_press_m: self.refine_press_m as f32,
         }
     }
 
@@ -445,6 +494,22 @@ fn sorted_contact_anchors(contacts: Tensor<3>, padf: Tensor<2>, na: usize) -> Te
 }
 
 impl SharedDecoder {
+    /// The contact refinement applied after this decoder (see [`super::refine`]).
+    pub fn refinement(&self) -> super::refine::Refinement {
+        super::refine::Refinement {
+            iterations: self.refine_iterations,
+            radius_m: self.refine_radius_m as f64,
+            normal_cost_m: self.refine_normal_cost_m as f64,
+            normal_weight_m: self.refine_normal_weight_m as f64,
+            press_m: self.refine_press_m as f64,
+        }
+    }
+
+    /// Anchors carried by z (its first `anchor_count() * ANCHOR_FEATURES` values).
+    pub fn anchor_count(&self) -> usize {
+        self.queries * self.anchors
+    }
+
     /// `z` [B, Z] and the decoder's inputs at q_init; returns the residual
     /// q_init -> q_goal in the coordinates of `data::ResidualCoding` [B, out_dim].
     pub fn forward(&self, head: &BodyHead, z: Tensor<2>, inp: DecoderTensors) -> Tensor<2> {

@@ -240,7 +240,7 @@ impl RuntimeDecoder {
         if pred.iter().any(|v| !v.is_finite()) {
             return Err(err("the decoder produced a non-finite value"));
         }
-        Ok(self.data.coding.apply(q_init, &pred))
+        Ok(crate::latent::refine::refine_decoded(&self.data, &self.model.decoder.refinement(), self.model.decoder.anchor_count(), z, self.data.coding.apply(q_init, &pred)))
     }
 
     /// z = psi(contacts): 1 to 6 contacts (world position, unit normal).
