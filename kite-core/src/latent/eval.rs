@@ -82,18 +82,18 @@ pub struct BodyEval {
 pub fn decode_batch(model: &LatentModel, body: usize, data: &BodyData, batch: &Batch, device: &Device) -> Vec<Vec<f64>> {
     let (c, p, inputs, _) = batch_tensors(batch, device);
     let z = model.encode(c, p);
+    let (r, na) = (model.decoder.refinement(), model.decoder.anchor_count());
+    // z's values are read back only for the refinement.
     let zd = z.dims()[1];
-    let zv: Vec<f32> = z.clone().into_data().try_to_vec::<f32>().expect("f32 latents");
+    let zv: Vec<f32> = if r.iterations > 0 { z.clone().into_data().try_to_vec::<f32>().expect("f32 latents") } else { Vec::new() };
     let res = model.decode(body, z, inputs);
     let v: Vec<f32> = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
     let od = batch.out_dim;
-    let (r, na) = (model.decoder.refinement(), model.decoder.anchor_count());
-    batch
-        .examples
-        .par_iter()
-        .enumerate()
-        .map(|(i, e)| super::refine::refine_decoded(data, &r, na, &zv[i * zd..(i + 1) * zd], data.coding.apply(&e.q_init, &v[i * od..(i + 1) * od])))
-        .collect()
+    let decoded = |(i, e): (usize, &Example)| data.coding.apply(&e.q_init, &v[i * od..(i + 1) * od]);
+    if r.iterations == 0 {
+        return batch.examples.iter().enumerate().map(decoded).collect();
+    }
+    batch.examples.par_iter().enumerate().map(|(i, e)| super::refine::refine(data, &super::refine::anchor_targets(&zv[i * zd..(i + 1) * zd], na), &decoded((i, e)), &r)).collect()
 }
 
 /// Encodes contact sets (world frame: position, normal) into z.

@@ -253,12 +253,9 @@ pub struct SharedDecoder {
     queries: usize,
     anchors: usize,
     d_model: usize,
-    /// [`ModelConfig::refine_iterations`] and the refinement's lengths (metres).
-    refine_iterations: usize,
-    refine_radius_m: f32,
-    refine_normal_cost_m: f32,
-    refine_normal_weight_m: f32,
-    refine_press_m: f32,
+    /// The contact refinement after the decoder ([`ModelConfig::refinement`]; not a parameter).
+    #[module(skip)]
+    refinement: super::refine::Refinement,
 }
 
 /// The action-space projectors of one body.
@@ -410,11 +407,7 @@ impl ModelConfig {
             queries: self.queries,
             anchors: self.anchors_per_query,
             d_model: d,
-            refine_iterations: self.refine_iterations,
-            refine_radius_m: self.refine_radius_m as f32,
-            refine_normal_cost_m: self.refine_normal_cost_m as f32,
-            refine_normal_weight_m: self.refine_normal_weight_m as f32,
-            refine_press_m: self.refine_press_m as f32,
+            refinement: self.refinement(),
         }
     }
 
@@ -496,13 +489,7 @@ fn sorted_contact_anchors(contacts: Tensor<3>, padf: Tensor<2>, na: usize) -> Te
 impl SharedDecoder {
     /// The contact refinement applied after this decoder (see [`super::refine`]).
     pub fn refinement(&self) -> super::refine::Refinement {
-        super::refine::Refinement {
-            iterations: self.refine_iterations,
-            radius_m: self.refine_radius_m as f64,
-            normal_cost_m: self.refine_normal_cost_m as f64,
-            normal_weight_m: self.refine_normal_weight_m as f64,
-            press_m: self.refine_press_m as f64,
-        }
+        self.refinement
     }
 
     /// Anchors carried by z (its first `anchor_count() * ANCHOR_FEATURES` values).
