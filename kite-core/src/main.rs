@@ -191,6 +191,11 @@ enum Cmd {
         /// Output file (default: beside the demonstrations, <demos>.labels.safetensors).
         #[arg(short, long)]
         out: Option<PathBuf>,
+        /// What the contact scores are measured against: the object's geometry in the
+        /// task scene at the recorded object state, or the recorded camera clouds
+        /// (where the body hides the object it touches).
+        #[arg(long, value_enum, default_value_t = kite_core::contact::labels::ContactSource::Geometry)]
+        contact_source: kite_core::contact::labels::ContactSource,
     },
     /// Transfer evaluation in MuJoCo (paper Table 1): held-out source demonstrations drive a target body.
     ///
@@ -553,7 +558,7 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}", task.display(), st.episodes, st.successes, 100.0 * st.successes as f64 / st.episodes.max(1) as f64, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, out.display());
             Ok(())
         }
-        Cmd::Label { demos, latent, task, out } => cli_label(&demos, &latent, task.as_deref(), out),
+        Cmd::Label { demos, latent, task, out, contact_source } => cli_label(&demos, &latent, task.as_deref(), out, contact_source),
         Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, .. } => {
             let task_path = tasks.join(format!("{task}.yaml"));
             let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, &out, &mut |_, _, _| {})?;
@@ -966,11 +971,11 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
     Ok(())
 }
 
-fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>) -> Result<()> {
-    use kite_core::contact::labels::{default_labels_path, label_demos};
+fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>, source: kite_core::contact::labels::ContactSource) -> Result<()> {
+    use kite_core::contact::labels::{default_labels_path, label_demos_with};
     let start = std::time::Instant::now();
     let pb = progress_bar(0, "episodes");
-    let labels = label_demos(demos, latent, task, &mut |done, total| {
+    let labels = label_demos_with(demos, latent, task, None, source, &mut |done, total| {
         pb.set_length(total as u64);
         pb.set_position(done as u64);
     })?;

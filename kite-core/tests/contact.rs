@@ -4,10 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
-use kite_core::contact::{contacts_at, extract, trajectory_scores, Extraction};
+use kite_core::contact::labels::{episode_observations, ContactSource};
+use kite_core::contact::{contacts_at, extract, trajectory_scores, Extraction, ObjectObservation};
 use kite_core::embodiment::Embodiment;
 use kite_core::geometry::{default_cache_dir, SurfaceGraph, Template};
 use kite_core::sim::demos::{read_demos, record};
+use kite_core::sim::kinematic::ObjectScene;
+use kite_core::sim::Task;
 use nalgebra::Vector3;
 
 fn root() -> PathBuf {
@@ -72,7 +75,8 @@ fn object_at_pads(g: &Gripper, q: &[f64], pads: &[&str]) -> Vec<[f64; 3]> {
 
 fn run(g: &Gripper, q: &[f64], clouds: Vec<Vec<[f64; 3]>>) -> Option<Extraction> {
     let qs = vec![q.to_vec(); clouds.len()];
-    let scores = trajectory_scores(&g.template, &g.body.model, &qs, &clouds);
+    let objects: Vec<ObjectObservation> = clouds.into_iter().map(ObjectObservation::Cloud).collect();
+    let scores = trajectory_scores(&g.template, &g.body.model, &qs, &objects);
     extract(&g.template, &g.graph, &scores)
 }
 
@@ -126,23 +130,43 @@ fn one_touched_pad_takes_the_two_representative_fallback() {
 fn recorded_robotiq_picks_contact_the_object_with_both_fingers() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cube.mcap");
-    let stats = record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 5, &out, None, &mut |_, _, _| {}).unwrap();
+    let task_path = root().join("tasks/cube_pick.yaml");
+    let stats = record(&task_path, "robotiq_2f85", 2, 5, &out, None, &mut |_, _, _| {}).unwrap();
     assert_eq!(stats.successes, 2);
     let demos = read_demos(&out).unwrap();
     assert_eq!((demos.task.as_str(), demos.source.as_str(), demos.episodes.len()), ("cube_pick", "robotiq_2f85", 2));
     let g = gripper();
+    let mut scene = ObjectScene::new(&Task::load(&task_path).unwrap()).unwrap();
     for ep in &demos.episodes {
         assert!(ep.success);
-        assert!(ep.frames.iter().all(|f| f.cloud.len() == 256 && f.q.len() == g.body.model.layout.dim()));
+        assert!(ep.frames.iter().all(|f| f.cloud.len() == 256 && f.q.len() == g.body.model.layout.dim() && f.object.is_some()));
         let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
-        let clouds: Vec<Vec<[f64; 3]>> = ep.frames.iter().map(|f| f.cloud.clone()).collect();
-        let scores = trajectory_scores(&g.template, &g.body.model, &qs, &clouds);
-        let x = extract(&g.template, &g.graph, &scores).expect("the pick touches the cube");
-        // No contact before the fingers close, contact while holding.
-        assert!(x.contact_frames < ep.frames.len() && x.contact_frames > 5, "{x:?}");
-        assert!(x.indices.len() >= 2, "{x:?}");
-        let left = x.indices.iter().any(|&i| link_of(&g, i).starts_with("left"));
-        let right = x.indices.iter().any(|&i| link_of(&g, i).starts_with("right"));
-        assert!(left && right, "contacts on {:?}", x.indices.iter().map(|&i| link_of(&g, i)).collect::<Vec<_>>());
+        for source in [ContactSource::Camera, ContactSource::Geometry] {
+            let objects = episode_observations(ep, source, Some(&mut scene)).unwrap();
+            let scores = trajectory_scores(&g.template, &g.body.model, &qs, &objects);
+            let x = extract(&g.template, &g.graph, &scores).expect("the pick touches the cube");
+            // No contact before the fingers close, contact while holding.
+            assert!(x.contact_frames < ep.frames.len() && x.contact_frames > 5, "{source:?}: {x:?}");
+            assert!(x.indices.len() >= 2, "{source:?}: {x:?}");
+            let left = x.indices.iter().any(|&i| link_of(&g, i).starts_with("left"));
+            let right = x.indices.iter().any(|&i| link_of(&g, i).starts_with("right"));
+            assert!(left && right, "{source:?}: contacts on {:?}", x.indices.iter().map(|&i| link_of(&g, i)).collect::<Vec<_>>());
+            if source == ContactSource::Geometry {
+                // On the geometry the pinch holds a left and a right pad point whose
+                // normals face each other and point at each other's contact (the
+                // camera clouds, which the pads hide where they touch, give the
+                // pads' sides instead).
+                let last = &ep.frames[ep.frames.len() - 1].q;
+                let c = contacts_at(&g.template, &g.body.model, last, &x.indices);
+                let pn = |k: usize| (Vector3::new(c[k][0], c[k][1], c[k][2]), Vector3::new(c[k][3], c[k][4], c[k][5]));
+                let facing = |a: usize, b: usize| {
+                    let ((pa, na), (pb, nb)) = (pn(a), pn(b));
+                    na.dot(&nb) < -0.9 && (pb - pa).dot(&na) > 0.02 && (pa - pb).dot(&nb) > 0.02
+                };
+                let pads = |side: &str| (0..x.indices.len()).filter(|&k| link_of(&g, x.indices[k]) == format!("{side}_pad")).collect::<Vec<_>>();
+                let pinch = pads("left").iter().any(|&a| pads("right").iter().any(|&b| facing(a, b)));
+                assert!(pinch, "no facing pad pair among {:?} (links {:?})", c, x.indices.iter().map(|&i| link_of(&g, i)).collect::<Vec<_>>());
+            }
+        }
     }
 }

@@ -168,7 +168,9 @@ fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refuse
     let body = Embodiment::load(root().join("embodiments/allegro.yaml")).unwrap();
     let template = Template::load_or_build(&body, &default_cache_dir()).unwrap().0;
     let graph = SurfaceGraph::build(&template, &body.model);
-    let pairs = demo_pairs(&template, &body, &graph, ep);
+    let mut scene = kite_core::sim::kinematic::ObjectScene::new(&kite_core::sim::Task::load(&task).unwrap()).unwrap();
+    let objects = kite_core::contact::labels::episode_observations(ep, Default::default(), Some(&mut scene)).unwrap();
+    let pairs = demo_pairs(&template, &body, &graph, ep, &objects);
     assert_eq!(pairs.len(), ep.frames.len() - 1);
     let plan = body.model.fk_plan::<f64>();
     for (i, p) in pairs.iter().enumerate() {

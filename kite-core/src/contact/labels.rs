@@ -23,15 +23,54 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{contacts_at, extract_with, trajectory_scores, Extraction, K_TRAJ_MAX};
+use super::{contacts_at, extract_with, trajectory_scores, Extraction, ObjectObservation, K_TRAJ_MAX};
 use crate::embodiment::Embodiment;
 use crate::geometry::{default_cache_dir, SurfaceGraph, Template};
 use crate::io::{safetensors_bytes, write_atomic, Tensor, TensorFile};
 use crate::plugin::runtime::PsiEncoder;
 use crate::sim::demos::{read_demos, DemoEpisode, Demos};
+use crate::sim::kinematic::ObjectScene;
 use crate::sim::Task;
 
-pub const LABELS_FORMAT: u32 = 2;
+/// What the contact scores of a demonstration are measured against (O_t of
+/// appendix A.2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactSource {
+    /// The object's solid geometry (the task scene's geoms) at the recorded object
+    /// state: [`super::frame_scores_on_geometry`].
+    #[default]
+    Geometry,
+    /// The recorded object-only camera clouds (the policy's observation). The body
+    /// hides the object where it touches it, so pads pressed on a cube score their
+    /// sides, not their faces.
+    Camera,
+}
+
+/// The per-frame object observations of one episode for `source`: its recorded
+/// clouds, or the object's geometry in `scene` (the episode's randomization is
+/// re-made from its seed) at each recorded object state.
+pub fn episode_observations(ep: &DemoEpisode, source: ContactSource, scene: Option<&mut ObjectScene>) -> Result<Vec<ObjectObservation>, LabelError> {
+    match source {
+        ContactSource::Camera => Ok(ep.frames.iter().map(|f| ObjectObservation::Cloud(f.cloud.clone())).collect()),
+        ContactSource::Geometry => {
+            let scene = scene.ok_or_else(|| input("contact source `geometry` needs the task scene"))?;
+            scene.reset(ep.seed).map_err(input)?;
+            ep.frames
+                .iter()
+                .map(|f| {
+                    let state = f.object.as_ref().ok_or_else(|| {
+                        input(format!("episode {} step {}: no /object/state recorded (an older `kite demo` file); re-record it, or use the camera clouds (--contact-source camera)", ep.episode, f.step))
+                    })?;
+                    Ok(ObjectObservation::Geometry(scene.object_geometry(state).map_err(input)?))
+                })
+                .collect()
+        }
+    }
+}
+
+/// 3: contact scores on the object's geometry by default (`contact_source`).
+pub const LABELS_FORMAT: u32 = 3;
 /// Rows per frame in the `contacts` tensor (K_max) and features per row.
 const ROW: usize = 6;
 
@@ -73,6 +112,8 @@ pub struct LabelsMeta {
     /// The demonstration file's name and SHA-256.
     pub demos: String,
     pub demos_sha256: String,
+    /// What the contact scores were measured against.
+    pub contact_source: ContactSource,
     pub episodes: Vec<EpisodeLabelMeta>,
     /// Episodes without any contact candidate (appendix A.2.1: discarded).
     pub discarded: Vec<usize>,
@@ -110,11 +151,11 @@ pub fn default_labels_path(demos: &Path) -> PathBuf {
     demos.with_extension("labels.safetensors")
 }
 
-/// Extraction of one episode (scores, then [`super::extract_with`]); `None` when it has no contact.
-pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, slots: Option<usize>) -> Option<Extraction> {
+/// Extraction of one episode (scores against `objects`, one per frame, then
+/// [`super::extract_with`]); `None` when it has no contact.
+pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation], slots: Option<usize>) -> Option<Extraction> {
     let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
-    let clouds: Vec<Vec<[f64; 3]>> = ep.frames.iter().map(|f| f.cloud.clone()).collect();
-    let scores = trajectory_scores(template, &body.model, &qs, &clouds);
+    let scores = trajectory_scores(template, &body.model, &qs, objects);
     extract_with(template, graph, &scores, slots)
 }
 
@@ -122,12 +163,13 @@ pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGr
 /// latent checkpoint `latent`; the task file is `task_path`, or `tasks/<task>.yaml`.
 /// `progress(done, total)` per episode.
 pub fn label_demos(demos_path: &Path, latent: &Path, task_path: Option<&Path>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
-    label_demos_with(demos_path, latent, task_path, None, progress)
+    label_demos_with(demos_path, latent, task_path, None, ContactSource::default(), progress)
 }
 
 /// [`label_demos`] with `slots` contact slots per trajectory instead of K_traj
-/// (the w/o-Latent ablation, appendix B.2); `None`: K_traj.
-pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+/// (the w/o-Latent ablation, appendix B.2; `None`: K_traj) and the contact scores
+/// measured against `source`.
+pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     let demos = read_demos(demos_path).map_err(input)?;
     let default_task = PathBuf::from("tasks").join(format!("{}.yaml", demos.task));
     let task_path = task_path.unwrap_or(&default_task);
@@ -138,11 +180,12 @@ pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Pat
     let body_path = task.body_path(&demos.source).map_err(input)?;
     let bytes = std::fs::read(demos_path).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
     let demos_sha256 = format!("{:x}", Sha256::digest(&bytes));
-    label(&demos, demos_path, &demos_sha256, &body_path, latent, slots, progress)
+    label(&demos, demos_path, &demos_sha256, &task, &body_path, latent, slots, source, progress)
 }
 
-/// [`label_demos`] on demonstrations already read.
-pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &Path, latent: &Path, slots: Option<usize>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+/// [`label_demos_with`] on demonstrations of `task` already read.
+#[allow(clippy::too_many_arguments)]
+pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, body_path: &Path, latent: &Path, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     if slots.is_some_and(|k| !(2..=K_TRAJ_MAX).contains(&k)) {
         return Err(input(format!("{slots:?} contact slots; expected 2 to {K_TRAJ_MAX}")));
     }
@@ -161,6 +204,10 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &P
     let graph = SurfaceGraph::build(&template, &body.model);
     let encoder = PsiEncoder::from_checkpoint(latent).map_err(input)?;
     let latent_id = checkpoint_id(latent)?;
+    let mut scene = match source {
+        ContactSource::Geometry => Some(ObjectScene::new(task).map_err(input)?),
+        ContactSource::Camera => None,
+    };
     let mut episodes = Vec::new();
     let mut discarded = Vec::new();
     let total = demos.episodes.len();
@@ -170,7 +217,8 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &P
                 return Err(input(format!("{}: episode {} step {}: q (or q_target) has {} values, {} has {}", demos_path.display(), ep.episode, f.step, f.q.len(), body_path.display(), body.model.layout.dim())));
             }
         }
-        match extract_episode(&template, &body, &graph, ep, slots) {
+        let objects = episode_observations(ep, source, scene.as_mut()).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
+        match extract_episode(&template, &body, &graph, ep, &objects, slots) {
             None => discarded.push(ep.episode),
             Some(x) => {
                 let contacts: Vec<Vec<[f64; 6]>> = ep.frames.iter().map(|f| contacts_at(&template, &body.model, &f.q, &x.indices)).collect();
@@ -205,6 +253,7 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, body_path: &P
         z_dim: encoder.z_dim(),
         demos: demos_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         demos_sha256: demos_sha256.to_string(),
+        contact_source: source,
         episodes: episodes.iter().map(|e| e.meta.clone()).collect(),
         discarded,
     };

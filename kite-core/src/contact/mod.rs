@@ -2,6 +2,18 @@
 //! template points of the source body touch the object, aggregated into a fixed
 //! set of trajectory-level contact points, then c_t at every frame.
 //!
+//! O_t, what the object points y are (appendix A.2.1 says "the object point
+//! cloud"; [`labels::ContactSource`] chooses):
+//! - by default the object's solid geometry in the task scene at the recorded
+//!   object state ([`frame_scores_on_geometry`]: y is the surface point nearest
+//!   to p, and a template point inside the solid touches it);
+//! - or the recorded camera clouds (256 points from two cameras, [`frame_scores`]).
+//!   The body hides the object where it touches it, and a pad pressed a
+//!   millimetre into the cube sees the cube's points behind its normal: on the
+//!   recorded Robotiq picks the pads' inner faces then fall below the threshold
+//!   and the extraction selects the pads' sides (normals across the grip, not
+//!   facing each other; K_traj 4 from four side faces).
+//!
 //! Per frame t and template point r (world position p, outward normal n after FK):
 //! - alignment gamma = (y - p).n / (|y - p| + eps) for every object point y;
 //! - aligned distance d = sqrt(min_y |p - y| exp(2 (1 - gamma))) (metres inside the root);
@@ -33,7 +45,9 @@ pub mod labels;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
+use crate::embodiment::model::Pose64;
 use crate::embodiment::KinematicModel;
+use crate::geometry::surface::QueryShape;
 use crate::geometry::{SurfaceGraph, Template};
 
 /// The candidate threshold eta on the contact score (appendix A.2.1).
@@ -93,6 +107,52 @@ pub fn frame_scores(points: &[Point3<f64>], normals: &[Vector3<f64>], cloud: &[[
         .collect()
 }
 
+/// Contact scores of every template point against the object's solid geometry
+/// (`shapes`: world-from-shape pose and shape) instead of a sampled cloud: O_t is
+/// the whole continuous surface, so y in the aligned distance is the surface point
+/// nearest to p. A template point inside the solid touches it: its aligned
+/// distance is its depth (gamma = 1). The formula read on a cloud cannot see this
+/// case: the object points nearest to a pad pressed 1 mm into a cube lie behind
+/// the pad's normal (gamma near -1), so the pad scores below the threshold while
+/// the pad's sides, facing the cube's face past the pad's edge, score as contacts.
+/// No shape scores 0.
+pub fn frame_scores_on_geometry(points: &[Point3<f64>], normals: &[Vector3<f64>], shapes: &[(Pose64, QueryShape)]) -> Vec<f64> {
+    let inverse: Vec<Pose64> = shapes.iter().map(|(pose, _)| pose.inverse()).collect();
+    points
+        .iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            let mut best = f64::INFINITY;
+            for ((pose, shape), inv) in shapes.iter().zip(&inverse) {
+                let (local, inside) = shape.nearest_surface_point(&(inv * p));
+                let y = pose * local;
+                let v = y - p;
+                let dist = v.norm();
+                let w = if inside {
+                    dist
+                } else {
+                    let gamma = v.dot(n) / (dist + ALIGNMENT_EPS_M);
+                    dist * (ALIGNMENT_WEIGHT * (1.0 - gamma)).exp()
+                };
+                best = best.min(w);
+            }
+            if best.is_finite() {
+                score_from_aligned_distance(best.sqrt())
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// What a frame's contact scores are measured against.
+pub enum ObjectObservation {
+    /// An object point cloud (world frame, metres): [`frame_scores`].
+    Cloud(Vec<[f64; 3]>),
+    /// The object's solid geometry: [`frame_scores_on_geometry`].
+    Geometry(Vec<(Pose64, QueryShape)>),
+}
+
 /// What one trajectory's extraction found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Extraction {
@@ -113,14 +173,17 @@ pub struct Extraction {
 }
 
 /// Per-frame scores of a whole trajectory: frame t has the source configuration
-/// `qs[t]` and the object cloud `clouds[t]`. Runs frames in parallel.
-pub fn trajectory_scores(template: &Template, model: &KinematicModel, qs: &[Vec<f64>], clouds: &[Vec<[f64; 3]>]) -> Vec<Vec<f64>> {
+/// `qs[t]` and the object observation `objects[t]`. Runs frames in parallel.
+pub fn trajectory_scores(template: &Template, model: &KinematicModel, qs: &[Vec<f64>], objects: &[ObjectObservation]) -> Vec<Vec<f64>> {
     qs.par_iter()
-        .zip(clouds.par_iter())
-        .map(|(q, cloud)| {
+        .zip(objects.par_iter())
+        .map(|(q, object)| {
             let poses = model.fk_plan::<f64>().poses(q);
             let (p, n) = template.world_all(model, q, &poses);
-            frame_scores(&p, &n, cloud)
+            match object {
+                ObjectObservation::Cloud(cloud) => frame_scores(&p, &n, cloud),
+                ObjectObservation::Geometry(shapes) => frame_scores_on_geometry(&p, &n, shapes),
+            }
         })
         .collect()
 }
@@ -330,6 +393,44 @@ mod tests {
         assert!((s[1] - score_from_aligned_distance(brute.sqrt())).abs() < 1e-12);
         assert!(s[1] < CONTACT_THRESHOLD);
         assert_eq!(frame_scores(&p, &n, &[]), vec![0.0, 0.0]);
+    }
+
+    #[test]
+    fn geometry_scores_count_pressed_points_and_follow_the_formula_outside() {
+        use crate::embodiment::model::Shape;
+        // A 5 cm box whose bottom face lies at z = -0.5 mm, and a cylinder (axis z) far away.
+        let at = |x: f64, y: f64, z: f64| Pose64::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::Rotation3::identity());
+        let cube = (at(0.0, 0.0, 0.0245), QueryShape::new(&Shape::Box { size: Vector3::new(0.05, 0.05, 0.05) }));
+        let can = (at(1.0, 0.0, 0.0), QueryShape::new(&Shape::Cylinder { radius: 0.1, length: 0.2 }));
+        let shapes = vec![cube, can];
+        let p = [Point3::origin(), Point3::new(0.0, 0.0, -0.0055), Point3::new(0.0, 0.0, -0.0055), Point3::new(0.0, 0.0, -0.3)];
+        let n = [-Vector3::z(), Vector3::z(), -Vector3::z(), Vector3::z()];
+        let s = frame_scores_on_geometry(&p, &n, &shapes);
+        // 0.5 mm inside: touching whatever the normal; the aligned distance is the depth.
+        assert!((s[0] - score_from_aligned_distance(0.0005f64.sqrt())).abs() < 1e-6, "{s:?}");
+        // 5 mm below, facing the face: gamma = 1, as on a cloud with a point straight above.
+        let cloud = frame_scores(&p[1..2], &n[1..2], &[[0.0, 0.0, -0.0005]]);
+        assert!((s[1] - cloud[0]).abs() < 1e-6 && s[1] >= CONTACT_THRESHOLD, "{s:?} {cloud:?}");
+        // Facing away: gamma = -1, exp(4) x 5 mm, not a candidate; far away: 0 in effect.
+        assert!((s[2] - score_from_aligned_distance((0.005 * 4f64.exp()).sqrt())).abs() < 1e-6 && s[2] < CONTACT_THRESHOLD, "{s:?}");
+        assert!(s[3] < 0.05, "{s:?}");
+        assert_eq!(frame_scores_on_geometry(&p, &n, &[]), vec![0.0; 4]);
+    }
+
+    #[test]
+    fn nearest_surface_points_of_cylinders_keep_the_z_axis() {
+        use crate::embodiment::model::Shape;
+        let can = QueryShape::new(&Shape::Cylinder { radius: 0.1, length: 0.2 });
+        let cases = [
+            (Point3::new(0.0, 0.0, 1.0), Point3::new(0.0, 0.0, 0.1), false),
+            (Point3::new(0.0, 0.0, -1.0), Point3::new(0.0, 0.0, -0.1), false),
+            (Point3::new(0.0, 0.05, 0.0), Point3::new(0.0, 0.1, 0.0), true),
+            (Point3::new(0.0, -0.3, 0.05), Point3::new(0.0, -0.1, 0.05), false),
+        ];
+        for (p, want, inside) in cases {
+            let (got, is_in) = can.nearest_surface_point(&p);
+            assert!((got - want).norm() < 1e-6 && is_in == inside, "{p:?}: {got:?} {is_in}");
+        }
     }
 
     #[test]

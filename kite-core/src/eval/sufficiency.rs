@@ -28,7 +28,9 @@ use serde::{Deserialize, Serialize};
 use super::{eval_oracle, held_out_labels, input, CellResult, EvalError};
 use crate::contact::labels::checkpoint_id;
 use crate::contact::contacts_at;
-use crate::contact::labels::extract_episode;
+use crate::contact::labels::{episode_observations, extract_episode, ContactSource};
+use crate::contact::ObjectObservation;
+use crate::sim::kinematic::ObjectScene;
 use crate::embodiment::Embodiment;
 use crate::geometry::{default_cache_dir, SurfaceGraph, Template};
 use crate::io::write_atomic;
@@ -95,8 +97,8 @@ pub enum Stage<'a> {
 
 /// Decoder pairs of one target demonstration (see the module docs); none when
 /// the extraction finds no contact.
-pub fn demo_pairs(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode) -> Vec<Example> {
-    let Some(x) = extract_episode(template, body, graph, ep, None) else {
+pub fn demo_pairs(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation]) -> Vec<Example> {
+    let Some(x) = extract_episode(template, body, graph, ep, objects, None) else {
         return Vec::new();
     };
     let k = x.indices.len().min(K_MAX);
@@ -187,7 +189,14 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let demos = read_demos(&demos_path).map_err(input)?;
         let (t, b) = (&templates[target_index], &bodies[target_index]);
         let graph = SurfaceGraph::build(t, &b.model);
-        per_demo = demos.episodes.iter().filter(|e| e.success).map(|e| demo_pairs(t, b, &graph, e)).filter(|p| !p.is_empty()).collect();
+        let mut scene = ObjectScene::new(&task).map_err(input)?;
+        for e in demos.episodes.iter().filter(|e| e.success) {
+            let objects = episode_observations(e, ContactSource::default(), Some(&mut scene)).map_err(|err| input(format!("{}: {err}", demos_path.display())))?;
+            let pairs = demo_pairs(t, b, &graph, e, &objects);
+            if !pairs.is_empty() {
+                per_demo.push(pairs);
+            }
+        }
         if per_demo.len() < most {
             return Err(input(format!(
                 "{}: {} of {most} target demonstrations succeeded with contact; N_demo = {most} needs that many",

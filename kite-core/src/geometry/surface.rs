@@ -143,6 +143,7 @@ pub fn uniform_direction<R: Rng + ?Sized>(rng: &mut R) -> Unit<Vector3<f64>> {
 }
 
 /// A shape converted for parry3d point queries (f32, parry's conventions).
+#[derive(Clone)]
 pub struct QueryShape {
     shape: parry3d::shape::SharedShape,
     /// parry's cylinders and capsules have their axis along y; URDF's along z.
@@ -191,6 +192,18 @@ impl QueryShape {
         // Depth = distance to the boundary.
         let boundary = self.shape.project_local_point(q, false);
         (boundary.point - q).length() as f64 > margin
+    }
+
+    /// The point of the shape's surface nearest to `p` (both in the shape frame,
+    /// metres) and whether `p` is inside the solid.
+    pub fn nearest_surface_point(&self, p: &Point3<f64>) -> (Point3<f64>, bool) {
+        let q = self.local(p);
+        let proj = self.shape.project_local_point(q, false);
+        let (inside, b) = (proj.is_inside, proj.point);
+        let (x, y, z) = (b.x as f64, b.y as f64, b.z as f64);
+        // Undo `local`: (x, y, z) -> (x, -z, y).
+        let back = if self.z_to_y { Point3::new(x, -z, y) } else { Point3::new(x, y, z) };
+        (back, inside)
     }
 
     /// Whether `p` (shape frame) is inside the solid.

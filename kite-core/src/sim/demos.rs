@@ -266,6 +266,8 @@ pub struct DemoFrame {
     pub q_target: Option<Vec<f64>>,
     /// The object-only point cloud o_t (world frame, metres).
     pub cloud: Vec<[f64; 3]>,
+    /// The object's recorded state (`/object/state`; None in a file without it).
+    pub object: Option<ObjectState>,
 }
 
 /// One recorded demonstration episode.
@@ -331,6 +333,7 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
     let mut frames: std::collections::BTreeMap<(usize, usize), Partial> = Default::default();
     let mut clouds_by_time: std::collections::HashMap<u64, Vec<[f64; 3]>> = Default::default();
     let mut q_time: Vec<((usize, usize), u64)> = Vec::new();
+    let mut objects: std::collections::HashMap<(usize, usize), ObjectState> = Default::default();
     let mut episodes_meta: Vec<(usize, u64, bool, String, String)> = Vec::new();
     let mut slot_names = Vec::new();
     for m in stream {
@@ -359,6 +362,20 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
                 f.1 = Some(q);
                 f.2 = q_target;
                 q_time.push((key, m.log_time));
+            }
+            "/object/state" => {
+                let v = parse(&m.data, "/object/state")?;
+                let (Some(e), Some(k)) = (v["episode"].as_u64(), v["step"].as_u64()) else {
+                    return Err(demo_err(path, "an /object/state message lacks `episode` or `step`"));
+                };
+                let bad = |field: &str, e: serde_json::Error| demo_err(path, format!("/object/state `{field}`: {e}"));
+                let pos_m: [f64; 3] = serde_json::from_value(v["pos_m"].clone()).map_err(|e| bad("pos_m", e))?;
+                let quat_wxyz: [f64; 4] = serde_json::from_value(v["quat_wxyz"].clone()).map_err(|e| bad("quat_wxyz", e))?;
+                let joints: std::collections::BTreeMap<String, f64> = match v.get("joints_m") {
+                    Some(j) => serde_json::from_value(j.clone()).map_err(|e| bad("joints_m", e))?,
+                    None => Default::default(),
+                };
+                objects.insert((e as usize, k as usize), ObjectState { pos_m, quat_wxyz, joints_m: joints.into_iter().collect() });
             }
             "/episode" => {
                 let v = parse(&m.data, "/episode")?;
@@ -394,7 +411,8 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
             if k != ep.frames.len() {
                 return Err(demo_err(path, format!("episode {e}: step {k} follows step {} (frames missing)", ep.frames.len().wrapping_sub(1))));
             }
-            ep.frames.push(DemoFrame { step: k, time_s: t.unwrap_or(0.0), q, q_target: q_target.clone(), cloud });
+            let object = objects.remove(&(e, k));
+            ep.frames.push(DemoFrame { step: k, time_s: t.unwrap_or(0.0), q, q_target: q_target.clone(), cloud, object });
         }
         if ep.frames.is_empty() {
             return Err(demo_err(path, format!("episode {e} has no frames")));

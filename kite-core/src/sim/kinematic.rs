@@ -25,7 +25,9 @@ use super::env::{self, apply_episode, compile, initial_configuration, parse_spec
 use super::error::{Result, SimError};
 use super::scripted::{Keyframe, Script};
 use super::task::{ObjectKind, Task};
+use crate::embodiment::model::{Pose64, Shape};
 use crate::embodiment::{BodyKind, Embodiment, FLOATING_BASE_DOF};
+use crate::geometry::surface::QueryShape;
 
 /// The task scene without a body: object randomization, object state, point clouds.
 pub struct ObjectScene {
@@ -78,6 +80,40 @@ impl ObjectScene {
     /// The object-only point cloud and the raw hits per camera.
     pub fn point_cloud(&mut self) -> Result<(Vec<[f64; 3]>, Vec<usize>)> {
         env::object_cloud(&self.rig, &mut self.data, &self.obj, &self.task, &mut self.noise)
+    }
+
+    /// The object's solid geometry at `state`: every geom of the object body and
+    /// its descendants as (world-from-geom pose, shape). Boxes, cylinders,
+    /// capsules and spheres; any other geom type is refused with its name.
+    pub fn object_geometry(&mut self, state: &ObjectState) -> Result<Vec<(Pose64, QueryShape)>> {
+        self.set_object_state(state)?;
+        let m = self.data.model();
+        let mut out = Vec::new();
+        for (g, (&b, ty)) in m.geom_bodyid().iter().zip(m.geom_type()).enumerate() {
+            if !self.obj.bodies[b as usize] {
+                continue;
+            }
+            let s = m.geom_size()[g];
+            let shape = match ty {
+                MjtGeomBase::mjGEOM_BOX => Shape::Box { size: Vector3::new(2.0 * s[0], 2.0 * s[1], 2.0 * s[2]) },
+                MjtGeomBase::mjGEOM_CYLINDER => Shape::Cylinder { radius: s[0], length: 2.0 * s[1] },
+                MjtGeomBase::mjGEOM_CAPSULE => Shape::Capsule { radius: s[0], length: 2.0 * s[1] },
+                MjtGeomBase::mjGEOM_SPHERE => Shape::Sphere { radius: s[0] },
+                other => {
+                    let name = m.id_to_name(MjtObjBase::mjOBJ_GEOM, g).unwrap_or("(unnamed)").to_string();
+                    return Err(SimError::in_file(
+                        &self.task.scene_path,
+                        format!("object geom `{name}` has type {other:?}; contact extraction from the object's geometry handles box, cylinder, capsule and sphere geoms (use the camera clouds instead)"),
+                    ));
+                }
+            };
+            // geom_xmat is row-major: world = R * local.
+            let r = self.data.geom_xmat()[g];
+            let rot = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_row_slice(&r));
+            let pose = Pose64::from_parts(nalgebra::Translation3::from(Vector3::from(self.data.geom_xpos()[g])), rot);
+            out.push((pose, QueryShape::new(&shape)));
+        }
+        Ok(out)
     }
 
     /// World-frame centre (metres) and half sizes of the box geom named `name` (keys).
