@@ -170,3 +170,26 @@ fn recorded_robotiq_picks_contact_the_object_with_both_fingers() {
         }
     }
 }
+
+#[test]
+fn geometry_labelling_needs_the_recorded_object_state() {
+    use kite_core::sim::demos::{DemoEpisode, DemoFrame};
+    let task = Task::load(&root().join("tasks/cube_pick.yaml")).unwrap();
+    let mut scene = ObjectScene::new(&task).unwrap();
+    let frame = DemoFrame { step: 0, time_s: 0.0, q: vec![0.0; 10], q_target: None, cloud: vec![[0.0; 3]], object: None };
+    let ep = DemoEpisode { episode: 3, seed: 7, success: true, frames: vec![frame] };
+    let e = episode_observations(&ep, ContactSource::Geometry, Some(&mut scene)).err().expect("no object state").to_string();
+    assert!(e.contains("episode 3 step 0") && e.contains("/object/state") && e.contains("--contact-source camera"), "{e}");
+    // The camera clouds need no scene and no object state.
+    let clouds = episode_observations(&ep, ContactSource::Camera, None).unwrap();
+    assert!(matches!(&clouds[..], [ObjectObservation::Cloud(c)] if c.len() == 1));
+    // The geometry follows the recorded object: the cube's one box geom sits at its recorded position.
+    let mut ep = ep;
+    let state = kite_core::sim::ObjectState { pos_m: [0.01, -0.02, 0.03], quat_wxyz: [1.0, 0.0, 0.0, 0.0], joints_m: Vec::new() };
+    ep.frames[0].object = Some(state);
+    let obs = episode_observations(&ep, ContactSource::Geometry, Some(&mut scene)).unwrap();
+    let ObjectObservation::Geometry(shapes) = &obs[0] else { panic!("geometry expected") };
+    assert_eq!(shapes.len(), 1);
+    let t = shapes[0].0.translation.vector;
+    assert!((t - Vector3::new(0.01, -0.02, 0.03)).norm() < 1e-9, "{t:?}");
+}
