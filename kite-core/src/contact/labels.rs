@@ -16,7 +16,8 @@
 //! - `indices` i32 [E, 6]: the selected template indices per kept episode, -1 after K;
 //! - `frames` i32 [E]: frames per kept episode;
 //! - metadata (`kite` entry): [`LabelsMeta`] as JSON (task, source, hashes, the
-//!   latent checkpoint's id, per-episode extraction figures, discarded episodes).
+//!   latent checkpoint's id, the contact source ([`ContactSource`]), per-episode
+//!   extraction figures, discarded episodes).
 
 use std::path::{Path, PathBuf};
 

@@ -30,7 +30,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use self::robustness::InitPerturbation;
-use crate::contact::labels::{checkpoint_id, label_demos, Labels};
+use crate::contact::labels::{checkpoint_id, label_demos, ContactSource, Labels};
 use crate::embodiment::Embodiment;
 use crate::geometry::surface::SurfaceProbe;
 use crate::plugin::runtime::RuntimeDecoder;
@@ -129,7 +129,8 @@ pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
 
 /// The held-out source demonstrations of `task`/`source` and their labels under
 /// `latent`, in `work_dir/demos/`: recorded and labelled when missing; reused when
-/// the files exist, hold `episodes` episodes and were labelled by the same checkpoint.
+/// the files exist, hold `episodes` episodes and were labelled by the same checkpoint
+/// from the default contact source.
 pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: &Path, work_dir: &Path, progress: Progress<'_>) -> Result<(Labels, PathBuf), EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let dir = work_dir.join("demos");
@@ -139,7 +140,7 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     let latent_id = checkpoint_id(latent).map_err(input)?;
     if labels_path.exists() && demos.exists() {
         if let Ok(l) = Labels::load(&labels_path) {
-            if l.meta.latent_id == latent_id && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
+            if l.meta.latent_id == latent_id && l.meta.contact_source == ContactSource::default() && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
                 return Ok((l, demos));
             }
         }
