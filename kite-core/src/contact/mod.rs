@@ -12,7 +12,7 @@
 //!   millimetre into the cube sees the cube's points behind its normal: on the
 //!   recorded Robotiq picks the pads' inner faces then fall below the threshold
 //!   and the extraction selects the pads' sides (normals across the grip, not
-//!   facing each other; K_traj 4 from four side faces).
+//!   facing each other; on the first held-out pick, four side faces).
 //!
 //! Per frame t and template point r (world position p, outward normal n after FK):
 //! - alignment gamma = (y - p).n / (|y - p| + eps) for every object point y;
