@@ -33,6 +33,9 @@ use crate::sim::demos::{read_demos, DemoEpisode, Demos};
 use crate::sim::kinematic::ObjectScene;
 use crate::sim::Task;
 
+/// 3: contact scores on the object's geometry by default (`contact_source`).
+pub const LABELS_FORMAT: u32 = 3;
+
 /// What the contact scores of a demonstration are measured against (O_t of
 /// appendix A.2.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -46,6 +49,17 @@ pub enum ContactSource {
     /// hides the object where it touches it, so pads pressed on a cube score their
     /// sides, not their faces.
     Camera,
+}
+
+impl ContactSource {
+    /// The body-less task scene that [`episode_observations`] needs for this source
+    /// (None for the camera clouds, which are recorded).
+    pub fn scene(self, task: &Task) -> Result<Option<ObjectScene>, LabelError> {
+        match self {
+            ContactSource::Geometry => Ok(Some(ObjectScene::new(task).map_err(input)?)),
+            ContactSource::Camera => Ok(None),
+        }
+    }
 }
 
 /// The per-frame object observations of one episode for `source`: its recorded
@@ -70,8 +84,6 @@ pub fn episode_observations(ep: &DemoEpisode, source: ContactSource, scene: Opti
     }
 }
 
-/// 3: contact scores on the object's geometry by default (`contact_source`).
-pub const LABELS_FORMAT: u32 = 3;
 /// Rows per frame in the `contacts` tensor (K_max) and features per row.
 const ROW: usize = 6;
 
@@ -178,19 +190,20 @@ pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Pat
     if task.name() != demos.task {
         return Err(input(format!("{}: task `{}`, but {} holds demonstrations of `{}`", task_path.display(), task.name(), demos_path.display(), demos.task)));
     }
-    let body_path = task.body_path(&demos.source).map_err(input)?;
     let bytes = std::fs::read(demos_path).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
     let demos_sha256 = format!("{:x}", Sha256::digest(&bytes));
-    label(&demos, demos_path, &demos_sha256, &task, &body_path, latent, slots, source, progress)
+    label(&demos, demos_path, &demos_sha256, &task, latent, slots, source, progress)
 }
 
-/// [`label_demos_with`] on demonstrations of `task` already read.
+/// [`label_demos_with`] on demonstrations of `task` already read (the source body
+/// is the task's body of that name).
 #[allow(clippy::too_many_arguments)]
-pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, body_path: &Path, latent: &Path, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, latent: &Path, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     if slots.is_some_and(|k| !(2..=K_TRAJ_MAX).contains(&k)) {
         return Err(input(format!("{slots:?} contact slots; expected 2 to {K_TRAJ_MAX}")));
     }
-    let body = Embodiment::load(body_path).map_err(input)?;
+    let body_path = task.body_path(&demos.source).map_err(input)?;
+    let body = Embodiment::load(&body_path).map_err(input)?;
     let names: Vec<String> = body.model.layout.slots.iter().map(|s| s.name.clone()).collect();
     if !demos.slot_names.is_empty() && demos.slot_names != names {
         return Err(input(format!(
@@ -205,10 +218,7 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, 
     let graph = SurfaceGraph::build(&template, &body.model);
     let encoder = PsiEncoder::from_checkpoint(latent).map_err(input)?;
     let latent_id = checkpoint_id(latent)?;
-    let mut scene = match source {
-        ContactSource::Geometry => Some(ObjectScene::new(task).map_err(input)?),
-        ContactSource::Camera => None,
-    };
+    let mut scene = source.scene(task)?;
     let mut episodes = Vec::new();
     let mut discarded = Vec::new();
     let total = demos.episodes.len();

@@ -30,7 +30,6 @@ use crate::contact::labels::checkpoint_id;
 use crate::contact::contacts_at;
 use crate::contact::labels::{episode_observations, extract_episode, ContactSource};
 use crate::contact::ObjectObservation;
-use crate::sim::kinematic::ObjectScene;
 use crate::embodiment::Embodiment;
 use crate::geometry::{default_cache_dir, SurfaceGraph, Template};
 use crate::io::write_atomic;
@@ -189,9 +188,10 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let demos = read_demos(&demos_path).map_err(input)?;
         let (t, b) = (&templates[target_index], &bodies[target_index]);
         let graph = SurfaceGraph::build(t, &b.model);
-        let mut scene = ObjectScene::new(&task).map_err(input)?;
+        let source = ContactSource::default();
+        let mut scene = source.scene(&task).map_err(input)?;
         for e in demos.episodes.iter().filter(|e| e.success) {
-            let objects = episode_observations(e, ContactSource::default(), Some(&mut scene)).map_err(|err| input(format!("{}: {err}", demos_path.display())))?;
+            let objects = episode_observations(e, source, scene.as_mut()).map_err(|err| input(format!("{}: {err}", demos_path.display())))?;
             let pairs = demo_pairs(t, b, &graph, e, &objects);
             if !pairs.is_empty() {
                 per_demo.push(pairs);
