@@ -25,14 +25,23 @@ model:
   anchors_per_query: 2
   token_hidden: 16
   correspondence_sigma_m: 0.02
-  geometry_tokens: 32
+  # Template points of the correspondence and kinematic step (the first 32 are also the
+  # cross-attention's body tokens); 128 instead of 32 lowered the held-out contact error
+  # 6-10% on the hands (kite eval-decoder, 2000 steps each; docs/results/README.md).
+  geometry_tokens: 128
   kinematic_step_iterations: 6
   # Every anchor also pulls its nearest body tokens in the kinematic step, so an intent
   # a few centimetres away from the body still moves it (the paper's "closest feasible
   # contact" behaviour, Sec. 4.4; without it keyboard Wuji -> Allegro Oracle was 0/10, with it 10/10).
-  anchor_assignment_weight: 0.3
+  anchor_assignment_weight: 1.0
+  # ... over the body tokens within about a centimetre (4 mm in recipes/precise.yaml was
+  # less precise on held-out pairs: docs/results/README.md).
+  anchor_assignment_sigma_m: 0.01
+  # psi's anchors are the contacts themselves (learnt pointers were 2-4 mm off them).
+  anchors: sorted_contacts
 train:
-  steps: 2000
+  # 1800 steps: 709-828 s here, each beside another training (2000 would leave less margin).
+  steps: 1800
   batch_per_body: 64
   lr: 1.0e-3
   weight_decay: 1.0e-6

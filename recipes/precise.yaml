@@ -1,7 +1,6 @@
-# The precise decoder: the default recipe with 128 geometry tokens, sorted-contact anchors
-# and a sharp (4 mm) anchor assignment. It meets the held-out decoder bar (kite eval-decoder:
-# decoder at most 50% of q_init's contact error with the runtime's 4 applications) but lowers
-# Oracle-Intent task success (docs/results/README.md), so it is not the default.
+# The default recipe with a sharp (4 mm) anchor assignment and 2000 steps (about 15 minutes
+# here). It met the held-out decoder bar before the default did; the default's 1 cm
+# assignment is more precise on held-out pairs at 1800 steps (docs/results/README.md).
 name: precise
 device: flex
 seed: 0

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use kite_core::contact::labels::{episode_observations, ContactSource};
-use kite_core::contact::{contacts_at, extract, trajectory_scores, Extraction, ObjectObservation};
+use kite_core::contact::{contacts_at, extract, trajectory_scores, Extraction, ObjectObservation, CONTACT_THRESHOLD};
 use kite_core::embodiment::Embodiment;
 use kite_core::geometry::{default_cache_dir, SurfaceGraph, Template};
 use kite_core::sim::demos::{read_demos, record};
@@ -50,6 +50,13 @@ const PATCH_RADIUS_M: f64 = 0.006;
 /// the pads' inner faces (the template points of those links whose normals face
 /// the other pad) within [`PATCH_RADIUS_M`] of each face's centre.
 fn object_at_pads(g: &Gripper, q: &[f64], pads: &[&str]) -> Vec<[f64; 3]> {
+    object_at_pads_curved(g, q, pads, 0.0)
+}
+
+/// [`object_at_pads`] with the surface receding from each face's centre: a point
+/// `r` metres from the centre is 1 mm + `slope` r in front of its template point,
+/// so the contact scores fall from the centre outwards.
+fn object_at_pads_curved(g: &Gripper, q: &[f64], pads: &[&str], slope: f64) -> Vec<[f64; 3]> {
     let poses = g.body.model.fk_plan::<f64>().poses(q);
     let (p, n) = g.template.world_all(&g.body.model, q, &poses);
     let centre = |name: &str| {
@@ -63,8 +70,9 @@ fn object_at_pads(g: &Gripper, q: &[f64], pads: &[&str]) -> Vec<[f64; 3]> {
         let face: Vec<usize> = (0..p.len()).filter(|&i| link_of(g, i) == pad && n[i].dot(&towards) > 0.9).collect();
         let mid = face.iter().map(|&i| p[i].coords).sum::<Vector3<f64>>() / face.len() as f64;
         for &i in &face {
-            if (p[i].coords - mid).norm() <= PATCH_RADIUS_M {
-                let y = p[i] + n[i] * 0.001;
+            let r = (p[i].coords - mid).norm();
+            if r <= PATCH_RADIUS_M {
+                let y = p[i] + n[i] * (0.001 + slope * r);
                 cloud.push([y.x, y.y, y.z]);
             }
         }
@@ -114,16 +122,25 @@ fn a_contact_free_trajectory_is_discarded() {
 fn one_touched_pad_takes_the_two_representative_fallback() {
     let g = gripper();
     let q = half_closed(&g);
-    let cloud = object_at_pads(&g, &q, &["left_pad"]);
-    let x = run(&g, &q, vec![cloud.clone(), cloud]).expect("contact found");
+    // The surface recedes from the patch's centre (1 mm there, 4 mm at its rim), so the
+    // scores have one order.
+    let cloud = object_at_pads_curved(&g, &q, &["left_pad"], 0.5);
+    let x = run(&g, &q, vec![cloud.clone(), cloud.clone()]).expect("contact found");
     assert_eq!(x.k_traj, 1);
     assert!(x.fallback);
     assert_eq!(x.indices.len(), 2);
     assert_ne!(x.indices[0], x.indices[1]);
     assert!(x.indices.iter().all(|&i| link_of(&g, i) == "left_pad"), "{x:?}");
-    // The two are spread over the pad, not neighbours.
-    let d = (g.template.canonical_positions[x.indices[0]] - g.template.canonical_positions[x.indices[1]]).norm();
-    assert!(d > PATCH_RADIUS_M, "representatives {d} m apart on a patch of radius {PATCH_RADIUS_M} m");
+    // The two are the cluster's two best-scored indices (trajectory-summed thresholded
+    // scores, ties to the lower index), so both lie on the touched patch.
+    let qs = vec![q.clone(); 2];
+    let objects = vec![ObjectObservation::Cloud(cloud.clone()), ObjectObservation::Cloud(cloud)];
+    let scores = trajectory_scores(&g.template, &g.body.model, &qs, &objects);
+    let summed: Vec<f64> = (0..g.template.len()).map(|r| scores.iter().map(|s| if s[r] >= CONTACT_THRESHOLD { s[r] } else { 0.0 }).sum()).collect();
+    let mut order: Vec<usize> = (0..summed.len()).filter(|&r| summed[r] > 0.0).collect();
+    order.sort_by(|&a, &b| summed[b].total_cmp(&summed[a]).then(a.cmp(&b)));
+    assert_eq!(x.indices, order[..2], "selected {:?}, scores {:?}", x.indices, order.iter().take(4).map(|&r| summed[r]).collect::<Vec<_>>());
+    assert!(summed[order[1]] > summed[order[2]], "the constructed scores tie: {:?}", order.iter().take(4).map(|&r| summed[r]).collect::<Vec<_>>());
 }
 
 #[test]

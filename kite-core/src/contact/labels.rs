@@ -34,7 +34,8 @@ use crate::sim::kinematic::ObjectScene;
 use crate::sim::Task;
 
 /// 3: contact scores on the object's geometry by default (`contact_source`).
-pub const LABELS_FORMAT: u32 = 3;
+/// 4: a one-cluster trajectory's two representatives are its two best-scored indices.
+pub const LABELS_FORMAT: u32 = 4;
 
 /// What the contact scores of a demonstration are measured against (O_t of
 /// appendix A.2.1).

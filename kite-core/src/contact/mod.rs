@@ -34,10 +34,14 @@
 //!   ([`crate::geometry::Template::canonical_positions`]);
 //! - each cluster's representative: the index with the largest trajectory-summed
 //!   thresholded score sum_t s_tr [s_tr >= eta] (ties: the lower index);
-//! - fewer than two clusters: two representatives from the one cluster, the best
-//!   one and the best-scored index at least half the cluster's extent away from it
-//!   in canonical space (the appendix does not say which two; two neighbouring
-//!   points a millimetre apart would carry no more information than one);
+//! - fewer than two clusters: two representatives from the one cluster, its two
+//!   best-scored indices (the appendix does not say which two). Both lie where the
+//!   contact was strongest, so the intent is that one spot. An earlier rule took
+//!   the second at least half the cluster's extent away, which on the keyboard
+//!   presses was a point of the distal link 1.6 cm above the fingertip: a
+//!   decoder that reached both requests exactly laid the stick along the
+//!   finger's pad and pressed no key (Oracle keyboard Wuji -> Robotiq+Stick 0%
+//!   and -> Allegro 0% on a precise decoder; 75% and 100% with this rule);
 //! - a trajectory without any candidate is discarded.
 
 pub mod labels;
@@ -237,9 +241,8 @@ pub fn extract_with(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64
     if fallback {
         let members = &clusters[0];
         let first = best_in(members);
-        let extent = members.iter().map(|&m| (positions[m] - positions[first]).norm()).fold(0.0, f64::max);
-        let far: Vec<usize> = members.iter().copied().filter(|&m| m != first && (positions[m] - positions[first]).norm() >= 0.5 * extent).collect();
-        let second = if far.is_empty() { first } else { best_in(&far) };
+        let others: Vec<usize> = members.iter().copied().filter(|&m| m != first).collect();
+        let second = if others.is_empty() { first } else { best_in(&others) };
         reps = vec![pooled[first], pooled[second]];
     } else {
         reps.sort_unstable();
