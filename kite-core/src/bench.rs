@@ -301,6 +301,8 @@ pub struct LatentBenchReport {
     pub train_pairs_per_s: f64,
     /// Decoding one (z, q) for the last body of the family on one thread, microseconds.
     pub decode_one_us: f64,
+    /// Of `decode_one_us`, the decoder's inputs (FK, body tokens, their Jacobian), microseconds.
+    pub decode_inputs_us: f64,
     pub decode_one_body: String,
 }
 
@@ -363,6 +365,18 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         }
         best
     });
+    // The part of it spent outside the network: FK, the body tokens and their Jacobian.
+    let inputs_us = one.install(|| {
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            for e in &examples {
+                std::hint::black_box(d.decoder_inputs(&[&e.q_init]));
+            }
+            best = best.min(t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64);
+        }
+        best
+    });
     Ok(LatentBenchReport {
         recipe: r.name.clone(),
         bodies: data.iter().map(|d| d.body.model.name.clone()).collect(),
@@ -370,6 +384,7 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         train_steps_per_s: steps as f64 / secs,
         train_pairs_per_s: (steps as usize * r.train.batch_per_body * data.len()) as f64 / secs,
         decode_one_us: us,
+        decode_inputs_us: inputs_us,
         decode_one_body: d.body.model.name.clone(),
     })
 }

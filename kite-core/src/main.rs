@@ -767,7 +767,7 @@ fn run(cmd: Cmd) -> Result<()> {
             } else {
                 println!("latent benchmark, recipe {} ({} bodies, batch {} per body, {} threads)", rep.recipe, rep.bodies.len(), rep.batch_per_body, rayon::current_num_threads());
                 println!("  training: {:.2} steps/s ({:.0} pairs/s, data synthesis included)", rep.train_steps_per_s, rep.train_pairs_per_s);
-                println!("  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us)", rep.decode_one_body, rep.decode_one_us);
+                println!("  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us), of which {:.0} us FK, body tokens and Jacobian", rep.decode_one_body, rep.decode_one_us, rep.decode_inputs_us);
             }
             Ok(())
         }

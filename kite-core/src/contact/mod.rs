@@ -41,7 +41,8 @@
 //!   presses was a point of the distal link 1.6 cm above the fingertip: a
 //!   decoder that reached both requests exactly laid the stick along the
 //!   finger's pad and pressed no key (Oracle keyboard Wuji -> Robotiq+Stick 0%
-//!   and -> Allegro 0% on a precise decoder; 75% and 100% with this rule);
+//!   and -> Allegro 0% with the default recipe's weights and 4 decoder
+//!   applications; 75% and 100% with this rule, docs/results/README.md);
 //! - a trajectory without any candidate is discarded.
 
 pub mod labels;
