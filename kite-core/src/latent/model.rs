@@ -572,10 +572,12 @@ impl SharedDecoder {
         let d = rhs_disp.reshape([b, t * 3, 1]);
         let lambda = self.log_damping.val().exp().reshape([1, 1]);
         let jt = jac.clone().swap_dims(1, 2); // [B, od, 3T]
+        // J^T M J once ([B, od, od]; od is at most the body's DOF), so that each
+        // iteration is one small matmul instead of two over the 3T token rows.
+        let normal = jt.clone().matmul(jac * m3.expand([b, t * 3, od]));
         let apply = |v: Tensor<2>| -> Tensor<2> {
             // (J^T M J + lambda) v for v [B, od]
-            let jv = jac.clone().matmul(v.clone().reshape([b, od, 1])); // [B, 3T, 1]
-            let r = jt.clone().matmul(jv * m3.clone()).reshape([b, od]);
+            let r = normal.clone().matmul(v.clone().reshape([b, od, 1])).reshape([b, od]);
             r + v * lambda.clone()
         };
         let rhs = jt.clone().matmul(d).reshape([b, od]);
