@@ -350,32 +350,32 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
     // z as the runtime gets it (the refinement, when the recipe has one, reads its anchors).
     let z_values: Vec<Vec<f32>> = zs.iter().map(|z| z.clone().into_data().try_to_vec::<f32>().expect("f32 latents")).collect();
     let (refinement, anchors) = (model.decoder.refinement(), model.decoder.anchor_count());
-    let us = one.install(|| {
-        let mut best = f64::INFINITY;
-        for _ in 0..3 {
-            let t = Instant::now();
-            for ((e, z), zv) in examples.iter().zip(&zs).zip(&z_values) {
-                let inputs = d.decoder_inputs(&[&e.q_init]);
-                let res = model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev));
-                let pred = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
-                let q = d.coding.apply(&e.q_init, &pred);
-                std::hint::black_box(crate::latent::refine::refine_decoded(d, &refinement, anchors, zv, q));
-            }
-            best = best.min(t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64);
+    // Microseconds per example of `pass` over all examples, best of 3, on one thread.
+    let best_us = |pass: &(dyn Fn() + Sync)| -> f64 {
+        one.install(|| {
+            (0..3)
+                .map(|_| {
+                    let t = Instant::now();
+                    pass();
+                    t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+    };
+    let us = best_us(&|| {
+        for ((e, z), zv) in examples.iter().zip(&zs).zip(&z_values) {
+            let inputs = d.decoder_inputs(&[&e.q_init]);
+            let res = model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev));
+            let pred = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
+            let q = d.coding.apply(&e.q_init, &pred);
+            std::hint::black_box(crate::latent::refine::refine_decoded(d, &refinement, anchors, zv, q));
         }
-        best
     });
     // The part of it spent outside the network: FK, the body tokens and their Jacobian.
-    let inputs_us = one.install(|| {
-        let mut best = f64::INFINITY;
-        for _ in 0..3 {
-            let t = Instant::now();
-            for e in &examples {
-                std::hint::black_box(d.decoder_inputs(&[&e.q_init]));
-            }
-            best = best.min(t.elapsed().as_secs_f64() * 1e6 / examples.len() as f64);
+    let inputs_us = best_us(&|| {
+        for e in &examples {
+            std::hint::black_box(d.decoder_inputs(&[&e.q_init]));
         }
-        best
     });
     Ok(LatentBenchReport {
         recipe: r.name.clone(),
