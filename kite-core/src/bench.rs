@@ -299,8 +299,13 @@ pub struct LatentBenchReport {
     pub batch_per_body: usize,
     pub train_steps_per_s: f64,
     pub train_pairs_per_s: f64,
-    /// Decoding one (z, q) for the last body of the family on one thread, microseconds.
+    /// Decoding one (z, q) for Wuji (else the last body of the family) on one
+    /// thread as the runtime does (the single-example decoder), microseconds.
     pub decode_one_us: f64,
+    /// The same with burn's forward for a batch of one (the reference), microseconds.
+    pub decode_burn_us: f64,
+    /// Largest |single-example decoder - burn's forward| over the timed examples (residual coordinates).
+    pub kernel_max_abs_diff: f32,
     /// Of `decode_one_us`, the decoder's inputs (FK, body tokens, their Jacobian), microseconds.
     pub decode_inputs_us: f64,
     pub decode_one_body: String,
@@ -362,15 +367,37 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
                 .fold(f64::INFINITY, f64::min)
         })
     };
+    // The runtime's path: the inputs, the single-example decoder, the coding, the refinement.
+    let kernel = crate::latent::kernel::DecoderKernel::new(&model.decoder, &model.heads[last]).map_err(anyhow::Error::msg)?;
+    let finish = |e: &crate::synth::Example, zv: &[f32], pred: &[f32]| {
+        let q = d.coding.apply(&e.q_init, pred);
+        crate::latent::refine::refine_decoded(d, &refinement, anchors, zv, q)
+    };
     let us = best_us(&|| {
-        for ((e, z), zv) in examples.iter().zip(&zs).zip(&z_values) {
+        for (e, zv) in examples.iter().zip(&z_values) {
             let inputs = d.decoder_inputs(&[&e.q_init]);
-            let res = model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev));
-            let pred = res.into_data().try_to_vec::<f32>().expect("f32 residuals");
-            let q = d.coding.apply(&e.q_init, &pred);
-            std::hint::black_box(crate::latent::refine::refine_decoded(d, &refinement, anchors, zv, q));
+            std::hint::black_box(finish(e, zv, &kernel.forward(zv, &inputs)));
         }
     });
+    // The reference: the same steps with burn's forward for a batch of one.
+    let burn_forward = |e: &crate::synth::Example, z: &burn::tensor::Tensor<2>| -> Vec<f32> {
+        let inputs = d.decoder_inputs(&[&e.q_init]);
+        model.decode(last, z.clone(), train::decoder_tensors(&inputs, &dev)).into_data().try_to_vec::<f32>().expect("f32 residuals")
+    };
+    let burn_us = best_us(&|| {
+        for ((e, z), zv) in examples.iter().zip(&zs).zip(&z_values) {
+            std::hint::black_box(finish(e, zv, &burn_forward(e, z)));
+        }
+    });
+    let kernel_max_abs_diff = examples
+        .iter()
+        .zip(&zs)
+        .zip(&z_values)
+        .map(|((e, z), zv)| {
+            let a = kernel.forward(zv, &d.decoder_inputs(&[&e.q_init]));
+            a.iter().zip(&burn_forward(e, z)).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+        })
+        .fold(0.0f32, f32::max);
     // The part of it spent outside the network: FK, the body tokens and their Jacobian.
     let inputs_us = best_us(&|| {
         for e in &examples {
@@ -384,6 +411,8 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         train_steps_per_s: steps as f64 / secs,
         train_pairs_per_s: (steps as usize * r.train.batch_per_body * data.len()) as f64 / secs,
         decode_one_us: us,
+        decode_burn_us: burn_us,
+        kernel_max_abs_diff,
         decode_inputs_us: inputs_us,
         decode_one_body: d.body.model.name.clone(),
     })
@@ -395,7 +424,12 @@ pub struct PluginBenchReport {
     pub dof: usize,
     pub calls: usize,
     pub plugin_us: f64,
+    /// The runtime decoder in this process (the single-example decoder, no C ABI).
     pub in_process_us: f64,
+    /// The same decoder through burn's forward for a batch of one (the reference).
+    pub burn_us: f64,
+    /// Largest |q_goal (runtime) - q_goal (burn's forward)| over the calls, in the slots' units.
+    pub max_abs_diff: f64,
 }
 
 /// Pins the calling process to one CPU (every thread it makes, the plugin's included).
@@ -409,7 +443,8 @@ fn pin_to_one_core() {
 }
 
 /// Decode latency through a plugin on one core, beside the in-process decoder
-/// rebuilt from the same plugin's payload (the same computation without the C ABI).
+/// rebuilt from the same plugin's payload (the same computation without the C
+/// ABI) and beside that decoder through burn's forward (the reference).
 pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBenchReport> {
     use crate::plugin::bundle::{unseal, Bundle};
     use crate::plugin::loader::Plugin;
@@ -443,7 +478,13 @@ pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBe
     };
     let plugin_us = time(&|z, q| Ok(p.decode(z, q)?))?;
     let in_process_us = time(&|z, q| Ok(local.decode(z, q)?))?;
-    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us })
+    let burn_us = time(&|z, q| Ok(local.decode_reference(z, q)?))?;
+    let mut max_abs_diff = 0.0f64;
+    for (z, q) in &cases {
+        let (a, b) = (local.decode(z, q)?, local.decode_reference(z, q)?);
+        max_abs_diff = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(max_abs_diff, f64::max);
+    }
+    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us, burn_us, max_abs_diff })
 }
 
 /// Latency statistics of one kind of policy decision step, milliseconds.

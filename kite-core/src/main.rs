@@ -714,6 +714,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("  through the plugin (C ABI): {:>8.1} us per call (target: under 500 us)", r.plugin_us);
                 println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
                 println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
+                println!("  reference, burn's forward:  {:>8.1} us per call (ratio in-process / burn {:.2}; largest |dq| {:.1e})", r.burn_us, r.in_process_us / r.burn_us, r.max_abs_diff);
             }
             Ok(())
         }
@@ -768,6 +769,12 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("latent benchmark, recipe {} ({} bodies, batch {} per body, {} threads)", rep.recipe, rep.bodies.len(), rep.batch_per_body, rayon::current_num_threads());
                 println!("  training: {:.2} steps/s ({:.0} pairs/s, data synthesis included)", rep.train_steps_per_s, rep.train_pairs_per_s);
                 println!("  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us), of which {:.0} us FK, body tokens and Jacobian", rep.decode_one_body, rep.decode_one_us, rep.decode_inputs_us);
+                println!(
+                    "  reference, burn's forward for a batch of one: {:.0} us; ratio runtime / burn {:.2}; largest difference {:.1e} (residual coordinates)",
+                    rep.decode_burn_us,
+                    rep.decode_one_us / rep.decode_burn_us,
+                    rep.kernel_max_abs_diff
+                );
             }
             Ok(())
         }

@@ -423,3 +423,64 @@ fn bad_refinement_settings_are_refused_with_the_field_named() {
     let r = Recipe::from_yaml(&path, &good).unwrap().model.refinement();
     assert_eq!((r.iterations, r.radius_m, r.press_m), (2, 0.02, 0.0));
 }
+
+/// Every parameter moved by seeded noise, so that no layer keeps the zero
+/// initialisation that hides it (the residual heads and the step corrections
+/// start at zero).
+struct Jitter(rand_chacha::ChaCha8Rng, f32);
+
+impl burn::module::ModuleMapper for Jitter {
+    fn map_float<const D: usize>(&mut self, param: burn::module::Param<burn::tensor::Tensor<D>>) -> burn::module::Param<burn::tensor::Tensor<D>> {
+        use rand::Rng;
+        let scale = self.1;
+        let rng = &mut self.0;
+        param.map(|t| {
+            let shape = t.shape();
+            let noise: Vec<f32> = (0..shape.num_elements()).map(|_| (rng.random::<f32>() - 0.5) * 2.0 * scale).collect();
+            let n = burn::tensor::Tensor::<D>::from_data(burn::tensor::TensorData::new(noise, shape), &t.device());
+            t + n
+        })
+    }
+}
+
+/// The runtime's single-example decoder (`latent::kernel`) computes what burn's
+/// forward computes: on the default recipe's architecture (sorted-contact
+/// anchors, 128 geometry tokens, the 1 cm assignment) for Wuji, Allegro and the
+/// stick, and on the tiny recipe's (pointer anchors, the assignment sharing the
+/// correspondence's width) for the gripper and Barrett, every weight jittered.
+#[test]
+fn single_example_decoder_matches_burns_forward() {
+    use burn::module::Module;
+    use kite_core::latent::kernel::DecoderKernel;
+    use rand::SeedableRng;
+    let default = Recipe::load(&root().join("recipes/default.yaml")).unwrap().0;
+    for (recipe, names) in [(default, &["wuji", "allegro", "robotiq_stick"][..]), (tiny(), &["robotiq_2f85", "barrett"][..])] {
+        let f = fam(names);
+        let d = data(&f, &recipe);
+        let dev = train::device(recipe.device).unwrap();
+        let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+        let model = recipe.model.init_seeded(&shapes, 5, &dev).map(&mut Jitter(rand_chacha::ChaCha8Rng::seed_from_u64(9), 0.3));
+        for (body, bd) in d.iter().enumerate() {
+            let kernel = DecoderKernel::new(&model.decoder, &model.heads[body]).unwrap();
+            let examples: Vec<_> = (0..12u64).map(|i| bd.sampler.example(31, i, &mut kite_core::synth::Scratch::default())).collect();
+            let sets: Vec<Vec<[f64; 6]>> = examples.iter().map(|e| e.contacts[..e.k].to_vec()).collect();
+            let zs = encode_sets(&model, &sets, &dev);
+            let (mut worst, mut largest) = (0.0f32, 0.0f32);
+            for (e, z) in examples.iter().zip(&zs) {
+                let inputs = bd.decoder_inputs(&[&e.q_init]);
+                let zt = burn::tensor::Tensor::<2>::from_data(burn::tensor::TensorData::new(z.clone(), [1, z.len()]), &dev);
+                let want: Vec<f32> = model.decode(body, zt, train::decoder_tensors(&inputs, &dev)).into_data().try_to_vec::<f32>().unwrap();
+                let got = kernel.forward(z, &inputs);
+                assert_eq!(got.len(), want.len());
+                for (g, w) in got.iter().zip(&want) {
+                    worst = worst.max((g - w).abs());
+                    largest = largest.max(w.abs());
+                }
+            }
+            let name = &bd.body.model.name;
+            assert!(largest > 0.05, "{name}: the jittered decoder's residuals are all near zero ({largest}); the comparison would be empty");
+            assert!(worst <= 2e-4 * (1.0 + largest), "{name}: the single-example decoder differs from burn's forward by {worst} (largest residual {largest})");
+            eprintln!("{name}: max |kernel - burn| {worst:.2e}, largest residual {largest:.3}");
+        }
+    }
+}

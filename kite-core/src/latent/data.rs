@@ -316,7 +316,16 @@ impl<'a> BodyData<'a> {
         let mut d = DecoderInputs::new(qs.len(), self.tokens.len(), self.dof(), self.coding.dim());
         d.attention_tokens = self.attention_tokens;
         let rows = d.rows_mut();
-        rows.into_par_iter().zip(qs.par_iter()).for_each_init(Vec::new, |poses, (row, q)| self.decoder_inputs_into(q, poses, row));
+        if qs.len() == 1 {
+            // One configuration (the runtime's case) on the calling thread: handing it to
+            // rayon's pool and waiting would cost a thread wake-up and two context switches.
+            let mut poses = Vec::new();
+            for (row, q) in rows.into_iter().zip(qs) {
+                self.decoder_inputs_into(q, &mut poses, row);
+            }
+        } else {
+            rows.into_par_iter().zip(qs.par_iter()).for_each_init(Vec::new, |poses, (row, q)| self.decoder_inputs_into(q, poses, row));
+        }
         d
     }
 

@@ -6,6 +6,7 @@
 pub mod curves;
 pub mod data;
 pub mod eval;
+pub mod kernel;
 pub mod model;
 pub mod recipe;
 pub mod refine;

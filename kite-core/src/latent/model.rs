@@ -231,38 +231,38 @@ pub struct Encoder {
 
 #[derive(Module, Debug)]
 pub struct SharedDecoder {
-    octaves: usize,
-    unpack: Linear,
-    log_sigma: Param<Tensor<1>>,
-    log_damping: Param<Tensor<1>>,
-    step_gain: Param<Tensor<1>>,
-    cg_iterations: usize,
-    assignment_weight: f32,
+    pub(super) octaves: usize,
+    pub(super) unpack: Linear,
+    pub(super) log_sigma: Param<Tensor<1>>,
+    pub(super) log_damping: Param<Tensor<1>>,
+    pub(super) step_gain: Param<Tensor<1>>,
+    pub(super) cg_iterations: usize,
+    pub(super) assignment_weight: f32,
     /// 1 / (2 sigma^2) of the assignment in scaled position units (0: the correspondence's).
-    assignment_inv_two_s2: f32,
-    normal_gain: Param<Tensor<1>>,
-    null_logit: Param<Tensor<1>>,
-    geo_in: Linear,
-    geo_hidden: Linear,
-    step_refine: Linear,
-    token_embed: Linear,
-    cross: TransformerDecoder,
-    mlp_in: Linear,
-    mlp_hidden: Linear,
-    act: Gelu,
-    queries: usize,
-    anchors: usize,
-    d_model: usize,
+    pub(super) assignment_inv_two_s2: f32,
+    pub(super) normal_gain: Param<Tensor<1>>,
+    pub(super) null_logit: Param<Tensor<1>>,
+    pub(super) geo_in: Linear,
+    pub(super) geo_hidden: Linear,
+    pub(super) step_refine: Linear,
+    pub(super) token_embed: Linear,
+    pub(super) cross: TransformerDecoder,
+    pub(super) mlp_in: Linear,
+    pub(super) mlp_hidden: Linear,
+    pub(super) act: Gelu,
+    pub(super) queries: usize,
+    pub(super) anchors: usize,
+    pub(super) d_model: usize,
     /// The contact refinement after the decoder ([`ModelConfig::refinement`]; not a parameter).
     #[module(skip)]
-    refinement: super::refine::Refinement,
+    pub(super) refinement: super::refine::Refinement,
 }
 
 /// The action-space projectors of one body.
 #[derive(Module, Debug)]
 pub struct BodyHead {
-    q_in: Linear,
-    q_out: Linear,
+    pub(super) q_in: Linear,
+    pub(super) q_out: Linear,
 }
 
 #[derive(Module, Debug)]

@@ -14,8 +14,9 @@ use super::PluginError;
 use crate::embodiment::{rotation_from_6d, BaseKind, Embodiment, FLOATING_BASE_DOF};
 use crate::geometry::Template;
 use crate::latent::data::{Batch, BodyData};
+use crate::latent::kernel::DecoderKernel;
 use crate::latent::model::LatentModel;
-use crate::latent::train::{decoder_tensors, Checkpoint};
+use crate::latent::train::Checkpoint;
 use crate::synth::{CONTACT_FEATURES, K_MAX};
 
 /// One body's decoder, ready to run.
@@ -23,6 +24,8 @@ pub struct RuntimeDecoder {
     /// Borrows `*body` and `*template`; dropped first (see `Drop`).
     data: std::mem::ManuallyDrop<BodyData<'static>>,
     model: LatentModel,
+    /// The decoder for one (z, q) without burn's per-operation cost (see [`crate::latent::kernel`]).
+    kernel: DecoderKernel,
     device: Device,
     /// Owned, from `Box::into_raw`; freed in `Drop` after `data`.
     template: *mut Template,
@@ -52,14 +55,15 @@ fn err(m: impl std::fmt::Display) -> PluginError {
 }
 
 impl RuntimeDecoder {
-    fn assemble(body: Embodiment, template: Template, model: LatentModel, meta: BundleMeta) -> RuntimeDecoder {
+    fn assemble(body: Embodiment, template: Template, model: LatentModel, meta: BundleMeta) -> Result<RuntimeDecoder, PluginError> {
+        let kernel = DecoderKernel::new(&model.decoder, &model.heads[0]).map_err(err)?;
         let body = Box::into_raw(Box::new(body));
         let template = Box::into_raw(Box::new(template));
         // SAFETY: the allocations are never moved, mutated or freed while `data`
         // lives (`Drop` drops `data` first); only shared references are made.
         let (b, t): (&'static Embodiment, &'static Template) = unsafe { (&*body, &*template) };
         let data = std::mem::ManuallyDrop::new(BodyData::new(b, t, &meta.model, meta.seed));
-        RuntimeDecoder { data, model, device: Device::flex(), template, body, meta }
+        Ok(RuntimeDecoder { data, model, kernel, device: Device::flex(), template, body, meta })
     }
 
     /// The decoder of body `yaml` from a latent checkpoint directory (its family must contain the body).
@@ -126,7 +130,7 @@ impl RuntimeDecoder {
             family: info.family.iter().map(|m| m.name.clone()).collect(),
             latent_step: info.step,
         };
-        Ok(Self::assemble(body, template, model, meta))
+        Self::assemble(body, template, model, meta)
     }
 
     /// The payload of a plugin for this decoder (see [`super::bundle`]).
@@ -190,7 +194,7 @@ impl RuntimeDecoder {
         if !res.errors.is_empty() || !res.missing.is_empty() {
             return Err(err(format!("plugin payload: decoder weights do not fit ({} errors, {} missing)", res.errors.len(), res.missing.len())));
         }
-        Ok(Self::assemble(body, template, model, bundle.meta))
+        Self::assemble(body, template, model, bundle.meta)
     }
 
     pub fn dof(&self) -> usize {
@@ -212,6 +216,20 @@ impl RuntimeDecoder {
 
     /// q_goal = g(z, q_init) (the body's layout; joints clamped to their limits).
     pub fn decode(&self, z: &[f32], q_init: &[f64]) -> Result<Vec<f64>, PluginError> {
+        self.decode_with(z, q_init, &|inputs| Ok(self.kernel.forward(z, inputs)))
+    }
+
+    /// [`Self::decode`] through burn's forward for a batch of one instead of
+    /// the single-example decoder: the reference of `kite bench plugin`.
+    pub fn decode_reference(&self, z: &[f32], q_init: &[f64]) -> Result<Vec<f64>, PluginError> {
+        self.decode_with(z, q_init, &|inputs| {
+            let zt = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device);
+            let res = self.model.decode(0, zt, crate::latent::train::decoder_tensors(inputs, &self.device));
+            res.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))
+        })
+    }
+
+    fn decode_with(&self, z: &[f32], q_init: &[f64], network: &dyn Fn(&crate::latent::data::DecoderInputs) -> Result<Vec<f32>, PluginError>) -> Result<Vec<f64>, PluginError> {
         if z.len() != self.z_dim() {
             return Err(err(format!("z has {} values; this decoder's latent space has {}", z.len(), self.z_dim())));
         }
@@ -234,9 +252,7 @@ impl RuntimeDecoder {
             let _ = rotation_from_6d(r);
         }
         let inputs = self.data.decoder_inputs(&[q_init]);
-        let zt = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device);
-        let res = self.model.decode(0, zt, decoder_tensors(&inputs, &self.device));
-        let pred: Vec<f32> = res.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))?;
+        let pred = network(&inputs)?;
         if pred.iter().any(|v| !v.is_finite()) {
             return Err(err("the decoder produced a non-finite value"));
         }
