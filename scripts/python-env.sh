@@ -1,14 +1,22 @@
 #!/usr/bin/env bash
-# Create (idempotently) the project's Python virtual environment at <repo>/.venv and install
-# scripts/requirements.txt into it. Quiet when the environment is already up to date.
+# Create (idempotently) one of the project's Python virtual environments and install its
+# pinned requirements into it. Quiet when the environment is already up to date.
 #
-# Usage: scripts/python-env.sh            # then use .venv/bin/python
+# Usage: scripts/python-env.sh            # .venv: scripts/requirements.txt (pinocchio, numpy)
+#        scripts/python-env.sh torch      # .venv-torch: scripts/torch-requirements.txt (PyTorch,
+#                                         # the reference of `kite bench plugin --python`; ~7 GB,
+#                                         # since PyPI's Linux wheel brings the CUDA runtime)
 #        PYTHON=python3.11 scripts/python-env.sh
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-REQ="$ROOT/scripts/requirements.txt"
-VENV="$ROOT/.venv"
+case "${1:-}" in
+    "") REQ="$ROOT/scripts/requirements.txt"; VENV="$ROOT/.venv"; CHECK="import pinocchio, numpy"
+        VERSIONS='import pinocchio, numpy; print("pinocchio", pinocchio.__version__, "numpy", numpy.__version__)' ;;
+    torch) REQ="$ROOT/scripts/torch-requirements.txt"; VENV="$ROOT/.venv-torch"; CHECK="import torch, safetensors"
+        VERSIONS='import torch; print("torch", torch.__version__)' ;;
+    *) echo "python-env.sh: error: unknown environment '$1' (expected nothing or 'torch')" >&2; exit 1 ;;
+esac
 STAMP="$VENV/.kite-requirements.sha256"
 PYTHON="${PYTHON:-python3}"
 
@@ -33,9 +41,9 @@ echo "python-env.sh: installing $(basename "$REQ") into $VENV"
     || die "could not upgrade pip in $VENV"
 "$VENV/bin/python" -m pip install --disable-pip-version-check -q -r "$REQ" \
     || die "pip install -r $REQ failed"
-"$VENV/bin/python" -c "import pinocchio, numpy" \
+"$VENV/bin/python" -c "$CHECK" \
     || die "installed packages do not import"
 
 rm -f "$STAMP"
 printf '%s\n' "$WANT" > "$STAMP"
-echo "python-env.sh: ready ($("$VENV/bin/python" -c 'import pinocchio, numpy; print("pinocchio", pinocchio.__version__, "numpy", numpy.__version__)'))"
+echo "python-env.sh: ready ($("$VENV/bin/python" -c "$VERSIONS"))"

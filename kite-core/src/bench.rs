@@ -309,11 +309,26 @@ pub struct LatentBenchReport {
     /// Of `decode_one_us`, the decoder's inputs (FK, body tokens, their Jacobian), microseconds.
     pub decode_inputs_us: f64,
     pub decode_one_body: String,
+    /// Training on fixed batches beside PyTorch, when a Python was given.
+    pub torch: Option<TorchTraining>,
+}
+
+/// One fixed training batch per body (the recipe's batch size), the same
+/// weights: training steps (forward, backward, Adam) per second in KITE and in
+/// PyTorch on all cores, and the loss of Eq. 5 each computes before any step
+/// (the two should agree: the same network).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TorchTraining {
+    pub version: String,
+    pub kite_steps_per_s: f64,
+    pub torch_steps_per_s: f64,
+    pub kite_initial_loss: f64,
+    pub torch_initial_loss: f64,
 }
 
 /// Training steps per second with a recipe's model and batch (on-the-fly data included), and the
 /// latency of decoding one (z, q_init) on one thread (token FK included).
-pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps: u64) -> anyhow::Result<LatentBenchReport> {
+pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps: u64, torch: Option<(&Path, &Path)>) -> anyhow::Result<LatentBenchReport> {
     use crate::geometry::{default_cache_dir, Template};
     use crate::latent::data::BodyData;
         use crate::latent::train::{self, Start};
@@ -340,6 +355,10 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
     let last = data.iter().position(|d| d.body.model.name == "wuji").unwrap_or(data.len() - 1);
     let d = &data[last];
     let dev = train::device(r.device)?;
+    let torch = match torch {
+        Some((python, script)) => Some(torch_training(python, script, &model, &data, &r, steps)?),
+        None => None,
+    };
     let model = burn::module::Module::valid(&model);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let examples: Vec<_> = (0..200u64).map(|i| d.sampler.example(99, i, &mut crate::synth::Scratch::default())).collect();
@@ -415,7 +434,95 @@ pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps:
         kernel_max_abs_diff,
         decode_inputs_us: inputs_us,
         decode_one_body: d.body.model.name.clone(),
+        torch,
     })
+}
+
+/// Untimed first steps of each side's fixed-batch training (allocator and cache warm-up);
+/// `scripts/torch_latent_reference.py` skips as many.
+const TORCH_WARMUP_STEPS: u64 = 2;
+
+/// Training on fixed batches, KITE (burn) beside PyTorch: see [`TorchTraining`].
+fn torch_training(
+    python: &Path,
+    script: &Path,
+    model: &crate::latent::model::LatentModel,
+    data: &[crate::latent::data::BodyData],
+    r: &crate::latent::recipe::Recipe,
+    steps: u64,
+) -> anyhow::Result<TorchTraining> {
+    use crate::latent::train;
+    use burn::module::Module;
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+    use safetensors::tensor::{Dtype, TensorView};
+    if r.model.anchors != crate::latent::model::AnchorMode::SortedContacts {
+        anyhow::bail!("the PyTorch reference implements the sorted-contact anchors only; recipe `{}` uses learnt pointers", r.name);
+    }
+    let dir = tempfile::tempdir()?;
+    let mut store = SafetensorsStore::from_file(dir.path().join("model.safetensors")).overwrite(true);
+    model.valid().save_into(&mut store).map_err(|e| anyhow::anyhow!("saving the weights for the PyTorch reference: {e}"))?;
+    let b = r.train.batch_per_body;
+    let batches: Vec<crate::latent::data::Batch> = data.iter().map(|d| d.training_batch(0, b)).collect();
+    let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
+    for (e, bt) in batches.iter().enumerate() {
+        let (n, t, i) = (bt.n, bt.tokens_per_body, &bt.decoder);
+        let tf = crate::geometry::tokens::TOKEN_FEATURES;
+        let pad: Vec<f32> = bt.pad.iter().map(|&p| f32::from(u8::from(p))).collect();
+        for (name, v, shape) in [
+            ("contacts", &bt.contacts, vec![n, crate::synth::K_MAX, crate::synth::CONTACT_FEATURES]),
+            ("pad", &pad, vec![n, crate::synth::K_MAX]),
+            ("tokens", &i.tokens, vec![n, t, tf]),
+            ("normals", &i.token_normals, vec![n, t, 3]),
+            ("tokens_body", &i.tokens_body, vec![n, t, tf]),
+            ("base_rotation", &i.base_rotation, vec![n, 3, 3]),
+            ("q_norm", &i.q_init_norm, vec![n, i.dof]),
+            ("jacobian", &i.jacobian, vec![n, 3 * t, i.out_dim]),
+            ("target", &bt.target, vec![n, bt.out_dim]),
+        ] {
+            tensors.push((format!("b{e}.{name}"), le_bytes(v), shape));
+        }
+    }
+    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, v, sh)| Ok((k.as_str(), TensorView::new(Dtype::F32, sh.clone(), v)?))).collect::<anyhow::Result<_>>()?;
+    safetensors::serialize_to_file(views, None, &dir.path().join("inputs.safetensors"))?;
+    let mut cfg = r.model.reference_config(data[0].attention_tokens);
+    cfg["bodies"] = data.len().into();
+    cfg["lr"] = r.train.lr.into();
+    cfg["weight_decay"] = r.train.weight_decay.into();
+    std::fs::write(dir.path().join("config.json"), serde_json::to_string(&cfg)?)?;
+
+    // KITE: the same steps (forward, backward, Adam at the recipe's lr) on the same batches.
+    let dev = train::device(r.device)?.autodiff();
+    let uploads: Vec<_> = batches.iter().map(|bt| train::batch_tensors(bt, &dev)).collect();
+    let loss_of = |m: &crate::latent::model::LatentModel| {
+        let mut total: Option<burn::tensor::Tensor<1>> = None;
+        for (e, (c, p, inputs, g)) in uploads.iter().enumerate() {
+            let inputs = crate::latent::model::DecoderTensors { tokens: inputs.tokens.clone(), normals: inputs.normals.clone(), tokens_body: inputs.tokens_body.clone(), base_rotation: inputs.base_rotation.clone(), q_norm: inputs.q_norm.clone(), jacobian: inputs.jacobian.clone(), attention_tokens: inputs.attention_tokens };
+            let l = (m.decode(e, m.encode(c.clone(), p.clone()), inputs) - g.clone()).powi_scalar(2).mean();
+            total = Some(match total {
+                None => l,
+                Some(x) => x + l,
+            });
+        }
+        total.expect("a family has at least one body")
+    };
+    let mut m = model.clone();
+    let initial_loss = loss_of(&m).into_scalar::<f32>() as f64;
+    let mut optimizer = AdamConfig::new().with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(r.train.weight_decay as f32))).init();
+    let mut t = Instant::now();
+    for step in 0..TORCH_WARMUP_STEPS + steps {
+        if step == TORCH_WARMUP_STEPS {
+            t = Instant::now();
+        }
+        let l = loss_of(&m);
+        let grads = GradientsParams::from_grads(l.backward(), &m);
+        m = optimizer.step(r.train.lr, m, grads);
+    }
+    let kite_steps_per_s = steps as f64 / t.elapsed().as_secs_f64();
+
+    let (v, version) = run_torch_reference(python, script, dir.path(), &["--train", &steps.to_string()])?;
+    let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow::anyhow!("the PyTorch reference's output lacks `{k}`: {v}"));
+    Ok(TorchTraining { version, kite_steps_per_s, torch_steps_per_s: num("steps_per_s")?, kite_initial_loss: initial_loss, torch_initial_loss: num("initial_loss")? })
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -429,6 +536,19 @@ pub struct PluginBenchReport {
     /// The same decoder through burn's forward for a batch of one (the reference).
     pub burn_us: f64,
     /// Largest |q_goal (runtime) - q_goal (burn's forward)| over the calls, in the slots' units.
+    pub max_abs_diff: f64,
+    /// The single-example decoder's network alone, its inputs computed beforehand.
+    pub network_us: f64,
+    /// The same network in PyTorch on one thread, when a Python was given.
+    pub torch: Option<TorchReference>,
+}
+
+/// `scripts/torch_latent_reference.py`'s figures.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TorchReference {
+    pub version: String,
+    pub us_per_call: f64,
+    /// Largest |PyTorch residual - burn residual| over the calls (residual coordinates).
     pub max_abs_diff: f64,
 }
 
@@ -445,7 +565,7 @@ fn pin_to_one_core() {
 /// Decode latency through a plugin on one core, beside the in-process decoder
 /// rebuilt from the same plugin's payload (the same computation without the C
 /// ABI) and beside that decoder through burn's forward (the reference).
-pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBenchReport> {
+pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Path)>) -> anyhow::Result<PluginBenchReport> {
     use crate::plugin::bundle::{unseal, Bundle};
     use crate::plugin::loader::Plugin;
     use crate::plugin::runtime::RuntimeDecoder;
@@ -484,7 +604,91 @@ pub fn plugin(file: &Path, body: &Path, calls: usize) -> anyhow::Result<PluginBe
         let (a, b) = (local.decode(z, q)?, local.decode_reference(z, q)?);
         max_abs_diff = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(max_abs_diff, f64::max);
     }
-    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us, burn_us, max_abs_diff })
+    // The network alone, on inputs computed beforehand (what the PyTorch reference times too).
+    let inputs: Vec<_> = cases.iter().map(|(_, q)| local.body_data().decoder_inputs(&[q])).collect();
+    let mut network_us = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        for ((z, _), inp) in cases.iter().zip(&inputs) {
+            std::hint::black_box(local.kernel().forward(z, inp));
+        }
+        network_us = network_us.min(t.elapsed().as_secs_f64() * 1e6 / cases.len() as f64);
+    }
+    let torch = match torch {
+        Some((python, script)) => Some(torch_reference(python, script, &payload_model(payload)?, &local, &cases, &inputs)?),
+        None => None,
+    };
+    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us, burn_us, max_abs_diff, network_us, torch })
+}
+
+/// The decoder weights (safetensors bytes) of a plugin payload.
+fn payload_model(payload: &[u8]) -> anyhow::Result<Vec<u8>> {
+    Ok(crate::plugin::bundle::Bundle::from_bytes(payload)?.model)
+}
+
+/// Runs `scripts/torch_latent_reference.py` on the plugin's weights, the
+/// cases' decoder inputs and burn's residuals for them (written to a temporary
+/// directory, removed after).
+fn torch_reference(
+    python: &Path,
+    script: &Path,
+    model: &[u8],
+    decoder: &crate::plugin::runtime::RuntimeDecoder,
+    cases: &[(Vec<f32>, Vec<f64>)],
+    inputs: &[crate::latent::data::DecoderInputs],
+) -> anyhow::Result<TorchReference> {
+    use safetensors::tensor::{Dtype, TensorView};
+    let dir = tempfile::tempdir()?;
+    std::fs::write(dir.path().join("model.safetensors"), model)?;
+    let first = inputs.first().ok_or_else(|| anyhow::anyhow!("no cases to time"))?;
+    let n = cases.len();
+    let (t, od) = (first.tokens_per_body, first.out_dim);
+    let cat = |f: &dyn Fn(&crate::latent::data::DecoderInputs) -> &[f32]| -> Vec<u8> { inputs.iter().flat_map(|i| f(i).iter().flat_map(|v| v.to_le_bytes())).collect() };
+    let mut residual = Vec::with_capacity(n * od * 4);
+    for ((z, _), inp) in cases.iter().zip(inputs) {
+        residual.extend(decoder.reference_residual(z, inp)?.iter().flat_map(|v| v.to_le_bytes()));
+    }
+    let z: Vec<u8> = cases.iter().flat_map(|(z, _)| z.iter().flat_map(|v| v.to_le_bytes())).collect();
+    let tf = crate::geometry::tokens::TOKEN_FEATURES;
+    let tensors: Vec<(&str, Vec<u8>, Vec<usize>)> = vec![
+        ("z", z, vec![n, cases[0].0.len()]),
+        ("tokens", cat(&|i| &i.tokens), vec![n, t, tf]),
+        ("normals", cat(&|i| &i.token_normals), vec![n, t, 3]),
+        ("tokens_body", cat(&|i| &i.tokens_body), vec![n, t, tf]),
+        ("base_rotation", cat(&|i| &i.base_rotation), vec![n, 3, 3]),
+        ("q_norm", cat(&|i| &i.q_init_norm), vec![n, first.dof]),
+        ("jacobian", cat(&|i| &i.jacobian), vec![n, 3 * t, od]),
+        ("burn_residual", residual, vec![n, od]),
+    ];
+    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, b, s)| Ok((*k, TensorView::new(Dtype::F32, s.clone(), b)?))).collect::<anyhow::Result<_>>()?;
+    safetensors::serialize_to_file(views, None, &dir.path().join("inputs.safetensors"))?;
+    std::fs::write(dir.path().join("config.json"), serde_json::to_string(&decoder.meta.model.reference_config(first.attention_tokens))?)?;
+    let (v, version) = run_torch_reference(python, script, dir.path(), &[])?;
+    let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow::anyhow!("the PyTorch reference's output lacks `{k}`: {v}"));
+    Ok(TorchReference { version, us_per_call: num("us_per_call")?, max_abs_diff: num("max_abs_diff")? })
+}
+
+/// Runs `script DIR extra...` and returns its last JSON line and the PyTorch version it names.
+fn run_torch_reference(python: &Path, script: &Path, dir: &Path, extra: &[&str]) -> anyhow::Result<(serde_json::Value, String)> {
+    let o = Command::new(python)
+        .arg(script)
+        .arg(dir)
+        .args(extra)
+        .output()
+        .map_err(|e| anyhow::anyhow!("cannot run {} {}: {e}", python.display(), script.display()))?;
+    if !o.status.success() {
+        anyhow::bail!("the PyTorch reference failed ({}): {}", o.status, String::from_utf8_lossy(&o.stderr).trim());
+    }
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
+    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| anyhow::anyhow!("the PyTorch reference printed no JSON line ({e}): {text}"))?;
+    let version = v.get("torch").and_then(|x| x.as_str()).unwrap_or("?").to_string();
+    Ok((v, version))
+}
+
+/// f32 values as little-endian bytes (a safetensors payload).
+fn le_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// Latency statistics of one kind of policy decision step, milliseconds.

@@ -436,17 +436,23 @@ enum BenchCmd {
         #[arg(long, default_value_t = 20)]
         demos: usize,
     },
-    /// Decode latency through a plugin on one core, beside the in-process decoder in the same run.
+    /// Decode latency through a plugin on one core, beside the in-process decoder and burn's forward (the reference) in the same run.
     Plugin {
         file: PathBuf,
         #[arg(long)]
         body: PathBuf,
         #[arg(long, default_value_t = 200)]
         calls: usize,
+        /// A Python with PyTorch (`scripts/python-env.sh torch` makes .venv-torch/bin/python): also time
+        /// the same network in PyTorch on one CPU thread, on the same weights and inputs.
+        #[arg(long)]
+        python: Option<PathBuf>,
+        #[arg(long, default_value = "scripts/torch_latent_reference.py")]
+        reference_script: PathBuf,
         #[arg(long)]
         json: bool,
     },
-    /// Latent-space training steps per second and the decoder's latency for one (z, q) on one thread.
+    /// Latent-space training steps per second and the decoder's latency for one (z, q) on one thread, beside burn's forward (the reference).
     Latent {
         /// Recipe YAML (default: the embedded default recipe).
         #[arg(long)]
@@ -454,6 +460,12 @@ enum BenchCmd {
         /// Timed training steps.
         #[arg(long, default_value_t = 30)]
         steps: u64,
+        /// A Python with PyTorch (`scripts/python-env.sh torch` makes .venv-torch/bin/python): also
+        /// time training steps of the same networks in PyTorch, on the same weights and batches.
+        #[arg(long)]
+        python: Option<PathBuf>,
+        #[arg(long, default_value = "scripts/torch_latent_reference.py")]
+        reference_script: PathBuf,
         #[arg(long)]
         json: bool,
     },
@@ -705,8 +717,8 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&out)?);
             Ok(())
         }
-        Cmd::Bench { which: BenchCmd::Plugin { file, body, calls, json } } => {
-            let r = bench::plugin(&file, &body, calls)?;
+        Cmd::Bench { which: BenchCmd::Plugin { file, body, calls, python, reference_script, json } } => {
+            let r = bench::plugin(&file, &body, calls, python.as_deref().map(|p| (p, reference_script.as_path())))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
@@ -715,6 +727,18 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
                 println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
                 println!("  reference, burn's forward:  {:>8.1} us per call (ratio in-process / burn {:.2}; largest |dq| {:.1e})", r.burn_us, r.in_process_us / r.burn_us, r.max_abs_diff);
+                println!("  the network alone (inputs computed beforehand):");
+                println!("    single-example decoder:   {:>8.1} us per call", r.network_us);
+                match &r.torch {
+                    Some(t) => println!(
+                        "    PyTorch {} on one thread: {:>8.1} us per call (ratio KITE / PyTorch {:.2}; largest |residual difference| from burn {:.1e})",
+                        t.version,
+                        t.us_per_call,
+                        r.network_us / t.us_per_call,
+                        t.max_abs_diff
+                    ),
+                    None => println!("    (no PyTorch reference: pass --python .venv-torch/bin/python after scripts/python-env.sh torch)"),
+                }
             }
             Ok(())
         }
@@ -758,11 +782,11 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Bench { which: BenchCmd::Latent { recipe, steps, json } } => {
+        Cmd::Bench { which: BenchCmd::Latent { recipe, steps, python, reference_script, json } } => {
             use kite_core::latent::recipe::Recipe;
             let (r, dir) = Recipe::load_or_default(recipe.as_deref())?;
             let fam: Vec<PathBuf> = r.family.iter().map(|f| dir.join(f)).collect();
-            let rep = bench::latent(&r, &fam, steps.max(1))?;
+            let rep = bench::latent(&r, &fam, steps.max(1), python.as_deref().map(|p| (p, reference_script.as_path())))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep)?);
             } else {
@@ -775,6 +799,20 @@ fn run(cmd: Cmd) -> Result<()> {
                     rep.decode_one_us / rep.decode_burn_us,
                     rep.kernel_max_abs_diff
                 );
+                match &rep.torch {
+                    Some(t) => {
+                        println!("  training on fixed batches (no synthesis), same weights, {} threads:", rayon::current_num_threads());
+                        println!("    KITE (burn):        {:>6.2} steps/s (loss before the first step {:.6})", t.kite_steps_per_s, t.kite_initial_loss);
+                        println!(
+                            "    PyTorch {}: {:>6.2} steps/s (loss before the first step {:.6}); ratio KITE / PyTorch {:.2}",
+                            t.version,
+                            t.torch_steps_per_s,
+                            t.torch_initial_loss,
+                            t.kite_steps_per_s / t.torch_steps_per_s
+                        );
+                    }
+                    None => println!("  (no PyTorch reference: pass --python .venv-torch/bin/python after scripts/python-env.sh torch)"),
+                }
             }
             Ok(())
         }

@@ -371,6 +371,38 @@ impl ModelConfig {
         }
     }
 
+    /// 1 / (2 sigma^2) of the anchor assignment in scaled position units (0: the correspondence's).
+    fn assignment_inv_two_s2(&self) -> f32 {
+        if self.anchor_assignment_sigma_m > 0.0 {
+            (0.5 / (self.anchor_assignment_sigma_m / POSITION_SCALE_M as f64).powi(2)) as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// The settings a reference implementation outside Rust needs
+    /// (`scripts/torch_latent_reference.py`), for `attention_tokens` body tokens in the cross-attention.
+    pub fn reference_config(&self, attention_tokens: usize) -> serde_json::Value {
+        serde_json::json!({
+            "d_model": self.d_model,
+            "heads": self.heads,
+            "d_ff": self.d_ff,
+            "encoder_layers": self.encoder_layers,
+            "decoder_layers": self.decoder_layers,
+            "readout_tokens": self.readout_tokens,
+            "sorted_anchors": self.anchors == AnchorMode::SortedContacts,
+            "queries": self.queries,
+            "anchors_per_query": self.anchors_per_query,
+            "octaves": self.fourier_octaves,
+            "cg_iterations": self.kinematic_step_iterations,
+            "assignment_weight": self.anchor_assignment_weight as f32,
+            "assignment_inv_two_s2": self.assignment_inv_two_s2(),
+            "attention_tokens": attention_tokens,
+            "position_scale_m": POSITION_SCALE_M,
+            "sd_translation_m": SD_TRANSLATION_M,
+        })
+    }
+
     fn init_decoder(&self, device: &Device) -> SharedDecoder {
         let d = self.d_model;
         SharedDecoder {
@@ -385,11 +417,7 @@ impl ModelConfig {
             step_gain: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![1.0f32], [1]), device)),
             cg_iterations: self.kinematic_step_iterations,
             assignment_weight: self.anchor_assignment_weight as f32,
-            assignment_inv_two_s2: if self.anchor_assignment_sigma_m > 0.0 {
-                (0.5 / (self.anchor_assignment_sigma_m / POSITION_SCALE_M as f64).powi(2)) as f32
-            } else {
-                0.0
-            },
+            assignment_inv_two_s2: self.assignment_inv_two_s2(),
             null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
             geo_in: LinearConfig::new(GEO_FEATURES + TOKEN_FEATURES, self.token_hidden).init(device),
             geo_hidden: LinearConfig::new(self.token_hidden, d).init(device),

@@ -222,12 +222,21 @@ impl RuntimeDecoder {
     /// [`Self::decode`] through burn's forward for a batch of one instead of
     /// the single-example decoder: the reference of `kite bench plugin`.
     pub fn decode_reference(&self, z: &[f32], q_init: &[f64]) -> Result<Vec<f64>, PluginError> {
-        self.decode_with(z, q_init, &|inputs| {
-            let zt = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device);
-            let res = self.model.decode(0, zt, crate::latent::train::decoder_tensors(inputs, &self.device));
-            res.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))
-        })
+        self.decode_with(z, q_init, &|inputs| self.reference_residual(z, inputs))
     }
+
+    /// burn's residual for `z` and one configuration's inputs (`inputs.n == 1`).
+    pub fn reference_residual(&self, z: &[f32], inputs: &crate::latent::data::DecoderInputs) -> Result<Vec<f32>, PluginError> {
+        let zt = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device);
+        let res = self.model.decode(0, zt, crate::latent::train::decoder_tensors(inputs, &self.device));
+        res.into_data().try_to_vec::<f32>().map_err(|e| err(format!("{e:?}")))
+    }
+
+    /// The single-example decoder (the network of [`Self::decode`]).
+    pub fn kernel(&self) -> &DecoderKernel {
+        &self.kernel
+    }
+
 
     fn decode_with(&self, z: &[f32], q_init: &[f64], network: &dyn Fn(&crate::latent::data::DecoderInputs) -> Result<Vec<f32>, PluginError>) -> Result<Vec<f64>, PluginError> {
         if z.len() != self.z_dim() {
