@@ -9,7 +9,13 @@
 //! vectorises, and nothing is allocated per operation beyond its output. The
 //! runtime decodes with this ([`crate::plugin::runtime::RuntimeDecoder::decode`]);
 //! training, batched evaluation and the references of `kite bench latent` and
-//! `kite bench plugin` keep burn's forward. `tests/latent.rs` checks that the two agree on every body.
+//! `kite bench plugin` keep burn's forward. `tests/latent.rs` checks that the
+//! two agree (to float rounding: the order of the sums differs).
+//!
+//! The products use fused multiply-adds where the CPU has them (detected at
+//! run time, like burn's own matrix products), so two CPUs of different kinds
+//! may round the last bits differently; on one machine the result is the same
+//! on every call.
 
 use burn::nn::{LayerNorm, Linear};
 
@@ -602,5 +608,45 @@ impl DecoderKernel {
 fn add(a: &mut [f32], b: &[f32]) {
     for (x, y) in a.iter_mut().zip(b) {
         *x += y;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blocked products (both code paths, every remainder case) against the textbook triple loop.
+    #[test]
+    fn blocked_products_match_the_plain_definition() {
+        let value = |i: usize| ((i * 7919 % 1000) as f32 - 500.0) / 250.0;
+        for rows in [1, 2, 3, 5] {
+            for k in [1, 5, 16, 40] {
+                for n in [1, 7, 8, 26, 33, 64, 72] {
+                    let x: Vec<f32> = (0..rows * k).map(value).collect();
+                    let w: Vec<f32> = (0..k * n).map(|i| value(i + 13)).collect();
+                    let start: Vec<f32> = (0..rows * n).map(|i| value(i + 29)).collect();
+                    let mut want = start.clone();
+                    for r in 0..rows {
+                        for c in 0..n {
+                            for j in 0..k {
+                                want[r * n + c] += x[r * k + j] * w[j * n + c];
+                            }
+                        }
+                    }
+                    let mut plain = start.clone();
+                    matmul_acc_rows::<false>(&x, &w, &mut plain, k, n);
+                    let mut dispatched = start.clone();
+                    matmul_acc(&x, &w, &mut dispatched, k, n);
+                    for (name, got) in [("portable", &plain), ("dispatched", &dispatched)] {
+                        for (g, e) in got.iter().zip(&want) {
+                            assert!((g - e).abs() <= 1e-4 * (1.0 + e.abs()), "{name} rows {rows} k {k} n {n}: {g} vs {e}");
+                        }
+                    }
+                    let d = dot(&x[..k], &w[..k]);
+                    let e: f32 = x[..k].iter().zip(&w[..k]).map(|(a, b)| a * b).sum();
+                    assert!((d - e).abs() <= 1e-4 * (1.0 + e.abs()), "dot k {k}: {d} vs {e}");
+                }
+            }
+        }
     }
 }
