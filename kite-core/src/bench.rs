@@ -677,7 +677,9 @@ fn run_torch_reference(python: &Path, script: &Path, dir: &Path, extra: &[&str])
         .output()
         .map_err(|e| anyhow::anyhow!("cannot run {} {}: {e}", python.display(), script.display()))?;
     if !o.status.success() {
-        anyhow::bail!("the PyTorch reference failed ({}): {}", o.status, String::from_utf8_lossy(&o.stderr).trim());
+        let err = String::from_utf8_lossy(&o.stderr);
+        let hint = if err.contains("ModuleNotFoundError") { "\n(`bash scripts/python-env.sh torch` installs PyTorch into .venv-torch; pass --python .venv-torch/bin/python)" } else { "" };
+        anyhow::bail!("the PyTorch reference failed ({}): {}{hint}", o.status, err.trim());
     }
     let text = String::from_utf8_lossy(&o.stdout);
     let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
