@@ -1,7 +1,8 @@
 //! Stage 4: the shared latent intent space (paper Sec. 3.2-3.3, appendix
 //! A.1.2): the set encoder psi and the per-body decoders g^e in burn, joint
 //! training over a body family from synthesized pairs, checkpoints, extension
-//! to a new body, and decoder evaluation.
+//! to a new body, decoder evaluation, and the runtime's single-example decoder
+//! without burn ([`kernel`]).
 
 pub mod curves;
 pub mod data;
