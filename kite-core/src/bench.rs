@@ -327,7 +327,9 @@ pub struct TorchTraining {
 }
 
 /// Training steps per second with a recipe's model and batch (on-the-fly data included), and the
-/// latency of decoding one (z, q_init) on one thread (token FK included).
+/// latency of decoding one (z, q_init) on one thread (token FK included), the runtime's
+/// single-example decoder beside burn's forward. With `torch` (a Python with PyTorch and
+/// `scripts/torch_latent_reference.py`), also training on fixed batches beside PyTorch.
 pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps: u64, torch: Option<(&Path, &Path)>) -> anyhow::Result<LatentBenchReport> {
     use crate::geometry::{default_cache_dir, Template};
     use crate::latent::data::BodyData;
