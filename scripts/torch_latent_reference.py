@@ -55,6 +55,19 @@ def attention_into(mha, w, prefix):
         mha.out_proj.bias.copy_(w[f"{prefix}.output.bias"])
 
 
+def feed_forward_into(layer, w, prefix):
+    """burn's position-wise feed-forward block into a PyTorch Transformer layer's linear1, linear2."""
+    with torch.no_grad():
+        for dst, src in ((layer.linear1, "linear_inner"), (layer.linear2, "linear_outer")):
+            dst.weight.copy_(w[f"{prefix}.{src}.weight"].t())
+            dst.bias.copy_(w[f"{prefix}.{src}.bias"])
+
+
+def pre_norm_layer(kind, cfg):
+    """A PyTorch pre-norm Transformer layer of the recipe's width (dropout off, exact GELU)."""
+    return kind(cfg["d_model"], cfg["heads"], cfg["d_ff"], dropout=0.0, activation="gelu", layer_norm_eps=1e-5, batch_first=True, norm_first=True)
+
+
 def norm_into(ln, w, prefix):
     with torch.no_grad():
         ln.weight.copy_(w[prefix + ".gamma"])
@@ -65,7 +78,6 @@ class Decoder(torch.nn.Module):
     def __init__(self, w, cfg):
         super().__init__()
         self.cfg = cfg
-        d = cfg["d_model"]
         self.unpack = linear(w, "decoder.unpack")
         self.geo_in = linear(w, "decoder.geo_in")
         self.geo_hidden = linear(w, "decoder.geo_hidden")
@@ -77,9 +89,7 @@ class Decoder(torch.nn.Module):
             self.register_buffer(name, w["decoder." + name].clone())
         self.layers = torch.nn.ModuleList()
         for i in range(cfg["decoder_layers"]):
-            layer = torch.nn.TransformerDecoderLayer(
-                d, cfg["heads"], cfg["d_ff"], dropout=0.0, activation="gelu", layer_norm_eps=1e-5, batch_first=True, norm_first=True
-            )
+            layer = pre_norm_layer(torch.nn.TransformerDecoderLayer, cfg)
             p = f"decoder.cross.layers.{i}"
             attention_into(layer.self_attn, w, p + ".self_attn")
             attention_into(layer.multihead_attn, w, p + ".cross_attn")
@@ -88,11 +98,7 @@ class Decoder(torch.nn.Module):
             norm_into(layer.norm1, w, p + ".norm_3")
             norm_into(layer.norm2, w, p + ".norm_1")
             norm_into(layer.norm3, w, p + ".norm_2")
-            with torch.no_grad():
-                layer.linear1.weight.copy_(w[p + ".pwff.linear_inner.weight"].t())
-                layer.linear1.bias.copy_(w[p + ".pwff.linear_inner.bias"])
-                layer.linear2.weight.copy_(w[p + ".pwff.linear_outer.weight"].t())
-                layer.linear2.bias.copy_(w[p + ".pwff.linear_outer.bias"])
+            feed_forward_into(layer, w, p + ".pwff")
             self.layers.append(layer)
         octaves = cfg["octaves"]
         self.register_buffer("freqs", torch.tensor([math.pi * (1 << k) for k in range(octaves)], dtype=torch.float32))
@@ -189,19 +195,13 @@ class Encoder(torch.nn.Module):
         self.readout = torch.nn.Parameter(w["encoder.readout"].clone())
         self.layers = torch.nn.ModuleList()
         for i in range(cfg["encoder_layers"]):
-            layer = torch.nn.TransformerEncoderLayer(
-                d, cfg["heads"], cfg["d_ff"], dropout=0.0, activation="gelu", layer_norm_eps=1e-5, batch_first=True, norm_first=True
-            )
+            layer = pre_norm_layer(torch.nn.TransformerEncoderLayer, cfg)
             p = f"encoder.layers.layers.{i}"
             attention_into(layer.self_attn, w, p + ".mha")
             # burn's pre-norm encoder: norm_2 before attention, norm_1 before the feed-forward block.
             norm_into(layer.norm1, w, p + ".norm_2")
             norm_into(layer.norm2, w, p + ".norm_1")
-            with torch.no_grad():
-                layer.linear1.weight.copy_(w[p + ".pwff.linear_inner.weight"].t())
-                layer.linear1.bias.copy_(w[p + ".pwff.linear_inner.bias"])
-                layer.linear2.weight.copy_(w[p + ".pwff.linear_outer.weight"].t())
-                layer.linear2.bias.copy_(w[p + ".pwff.linear_outer.bias"])
+            feed_forward_into(layer, w, p + ".pwff")
             self.layers.append(layer)
         self.norm = torch.nn.LayerNorm(d, eps=1e-5)
         norm_into(self.norm, w, "encoder.norm")

@@ -457,7 +457,6 @@ fn torch_training(
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
     use burn::store::{ModuleSnapshot, SafetensorsStore};
-    use safetensors::tensor::{Dtype, TensorView};
     if r.model.anchors != crate::latent::model::AnchorMode::SortedContacts {
         anyhow::bail!("the PyTorch reference implements the sorted-contact anchors only; recipe `{}` uses learnt pointers", r.name);
     }
@@ -466,27 +465,16 @@ fn torch_training(
     model.valid().save_into(&mut store).map_err(|e| anyhow::anyhow!("saving the weights for the PyTorch reference: {e}"))?;
     let b = r.train.batch_per_body;
     let batches: Vec<crate::latent::data::Batch> = data.iter().map(|d| d.training_batch(0, b)).collect();
-    let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
+    let mut tensors = Vec::new();
     for (e, bt) in batches.iter().enumerate() {
-        let (n, t, i) = (bt.n, bt.tokens_per_body, &bt.decoder);
-        let tf = crate::geometry::tokens::TOKEN_FEATURES;
         let pad: Vec<f32> = bt.pad.iter().map(|&p| f32::from(u8::from(p))).collect();
-        for (name, v, shape) in [
-            ("contacts", &bt.contacts, vec![n, crate::synth::K_MAX, crate::synth::CONTACT_FEATURES]),
-            ("pad", &pad, vec![n, crate::synth::K_MAX]),
-            ("tokens", &i.tokens, vec![n, t, tf]),
-            ("normals", &i.token_normals, vec![n, t, 3]),
-            ("tokens_body", &i.tokens_body, vec![n, t, tf]),
-            ("base_rotation", &i.base_rotation, vec![n, 3, 3]),
-            ("q_norm", &i.q_init_norm, vec![n, i.dof]),
-            ("jacobian", &i.jacobian, vec![n, 3 * t, i.out_dim]),
-            ("target", &bt.target, vec![n, bt.out_dim]),
-        ] {
-            tensors.push((format!("b{e}.{name}"), le_bytes(v), shape));
-        }
+        let (k, f) = (crate::synth::K_MAX, crate::synth::CONTACT_FEATURES);
+        tensors.push((format!("b{e}.contacts"), le_bytes(&bt.contacts), vec![bt.n, k, f]));
+        tensors.push((format!("b{e}.pad"), le_bytes(&pad), vec![bt.n, k]));
+        tensors.extend(decoder_input_tensors(&format!("b{e}."), &[&bt.decoder]));
+        tensors.push((format!("b{e}.target"), le_bytes(&bt.target), vec![bt.n, bt.out_dim]));
     }
-    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, v, sh)| Ok((k.as_str(), TensorView::new(Dtype::F32, sh.clone(), v)?))).collect::<anyhow::Result<_>>()?;
-    safetensors::serialize_to_file(views, None, &dir.path().join("inputs.safetensors"))?;
+    write_f32_tensors(&dir.path().join("inputs.safetensors"), &tensors)?;
     let mut cfg = r.model.reference_config(data[0].attention_tokens);
     cfg["bodies"] = data.len().into();
     cfg["lr"] = r.train.lr.into();
@@ -639,31 +627,19 @@ fn torch_reference(
     cases: &[(Vec<f32>, Vec<f64>)],
     inputs: &[crate::latent::data::DecoderInputs],
 ) -> anyhow::Result<TorchReference> {
-    use safetensors::tensor::{Dtype, TensorView};
     let dir = tempfile::tempdir()?;
     std::fs::write(dir.path().join("model.safetensors"), model)?;
     let first = inputs.first().ok_or_else(|| anyhow::anyhow!("no cases to time"))?;
     let n = cases.len();
-    let (t, od) = (first.tokens_per_body, first.out_dim);
-    let cat = |f: &dyn Fn(&crate::latent::data::DecoderInputs) -> &[f32]| -> Vec<u8> { inputs.iter().flat_map(|i| f(i).iter().flat_map(|v| v.to_le_bytes())).collect() };
-    let mut residual = Vec::with_capacity(n * od * 4);
+    let mut residual = Vec::with_capacity(n * first.out_dim);
     for ((z, _), inp) in cases.iter().zip(inputs) {
-        residual.extend(decoder.reference_residual(z, inp)?.iter().flat_map(|v| v.to_le_bytes()));
+        residual.extend(decoder.reference_residual(z, inp)?);
     }
-    let z: Vec<u8> = cases.iter().flat_map(|(z, _)| z.iter().flat_map(|v| v.to_le_bytes())).collect();
-    let tf = crate::geometry::tokens::TOKEN_FEATURES;
-    let tensors: Vec<(&str, Vec<u8>, Vec<usize>)> = vec![
-        ("z", z, vec![n, cases[0].0.len()]),
-        ("tokens", cat(&|i| &i.tokens), vec![n, t, tf]),
-        ("normals", cat(&|i| &i.token_normals), vec![n, t, 3]),
-        ("tokens_body", cat(&|i| &i.tokens_body), vec![n, t, tf]),
-        ("base_rotation", cat(&|i| &i.base_rotation), vec![n, 3, 3]),
-        ("q_norm", cat(&|i| &i.q_init_norm), vec![n, first.dof]),
-        ("jacobian", cat(&|i| &i.jacobian), vec![n, 3 * t, od]),
-        ("burn_residual", residual, vec![n, od]),
-    ];
-    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, b, s)| Ok((*k, TensorView::new(Dtype::F32, s.clone(), b)?))).collect::<anyhow::Result<_>>()?;
-    safetensors::serialize_to_file(views, None, &dir.path().join("inputs.safetensors"))?;
+    let z: Vec<f32> = cases.iter().flat_map(|(z, _)| z.iter().copied()).collect();
+    let mut tensors = vec![("z".to_string(), le_bytes(&z), vec![n, cases[0].0.len()])];
+    tensors.extend(decoder_input_tensors("", &inputs.iter().collect::<Vec<_>>()));
+    tensors.push(("burn_residual".to_string(), le_bytes(&residual), vec![n, first.out_dim]));
+    write_f32_tensors(&dir.path().join("inputs.safetensors"), &tensors)?;
     std::fs::write(dir.path().join("config.json"), serde_json::to_string(&decoder.meta.model.reference_config(first.attention_tokens))?)?;
     let (v, version) = run_torch_reference(python, script, dir.path(), &[])?;
     let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow::anyhow!("the PyTorch reference's output lacks `{k}`: {v}"));
@@ -693,6 +669,31 @@ fn run_torch_reference(python: &Path, script: &Path, dir: &Path, extra: &[&str])
 /// f32 values as little-endian bytes (a safetensors payload).
 fn le_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// The decoder inputs of `inputs`, stacked along the batch, as f32 tensors
+/// named `{prefix}tokens`, `{prefix}normals`, ... (the names the PyTorch reference reads).
+fn decoder_input_tensors(prefix: &str, inputs: &[&crate::latent::data::DecoderInputs]) -> Vec<(String, Vec<u8>, Vec<usize>)> {
+    let Some(first) = inputs.first() else { return Vec::new() };
+    let n: usize = inputs.iter().map(|i| i.n).sum();
+    let (t, tf) = (first.tokens_per_body, crate::geometry::tokens::TOKEN_FEATURES);
+    let cat = |f: &dyn Fn(&crate::latent::data::DecoderInputs) -> &[f32]| -> Vec<u8> { inputs.iter().flat_map(|i| le_bytes(f(i))).collect() };
+    vec![
+        (format!("{prefix}tokens"), cat(&|i| &i.tokens), vec![n, t, tf]),
+        (format!("{prefix}normals"), cat(&|i| &i.token_normals), vec![n, t, 3]),
+        (format!("{prefix}tokens_body"), cat(&|i| &i.tokens_body), vec![n, t, tf]),
+        (format!("{prefix}base_rotation"), cat(&|i| &i.base_rotation), vec![n, 3, 3]),
+        (format!("{prefix}q_norm"), cat(&|i| &i.q_init_norm), vec![n, first.dof]),
+        (format!("{prefix}jacobian"), cat(&|i| &i.jacobian), vec![n, 3 * t, first.out_dim]),
+    ]
+}
+
+/// Writes (name, little-endian f32 bytes, shape) tensors as one safetensors file.
+fn write_f32_tensors(path: &Path, tensors: &[(String, Vec<u8>, Vec<usize>)]) -> anyhow::Result<()> {
+    use safetensors::tensor::{Dtype, TensorView};
+    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, b, sh)| Ok((k.as_str(), TensorView::new(Dtype::F32, sh.clone(), b)?))).collect::<anyhow::Result<_>>()?;
+    safetensors::serialize_to_file(views, None, path)?;
+    Ok(())
 }
 
 /// Latency statistics of one kind of policy decision step, milliseconds.
