@@ -196,15 +196,39 @@ enum Cmd {
         /// (where the body hides the object it touches).
         #[arg(long, value_enum, default_value_t = kite_core::contact::labels::ContactSource::Geometry)]
         contact_source: kite_core::contact::labels::ContactSource,
+        /// How many contact slots a trajectory gets: mean (the paper's mean component
+        /// count), max (the largest per-frame count), kmax (always 6).
+        #[arg(long, value_enum, default_value_t = kite_core::contact::SlotRule::default())]
+        slot_rule: kite_core::contact::SlotRule,
     },
     /// Transfer evaluation in MuJoCo (paper Table 1): held-out source demonstrations drive a target body.
     ///
     /// One cell (--task, --source, --target) or the nine cells of Table 1 (--table).
     /// Writes <out>/<mode>/<table>.md, .csv, .png and one JSON per cell.
     Eval {
-        /// oracle: the source demonstration's own latent intents drive the target's decoder.
+        /// oracle: the source demonstration's own latent intents drive the target's decoder;
+        /// full / no-latent: a trained policy's intents. The ceiling ladder's rungs below the
+        /// decoder (self cells only): replay-commanded (the source's recorded commands),
+        /// replay-measured (its measured configurations), labelled-ik (IK landing the labels'
+        /// own template points on their requested contacts, no learnt decoder).
         #[arg(long, default_value = "oracle")]
         mode: String,
+        /// The ceiling ladder of one cell: replay-commanded, replay-measured and labelled-ik
+        /// (self cells), oracle and full (when its policy exists), side by side ->
+        /// <out>/ladder/<cell>.md, .csv, .png.
+        #[arg(long, conflicts_with_all = ["table", "picture", "init_robustness", "sufficiency"])]
+        ladder: bool,
+        /// Press after the decoder: an active requested contact (within --press-activity-mm of
+        /// the observed object cloud) is pressed this far past the surface along its normal,
+        /// millimetres (0: off; kite_core::runtime::press).
+        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
+        press_mm: f64,
+        /// The press's activity radius around the observed object cloud, millimetres.
+        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
+        press_activity_mm: f64,
+        /// Contact slots of the held-out labels: mean (the paper's rule), max or kmax (see `kite label --help`).
+        #[arg(long, value_enum, default_value_t = kite_core::contact::SlotRule::default())]
+        slot_rule: kite_core::contact::SlotRule,
         /// Task name (cube_pick, keyboard_press, bottle_pump) for one cell.
         #[arg(long, requires_all = ["source", "target"])]
         task: Option<String>,
@@ -340,6 +364,13 @@ enum Cmd {
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
         #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
+        /// Press after the decoder: an active requested contact (within --press-activity-mm of
+        /// the observed object cloud) is pressed this far past the surface, millimetres (0: off).
+        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
+        press_mm: f64,
+        /// The press's activity radius around the observed object cloud, millimetres.
+        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
+        press_activity_mm: f64,
         /// Wuji: use the in-process simulated hand instead of USB.
         #[arg(long)]
         fake: bool,
@@ -570,20 +601,22 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}", task.display(), st.episodes, st.successes, 100.0 * st.successes as f64 / st.episodes.max(1) as f64, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, out.display());
             Ok(())
         }
-        Cmd::Label { demos, latent, task, out, contact_source } => cli_label(&demos, &latent, task.as_deref(), out, contact_source),
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, .. } => {
+        Cmd::Label { demos, latent, task, out, contact_source, slot_rule } => cli_label(&demos, &latent, task.as_deref(), out, contact_source, slot_rule),
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press_mm, press_activity_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm)?;
             let task_path = tasks.join(format!("{task}.yaml"));
-            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, &out, &mut |_, _, _| {})?;
+            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |_, _, _| {})?;
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
-            let step = kite_core::eval::oracle_picture(&task_path, &target, &labels, n, &latent, decoder_iterations, picture_step, &png)?;
+            let step = kite_core::eval::oracle_picture(&task_path, &target, &labels, n, &latent, decoder_iterations, press, picture_step, &png)?;
             println!("episode {n} at step {step} -> {}", png.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, .. } => {
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press_mm, press_activity_mm, .. } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
+            let press = press_settings(press_mm, press_activity_mm)?;
             let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
-            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, out: &out, reuse };
+            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, press, out: &out, reuse };
             let pb = progress_bar(1, "sufficiency");
             let start = std::time::Instant::now();
             let (points, stem) = sufficiency::run(&opts, &mut |s| match s {
@@ -609,19 +642,20 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} points in {:.1} s -> {}.md, .csv, .png, .json", points.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, .. } => {
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press_mm, press_activity_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm)?;
             let (task, source, target) = oracle_study_cell("--init-robustness", &mode, task, source, target, ["keyboard_press", "wuji", "wuji"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let pb = progress_bar(episodes as u64, "episodes");
             let what = format!("{task} {source}: source demonstrations");
-            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, &out, &mut |d, t, ok| {
+            let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |d, t, ok| {
                 pb.set_length(t as u64);
                 pb.set_position(d as u64);
                 pb.set_message(format!("{what}: {ok} ok"));
             })?;
             let start = std::time::Instant::now();
             let rows = kite_core::eval::robustness::PAPER_INIT_ROWS;
-            let (results, stem) = kite_core::eval::init_robustness(&task_path, &target, &labels, &latent, decoder_iterations, &rows, &out, &mut |i, n, what, done, total, ok| {
+            let (results, stem) = kite_core::eval::init_robustness(&task_path, &target, &labels, &latent, decoder_iterations, press, &rows, &out, &mut |i, n, what, done, total, ok| {
                 pb.set_length(total as u64);
                 pb.set_position(done as u64);
                 pb.set_message(format!("[{}/{n}] {what}: {ok} ok", i + 1));
@@ -631,7 +665,15 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, .. } => cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, &policy_root),
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm)?;
+            cli_eval_ladder(&task, &source, &target, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
+        }
+        Cmd::Eval { ladder: true, .. } => bail!("--ladder takes one cell: --task T --source S --target E"),
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press_mm, press_activity_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm)?;
+            cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
+        }
         Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
@@ -662,7 +704,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud } => {
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press_mm, press_activity_mm } => {
+            let press = press_settings(press_mm, press_activity_mm)?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy { policy: p, latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))? },
@@ -674,7 +717,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 RunBackend::Mujoco => BackendKind::Mujoco,
                 RunBackend::Wuji => BackendKind::Wuji,
             };
-            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud, decoder_iterations };
+            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud, decoder_iterations, press };
             let report = kite_core::runtime::run::run_command(&args, &mut |e| {
                 let ok = match e.success {
                     Some(true) => "success",
@@ -1016,11 +1059,11 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
     Ok(())
 }
 
-fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>, source: kite_core::contact::labels::ContactSource) -> Result<()> {
+fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>, source: kite_core::contact::labels::ContactSource, rule: kite_core::contact::SlotRule) -> Result<()> {
     use kite_core::contact::labels::{default_labels_path, label_demos_with};
     let start = std::time::Instant::now();
     let pb = progress_bar(0, "episodes");
-    let labels = label_demos_with(demos, latent, task, None, source, &mut |done, total| {
+    let labels = label_demos_with(demos, latent, task, None, source, rule, &mut |done, total| {
         pb.set_length(total as u64);
         pb.set_position(done as u64);
     })?;
@@ -1056,7 +1099,48 @@ fn oracle_study_cell(flag: &str, mode: &str, task: Option<String>, source: Optio
 }
 
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, policy_root: &std::path::Path) -> Result<()> {
+/// The press settings of `kite eval` from its millimetre flags.
+fn press_settings(depth_mm: f64, activity_mm: f64) -> Result<kite_core::runtime::press::PressSettings> {
+    let p = kite_core::runtime::press::PressSettings { depth_m: depth_mm / 1000.0, activity_m: activity_mm / 1000.0, ..Default::default() };
+    p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm: {e}"))?;
+    Ok(p)
+}
+
+/// `kite eval --ladder`: every rung of one cell, then the ladder table.
+#[allow(clippy::too_many_arguments)]
+fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<()> {
+    use kite_core::eval::{ladder, table::Cell};
+    let stem = format!("{task}_{source}_{target}");
+    let pb = progress_bar(episodes as u64, "episodes");
+    let mut rows = Vec::new();
+    for mode in ladder::LADDER_MODES {
+        if ladder::Rung::from_mode(mode).is_some() && source != target {
+            continue;
+        }
+        if mode == "full" && !policy_root.join(task).join("latent").join(kite_core::policy::retarget::RETARGET_FILE).exists() {
+            pb.suspend(|| println!("{mode}: skipped, no policy in {}", policy_root.join(task).join("latent").display()));
+            continue;
+        }
+        let plan = kite_core::eval::EvalPlan { mode, cells: vec![Cell::new(task, source, target)], episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, press, slot_rule, policy_root, reuse };
+        let mut r = kite_core::eval::run_plan(&plan, &mut |_, _, what, done, total, ok| {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+            pb.set_message(format!("{mode}: {what}: {ok} ok"));
+        })?;
+        let r = r.remove(0);
+        pb.suspend(|| println!("{mode}: {:.0}% ({}/{})", r.success_pct(), r.successes(), r.episodes.len()));
+        rows.push(r);
+    }
+    pb.finish_and_clear();
+    let dir = out.join("ladder");
+    kite_core::eval::table::write_ladder(&dir, &stem, &rows)?;
+    print!("{}", kite_core::eval::table::ladder_markdown(&rows));
+    println!("-> {}/{stem}.md, .csv, .png", dir.display());
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<()> {
     use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
     let mut cells: Vec<Cell> = match (task, source, target) {
         (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
@@ -1068,7 +1152,7 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
         cells.extend(cell_list(&SELF_CELLS));
     }
     let stem = if cells.len() == 1 { format!("{}_{}_{}", cells[0].task, cells[0].source, cells[0].target) } else { "table".to_string() };
-    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, policy_root, reuse };
+    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, press, slot_rule, policy_root, reuse };
     let pb = progress_bar(episodes as u64, "episodes");
     let start = std::time::Instant::now();
     let results = kite_core::eval::run_plan(&plan, &mut |i, n, what, done, total, ok| {

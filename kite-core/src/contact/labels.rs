@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{contacts_at, extract_with, trajectory_scores, Extraction, ObjectObservation, K_TRAJ_MAX};
+use super::{contacts_at, extract_by, trajectory_scores, Extraction, ObjectObservation, SlotRule, K_TRAJ_MAX};
 use crate::embodiment::Embodiment;
 use crate::geometry::{default_cache_dir, SurfaceGraph, Template};
 use crate::io::{safetensors_bytes, write_atomic, Tensor, TensorFile};
@@ -128,6 +128,9 @@ pub struct LabelsMeta {
     pub demos_sha256: String,
     /// What the contact scores were measured against.
     pub contact_source: ContactSource,
+    /// How K_traj was formed (absent in files written before the choice existed: the paper's mean rule).
+    #[serde(default)]
+    pub slot_rule: SlotRule,
     pub episodes: Vec<EpisodeLabelMeta>,
     /// Episodes without any contact candidate (appendix A.2.1: discarded).
     pub discarded: Vec<usize>,
@@ -167,23 +170,24 @@ pub fn default_labels_path(demos: &Path) -> PathBuf {
 
 /// Extraction of one episode (scores against `objects`, one per frame, then
 /// [`super::extract_with`]); `None` when it has no contact.
-pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation], slots: Option<usize>) -> Option<Extraction> {
+pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation], slots: Option<usize>, rule: SlotRule) -> Option<Extraction> {
     let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
     let scores = trajectory_scores(template, &body.model, &qs, objects);
-    extract_with(template, graph, &scores, slots)
+    extract_by(template, graph, &scores, slots, rule)
 }
 
 /// Labels the demonstrations `demos_path` (recorded by `kite demo`) with psi of the
 /// latent checkpoint `latent`; the task file is `task_path`, or `tasks/<task>.yaml`.
 /// `progress(done, total)` per episode.
 pub fn label_demos(demos_path: &Path, latent: &Path, task_path: Option<&Path>, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
-    label_demos_with(demos_path, latent, task_path, None, ContactSource::default(), progress)
+    label_demos_with(demos_path, latent, task_path, None, ContactSource::default(), SlotRule::default(), progress)
 }
 
 /// [`label_demos`] with `slots` contact slots per trajectory instead of K_traj
-/// (the w/o-Latent ablation, appendix B.2; `None`: K_traj) and the contact scores
-/// measured against `source`.
-pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+/// (the w/o-Latent ablation, appendix B.2; `None`: K_traj formed by `rule`) and the
+/// contact scores measured against `source`.
+#[allow(clippy::too_many_arguments)]
+pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, source: ContactSource, rule: SlotRule, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     let demos = read_demos(demos_path).map_err(input)?;
     let default_task = PathBuf::from("tasks").join(format!("{}.yaml", demos.task));
     let task_path = task_path.unwrap_or(&default_task);
@@ -193,13 +197,13 @@ pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Pat
     }
     let bytes = std::fs::read(demos_path).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
     let demos_sha256 = format!("{:x}", Sha256::digest(&bytes));
-    label(&demos, demos_path, &demos_sha256, &task, latent, slots, source, progress)
+    label(&demos, demos_path, &demos_sha256, &task, latent, slots, source, rule, progress)
 }
 
 /// [`label_demos_with`] on demonstrations of `task` already read (the source body
 /// is the task's body of that name).
 #[allow(clippy::too_many_arguments)]
-pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, latent: &Path, slots: Option<usize>, source: ContactSource, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, latent: &Path, slots: Option<usize>, source: ContactSource, rule: SlotRule, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
     if slots.is_some_and(|k| !(2..=K_TRAJ_MAX).contains(&k)) {
         return Err(input(format!("{slots:?} contact slots; expected 2 to {K_TRAJ_MAX}")));
     }
@@ -230,7 +234,7 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, 
             }
         }
         let objects = episode_observations(ep, source, scene.as_mut()).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;
-        match extract_episode(&template, &body, &graph, ep, &objects, slots) {
+        match extract_episode(&template, &body, &graph, ep, &objects, slots, rule) {
             None => discarded.push(ep.episode),
             Some(x) => {
                 let contacts: Vec<Vec<[f64; 6]>> = ep.frames.iter().map(|f| contacts_at(&template, &body.model, &f.q, &x.indices)).collect();
@@ -266,6 +270,7 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, 
         demos: demos_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         demos_sha256: demos_sha256.to_string(),
         contact_source: source,
+        slot_rule: rule,
         episodes: episodes.iter().map(|e| e.meta.clone()).collect(),
         discarded,
     };

@@ -150,6 +150,40 @@ pub fn frame_scores_on_geometry(points: &[Point3<f64>], normals: &[Vector3<f64>]
         .collect()
 }
 
+/// How many trajectory-level contact slots K_traj an extraction forms from the
+/// per-frame connected components of the candidates (before the cap K_max).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SlotRule {
+    /// The paper's rule (appendix A.2.1): the mean component count over the contact frames, rounded.
+    #[default]
+    Mean,
+    /// The largest component count of any frame: a brief contact (a thumb's press of a
+    /// few frames) keeps its own slot.
+    Max,
+    /// Always K_max clusters (fewer only when fewer distinct candidate points exist).
+    Kmax,
+}
+
+impl SlotRule {
+    /// K_traj for a trajectory whose contact frames had `mean` and `max` components.
+    pub fn k_traj(self, mean: f64, max: usize) -> usize {
+        let k = match self {
+            SlotRule::Mean => mean.round() as usize,
+            SlotRule::Max => max,
+            SlotRule::Kmax => K_TRAJ_MAX,
+        };
+        k.clamp(1, K_TRAJ_MAX)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            SlotRule::Mean => "mean",
+            SlotRule::Max => "max",
+            SlotRule::Kmax => "kmax",
+        }
+    }
+}
+
 /// What a frame's contact scores are measured against.
 pub enum ObjectObservation {
     /// An object point cloud (world frame, metres): [`frame_scores`].
@@ -203,7 +237,13 @@ pub fn extract(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>]) -
 /// [`extract`] with the number of clusters fixed to `slots` instead of K_traj (the
 /// w/o-Latent ablation's fixed contact slots, appendix B.2); `None`: K_traj.
 pub fn extract_with(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>], slots: Option<usize>) -> Option<Extraction> {
+    extract_by(template, graph, scores, slots, SlotRule::Mean)
+}
+
+/// [`extract_with`] with K_traj formed by `rule` (ignored when `slots` fixes the count).
+pub fn extract_by(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64>], slots: Option<usize>, rule: SlotRule) -> Option<Extraction> {
     let r = template.len();
+    let mut max_components = 0usize;
     let mut summed = vec![0.0; r];
     let mut components = 0usize;
     let mut contact_frames = 0usize;
@@ -215,14 +255,16 @@ pub fn extract_with(template: &Template, graph: &SurfaceGraph, scores: &[Vec<f64
         for &i in &cand {
             summed[i] += s[i];
         }
-        components += graph.components(&cand).len();
+        let c = graph.components(&cand).len();
+        components += c;
+        max_components = max_components.max(c);
         contact_frames += 1;
     }
     if contact_frames == 0 {
         return None;
     }
     let mean_components = components as f64 / contact_frames as f64;
-    let k_traj = (mean_components.round() as usize).clamp(1, K_TRAJ_MAX);
+    let k_traj = rule.k_traj(mean_components, max_components);
     let pooled: Vec<usize> = (0..r).filter(|&i| summed[i] > 0.0).collect();
     let positions: Vec<Point3<f64>> = pooled.iter().map(|&i| template.canonical_positions[i]).collect();
     let weights: Vec<f64> = pooled.iter().map(|&i| summed[i]).collect();

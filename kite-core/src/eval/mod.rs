@@ -20,6 +20,7 @@
 //! (episode seeds are `seed * 1000003 + i`, so the two sets do not overlap for
 //! fewer than a million episodes).
 
+pub mod ladder;
 pub mod robustness;
 pub mod sufficiency;
 pub mod table;
@@ -30,12 +31,15 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use self::robustness::InitPerturbation;
-use crate::contact::labels::{checkpoint_id, label_demos, ContactSource, Labels};
+use crate::contact::labels::{checkpoint_id, label_demos_with, ContactSource, Labels};
+use crate::contact::SlotRule;
 use crate::embodiment::Embodiment;
 use crate::geometry::surface::SurfaceProbe;
+use crate::geometry::{default_cache_dir, Template};
 use crate::plugin::runtime::RuntimeDecoder;
 use crate::runtime::policy::PolicyIntents;
-use crate::runtime::{run_episode, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
+use crate::runtime::press::{anchor_requests, ContactPress, PressSettings};
+use crate::runtime::{run_episode_filtered, CommandFilter, Decoder, EpisodeHooks, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
 use crate::sim::success::SuccessDetector;
 use crate::sim::{Backend, MujocoBackend, Task};
 use crate::viz::mcap::McapWriter;
@@ -70,6 +74,17 @@ pub struct EpisodeResult {
     pub decoder_contact_mm: Option<f64>,
     /// The same at the measured q after the step: decoder and tracking together.
     pub measured_contact_mm: Option<f64>,
+    /// Mean distance (mm) at the commanded q from the requested contacts to the
+    /// nearest body point whose outward normal is within [`OPPOSED_NORMAL_DEG`]
+    /// of the requested contact's (so that it faces the object the way the
+    /// source's point did): unlike the nearest surface, a wrong body part that
+    /// happens to pass near the contact does not count.
+    #[serde(default)]
+    pub decoder_opposed_mm: Option<f64>,
+    /// Self cells: mean distance (mm) at the commanded q from the requested
+    /// contacts to the labels' own template points (the true correspondence).
+    #[serde(default)]
+    pub decoder_labelled_mm: Option<f64>,
     /// Mean over steps of |base translation measured - commanded| (mm), floating bases only.
     pub tracking_base_mm: f64,
     /// Mean over steps of the largest |joint measured - commanded| (rad or m).
@@ -93,6 +108,12 @@ pub struct CellResult {
     pub wall_s: f64,
     pub latent_id: String,
     pub decoder_iterations: usize,
+    /// The press after the decoder ([`crate::runtime::press`]); absent in cells measured before it existed (no press).
+    #[serde(default = "PressSettings::off")]
+    pub press: PressSettings,
+    /// The contact-slot rule of the labels whose intents drove the cell (Oracle and the ladder).
+    #[serde(default)]
+    pub slot_rule: SlotRule,
 }
 
 impl CellResult {
@@ -119,6 +140,12 @@ impl CellResult {
     pub fn mean_measured_contact_mm(&self) -> Option<f64> {
         self.mean_of(|e| e.measured_contact_mm)
     }
+    pub fn mean_decoder_opposed_mm(&self) -> Option<f64> {
+        self.mean_of(|e| e.decoder_opposed_mm)
+    }
+    pub fn mean_decoder_labelled_mm(&self) -> Option<f64> {
+        self.mean_of(|e| e.decoder_labelled_mm)
+    }
     pub fn mean_tracking_base_mm(&self) -> f64 {
         self.mean(|e| e.tracking_base_mm)
     }
@@ -131,16 +158,20 @@ pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
 /// `latent`, in `work_dir/demos/`: recorded and labelled when missing; reused when
 /// the files exist, hold `episodes` episodes and were labelled by the same checkpoint
 /// from the default contact source.
-pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: &Path, work_dir: &Path, progress: Progress<'_>) -> Result<(Labels, PathBuf), EvalError> {
+pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: &Path, rule: SlotRule, work_dir: &Path, progress: Progress<'_>) -> Result<(Labels, PathBuf), EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let dir = work_dir.join("demos");
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let demos = dir.join(format!("{}_{source}_seed{HELD_OUT_DEMO_SEED}_n{episodes}.mcap", task.name()));
-    let labels_path = demos.with_extension("labels.safetensors");
+    // The paper's rule keeps the historical name; another rule has its own file.
+    let labels_path = match rule {
+        SlotRule::Mean => demos.with_extension("labels.safetensors"),
+        r => demos.with_extension(format!("{}.labels.safetensors", r.name())),
+    };
     let latent_id = checkpoint_id(latent).map_err(input)?;
     if labels_path.exists() && demos.exists() {
         if let Ok(l) = Labels::load(&labels_path) {
-            if l.meta.latent_id == latent_id && l.meta.contact_source == ContactSource::default() && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
+            if l.meta.latent_id == latent_id && l.meta.contact_source == ContactSource::default() && l.meta.slot_rule == rule && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
                 return Ok((l, demos));
             }
         }
@@ -148,10 +179,14 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     if !demos.exists() {
         crate::sim::demos::record(task_path, source, episodes, HELD_OUT_DEMO_SEED, &demos, None, progress).map_err(input)?;
     }
-    let labels = label_demos(&demos, latent, Some(task_path), &mut |_, _| {}).map_err(input)?;
+    let labels = label_demos_with(&demos, latent, Some(task_path), None, ContactSource::default(), rule, &mut |_, _| {}).map_err(input)?;
     labels.save(&labels_path).map_err(input)?;
     Ok((labels, demos))
 }
+
+/// A body point counts for [`EpisodeResult::decoder_opposed_mm`] when its outward
+/// normal is within this angle of the requested contact's normal (degrees).
+pub const OPPOSED_NORMAL_DEG: f64 = 30.0;
 
 /// Per-step diagnostics accumulated over one rollout.
 #[derive(Default)]
@@ -159,6 +194,8 @@ struct Diagnostics {
     steps: usize,
     decoder_mm: f64,
     measured_mm: f64,
+    opposed_mm: f64,
+    labelled_mm: f64,
     base_mm: f64,
     joint: f64,
 }
@@ -170,10 +207,63 @@ fn contact_distance_mm(body: &Embodiment, probe: &SurfaceProbe, q: &[f64], conta
     1000.0 * sum / contacts.len().max(1) as f64
 }
 
+/// Mean over `contacts` of (distance in mm to the nearest template point whose
+/// normal is within [`OPPOSED_NORMAL_DEG`] of the contact's, distance in mm to
+/// the template point `labelled[i]` when given).
+fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, Option<f64>) {
+    let poses = body.model.fk_plan::<f64>().poses(q);
+    let (xs, ns) = template.world_all(&body.model, q, &poses);
+    let cos = OPPOSED_NORMAL_DEG.to_radians().cos();
+    let (mut opposed, mut own) = (0.0, 0.0);
+    for (i, c) in contacts.iter().enumerate() {
+        let p = nalgebra::Point3::new(c[0], c[1], c[2]);
+        let n = nalgebra::Vector3::new(c[3], c[4], c[5]);
+        let n = n / n.norm().max(1e-12);
+        let best = xs.iter().zip(&ns).filter(|(_, m)| m.dot(&n) >= cos).map(|(x, _)| (x - p).norm_squared()).fold(f64::INFINITY, f64::min);
+        opposed += best.sqrt();
+        if let Some(&j) = labelled.and_then(|l| l.get(i)) {
+            own += xs.get(j).map_or(f64::INFINITY, |x| (x - p).norm());
+        }
+    }
+    let k = contacts.len().max(1) as f64;
+    (1000.0 * opposed / k, labelled.map(|_| 1000.0 * own / k))
+}
+
 /// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
 /// (decoder from the latent checkpoint `latent`), recording to `record` when given.
-pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Path, decoder_iterations: usize, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
-    eval_oracle_from(task_path, target, labels, latent, decoder_iterations, None, record, progress)
+pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Path, decoder_iterations: usize, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, None, record, progress)
+}
+
+/// The labels' episodes as rollout jobs (with the labels' own points on a self cell).
+fn label_jobs<'a>(labels: &'a Labels, target: &str) -> Vec<Job<'a>> {
+    let own = labels.meta.source == target;
+    labels.episodes.iter().map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts), indices: own.then_some(&e.meta.indices[..]) }).collect()
+}
+
+/// A rung of the ceiling ladder below the learnt decoder ([`ladder`]) on a self
+/// cell: the source's held-out demonstrations `demos` and their `labels` drive
+/// the source body itself, then `press` after the rung's command.
+pub fn eval_rung(task_path: &Path, rung: ladder::Rung, labels: &Labels, demos: &Path, latent: &Path, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    if labels.meta.task != task.name() {
+        return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
+    }
+    let target = labels.meta.source.clone();
+    let episodes = ladder::frame_episodes(labels, demos)?;
+    let body = Embodiment::load(&task.body_path(&target).map_err(input)?).map_err(input)?;
+    let (template, _) = Template::load_or_build(&body, &default_cache_dir()).map_err(input)?;
+    let decoder = ladder::LadderDecoder { rung, episodes: &episodes, model: &body.model, template: &template, ik: crate::ik::IkOptions::default() };
+    let press_stage = ContactPress { model: &body.model, template: &template, settings: press, requests: Box::new(|z: &[f32]| ladder::frame_requests(&episodes, z)) };
+    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
+    let mut source = ladder::FrameIntents::new(&episodes);
+    let jobs = label_jobs(labels, &target);
+    let cell = Cell { mode: rung.mode(), source: &labels.meta.source, target: &target, discarded: labels.meta.discarded.len(), init: None };
+    let latent_id = checkpoint_id(latent).map_err(input)?;
+    let driver = Driver { decoder: &decoder, filter, iterations: 1, press };
+    let mut r = rollouts(&task, &cell, &latent_id, &driver, &jobs, &mut source, record, progress)?;
+    r.slot_rule = labels.meta.slot_rule;
+    Ok(r)
 }
 
 /// [`eval_oracle`] with the target's starting pose perturbed per episode (`init`).
@@ -184,6 +274,7 @@ pub fn eval_oracle_from(
     labels: &Labels,
     latent: &Path,
     decoder_iterations: usize,
+    press: PressSettings,
     init: Option<&InitPerturbation>,
     record: Option<&Path>,
     progress: Progress<'_>,
@@ -202,17 +293,41 @@ pub fn eval_oracle_from(
             crate::plugin::runtime::short(&latent_id)
         )));
     }
-    let jobs: Vec<Job> = labels.episodes.iter().map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts) }).collect();
+    let jobs = label_jobs(labels, target);
     let mut source = LabelIntents::new("held-out labels", labels.clone())?;
     let cell = Cell { mode: "oracle", source: &labels.meta.source, target, discarded: labels.meta.discarded.len(), init };
-    rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
+    let mut r = decoder_rollouts(&task, &cell, latent, &latent_id, decoder_iterations, press, &jobs, &mut source, record, progress)?;
+    r.slot_rule = labels.meta.slot_rule;
+    Ok(r)
+}
+
+/// The learnt decoder of `cell.target` (applied `decoder_iterations` times, then `press`) over `jobs`.
+#[allow(clippy::too_many_arguments)]
+fn decoder_rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, latent_id: &str, decoder_iterations: usize, press: PressSettings, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+    if decoder_iterations == 0 {
+        return Err(input("decoder iterations must be at least 1"));
+    }
+    press.check().map_err(input)?;
+    let target_yaml = task.body_path(cell.target).map_err(input)?;
+    let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
+    let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations };
+    let model = &inner.meta.model;
+    if press.is_on() && model.anchors != crate::latent::model::AnchorMode::SortedContacts {
+        return Err(input(format!("{}: the press reads the requested contacts from z's anchors, which this checkpoint's psi blends (model.anchors: pointer); pass --press-mm 0", latent.display())));
+    }
+    let anchors = model.anchor_count();
+    let data = inner.body_data();
+    let press_stage = ContactPress { model: &data.body.model, template: data.template, settings: press, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) };
+    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
+    let driver = Driver { decoder: &decoder, filter, iterations: decoder_iterations, press };
+    rollouts(task, cell, latent_id, &driver, jobs, source, record, progress)
 }
 
 /// Rolls out pi (a `kite retarget-policy` checkpoint) composed with `target`'s decoder on
 /// the scenes of the first `episodes` held-out source episodes (seeds from
 /// [`HELD_OUT_DEMO_SEED`]): mode `full` for a latent policy, `no-latent` for a contact-slots one.
 #[allow(clippy::too_many_arguments)]
-pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &Path, episodes: usize, decoder_iterations: usize, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &Path, episodes: usize, decoder_iterations: usize, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let mut source = PolicyIntents::load(policy_dir, latent)?;
     let info = source.info().clone();
@@ -220,9 +335,10 @@ pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &P
         return Err(input(format!("{}: a policy for task `{}`, not `{}`", policy_dir.display(), info.task, task.name())));
     }
     let mode = if info.target_kind == "latent" { "full" } else { "no-latent" };
-    let jobs: Vec<Job> = (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None }).collect();
+    let jobs: Vec<Job> = (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None, indices: None }).collect();
     let cell = Cell { mode, source: &info.source, target, discarded: 0, init: None };
-    rollouts(&task, &cell, latent, decoder_iterations, &jobs, &mut source, record, progress)
+    let latent_id = checkpoint_id(latent).map_err(input)?;
+    decoder_rollouts(&task, &cell, latent, &latent_id, decoder_iterations, press, &jobs, &mut source, record, progress)
 }
 
 /// One rollout to run: the scene's seed and, for Oracle Intent, the requested contacts per source frame.
@@ -230,6 +346,26 @@ struct Job<'a> {
     episode: usize,
     seed: u64,
     contacts: Option<&'a [Vec<[f64; 6]>]>,
+    /// Self cells: the labels' own template points of the requested contacts.
+    indices: Option<&'a [usize]>,
+}
+
+/// What produces the commands of a cell's rollouts.
+struct Driver<'a> {
+    decoder: &'a dyn Decoder,
+    filter: Option<&'a dyn CommandFilter>,
+    /// Decoder applications per step (recorded in the cell).
+    iterations: usize,
+    press: PressSettings,
+}
+
+/// The per-step callback of [`rollouts`] as [`EpisodeHooks`].
+struct OnStep<'a>(&'a mut dyn FnMut(&mut dyn Backend, &StepRecord) -> Result<bool, RuntimeError>);
+
+impl EpisodeHooks for OnStep<'_> {
+    fn on_step(&mut self, backend: &mut dyn Backend, _obs: &crate::sim::Observation, rec: &StepRecord) -> Result<bool, RuntimeError> {
+        (self.0)(backend, rec)
+    }
 }
 
 struct Cell<'a> {
@@ -242,17 +378,12 @@ struct Cell<'a> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usize, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
-    let latent_id = checkpoint_id(latent).map_err(input)?;
+fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
     let target = cell.target;
     let target_yaml = task.body_path(target).map_err(input)?;
-    if decoder_iterations == 0 {
-        return Err(input("decoder iterations must be at least 1"));
-    }
-    let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
-    let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations };
     let body = Embodiment::load(&target_yaml).map_err(input)?;
     let probe = SurfaceProbe::new(&body);
+    let (template, _) = Template::load_or_build(&body, &default_cache_dir()).map_err(input)?;
     let mut env = MujocoBackend::with_body(task, body.clone()).map_err(input)?;
     let mut writer = match record {
         Some(p) => Some(McapWriter::create(p).map_err(input)?),
@@ -284,6 +415,9 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usi
             if let Some(contacts) = requested {
                 diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
                 diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
+                let (opposed, own) = correspondence_mm(&body, &template, &r.q_command, contacts, job.indices);
+                diag.opposed_mm += opposed;
+                diag.labelled_mm += own.unwrap_or(0.0);
             }
             if base {
                 diag.base_mm += 1000.0 * (0..3).map(|i| (q_after[i] - r.q_command[i]).powi(2)).sum::<f64>().sqrt();
@@ -305,7 +439,7 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usi
         };
         // A rollout that fails in the backend (e.g. the hand hides the object from
         // both cameras) is a failed episode with its reason, not the end of the table.
-        let (steps, holds, error) = match run_episode(&mut env, source, &decoder, seed, max_steps, &mut on_step) {
+        let (steps, holds, error) = match run_episode_filtered(&mut env, source, driver.decoder, driver.filter, seed, max_steps, &mut OnStep(&mut on_step)) {
             Ok(o) => (o.steps, o.holds, None),
             Err(e @ (RuntimeError::Backend { .. } | RuntimeError::Stalled { .. })) => (diag.steps, 0, Some(e.to_string())),
             Err(e) => return Err(e.into()),
@@ -326,6 +460,8 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usi
             source_frames: job.contacts.map(<[_]>::len).unwrap_or(0),
             decoder_contact_mm: job.contacts.map(|_| diag.decoder_mm / k),
             measured_contact_mm: job.contacts.map(|_| diag.measured_mm / k),
+            decoder_opposed_mm: job.contacts.map(|_| diag.opposed_mm / k),
+            decoder_labelled_mm: job.contacts.and(job.indices).map(|_| diag.labelled_mm / k),
             tracking_base_mm: diag.base_mm / k,
             tracking_joint: diag.joint / k,
             holds,
@@ -344,8 +480,10 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, decoder_iterations: usi
         episodes: results,
         discarded: cell.discarded,
         wall_s: start.elapsed().as_secs_f64(),
-        latent_id,
-        decoder_iterations,
+        latent_id: latent_id.to_string(),
+        decoder_iterations: driver.iterations,
+        press: driver.press,
+        slot_rule: SlotRule::default(),
     })
 }
 
@@ -370,6 +508,10 @@ pub struct EvalPlan<'a> {
     pub table_stem: &'a str,
     /// Decoder applications per control step ([`IteratedDecoder`]).
     pub decoder_iterations: usize,
+    /// The press after the decoder (or after a ladder rung's command).
+    pub press: PressSettings,
+    /// Contact slots of the held-out labels.
+    pub slot_rule: SlotRule,
     /// Policies (`full`, `no-latent`) are `<policy_root>/<task>/<latent|contact-slots>/`.
     pub policy_root: &'a Path,
     /// Keep a cell whose `<cell>.json` was measured in this mode with the same
@@ -381,7 +523,7 @@ pub struct EvalPlan<'a> {
 /// A cell file that [`EvalPlan::reuse`] may keep, or None.
 fn reusable_cell(path: &Path, plan: &EvalPlan<'_>, latent_id: &str, policy_dir: Option<&Path>) -> Option<CellResult> {
     let r: CellResult = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
-    let same = r.mode == plan.mode && r.latent_id == latent_id && r.episodes.len() + r.discarded == plan.episodes && r.decoder_iterations == plan.decoder_iterations;
+    let same = r.mode == plan.mode && r.latent_id == latent_id && r.episodes.len() + r.discarded == plan.episodes && (r.decoder_iterations == plan.decoder_iterations || ladder::Rung::from_mode(&r.mode).is_some()) && r.press == plan.press && r.slot_rule == plan.slot_rule;
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let newer_than_policy = match policy_dir {
         None => true,
@@ -396,12 +538,19 @@ pub type PlanProgress<'a> = &'a mut dyn FnMut(usize, usize, &str, usize, usize, 
 /// Runs every cell of `plan` (held-out demonstrations and labels first, reused
 /// when present), writes `<cell>.json` per cell and the table files, and returns the cells.
 pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<CellResult>, EvalError> {
+    let rung = ladder::Rung::from_mode(plan.mode);
     let policy_kind = match plan.mode {
         "oracle" => None,
+        _ if rung.is_some() => None,
         "full" => Some("latent"),
         "no-latent" => Some("contact-slots"),
-        other => return Err(input(format!("mode `{other}`; expected oracle, full or no-latent"))),
+        other => return Err(input(format!("mode `{other}`; expected replay-commanded, replay-measured, labelled-ik, oracle, full or no-latent"))),
     };
+    if let Some(r) = rung {
+        if let Some(c) = plan.cells.iter().find(|c| c.source != c.target) {
+            return Err(input(format!("mode `{}` replays the source's own demonstrations and labels, so it runs on self cells only (source = target); {} {} -> {} is not one", r.mode(), c.task, c.source, c.target)));
+        }
+    }
     let dir = plan.out_dir.join(plan.mode);
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let mut results = Vec::new();
@@ -425,8 +574,11 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
         let r = match policy_kind {
             None => {
                 let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
-                let (labels, _) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
-                eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+                let (labels, demos) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.slot_rule, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+                match rung {
+                    Some(r) => eval_rung(&task_path, r, &labels, &demos, plan.latent, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?,
+                    None => eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?,
+                }
             }
             Some(kind) => {
                 let policy_dir = plan.policy_root.join(&c.task).join(kind);
@@ -438,7 +590,7 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
                         task_path.display()
                     )));
                 }
-                eval_policy(&task_path, &c.target, &policy_dir, plan.latent, plan.episodes, plan.decoder_iterations, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+                eval_policy(&task_path, &c.target, &policy_dir, plan.latent, plan.episodes, plan.decoder_iterations, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
             }
         };
         let json = serde_json::to_string_pretty(&r).map_err(input)?;
@@ -460,6 +612,7 @@ pub fn init_robustness(
     labels: &Labels,
     latent: &Path,
     decoder_iterations: usize,
+    press: PressSettings,
     rows: &[InitPerturbation],
     out_dir: &Path,
     progress: PlanProgress<'_>,
@@ -470,7 +623,7 @@ pub fn init_robustness(
     let mut done: Vec<(InitPerturbation, CellResult)> = Vec::new();
     for (i, p) in rows.iter().enumerate() {
         let what = format!("{}: rollouts", p.label);
-        let r = eval_oracle_from(task_path, target, labels, latent, decoder_iterations, Some(p), None, &mut |d, t, s| progress(i, rows.len(), &what, d, t, s))?;
+        let r = eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, Some(p), None, &mut |d, t, s| progress(i, rows.len(), &what, d, t, s))?;
         done.push((*p, r));
         #[derive(Serialize)]
         struct Row<'a> {
@@ -490,12 +643,17 @@ pub fn init_robustness(
 /// target body, the object's cloud and the requested contacts of that step.
 /// Returns the step drawn.
 #[allow(clippy::too_many_arguments)]
-pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: usize, latent: &Path, decoder_iterations: usize, at_step: Option<usize>, out_png: &Path) -> Result<usize, EvalError> {
+pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: usize, latent: &Path, decoder_iterations: usize, press: PressSettings, at_step: Option<usize>, out_png: &Path) -> Result<usize, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let ep = labels.episodes.get(episode).ok_or_else(|| input(format!("episode {episode}: the labels keep {} episodes", labels.episodes.len())))?;
     let target_yaml = task.body_path(target).map_err(input)?;
     let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
     let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations.max(1) };
+    press.check().map_err(input)?;
+    let anchors = inner.meta.model.anchor_count();
+    let data = inner.body_data();
+    let press_stage = ContactPress { model: &data.body.model, template: data.template, settings: press, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) };
+    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
     let mut env = MujocoBackend::new(&task, target).map_err(input)?;
     env.reset(ep.meta.seed).map_err(input)?;
     let mut detector = SuccessDetector::new(&task, &MujocoBackend::object_state(&env));
@@ -508,7 +666,7 @@ pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: 
         Ok(!done && r.step < stop)
     };
     // A backend failure ends the rollout where it happened; draw that state.
-    match run_episode(&mut env, &mut source, &decoder, ep.meta.seed, task.spec.max_steps, &mut on_step) {
+    match run_episode_filtered(&mut env, &mut source, &decoder, filter, ep.meta.seed, task.spec.max_steps, &mut OnStep(&mut on_step)) {
         Ok(_) | Err(RuntimeError::Backend { .. } | RuntimeError::Stalled { .. }) => {}
         Err(e) => return Err(e.into()),
     }
@@ -534,12 +692,14 @@ mod tests {
             source_frames: 11,
             decoder_contact_mm: None,
             measured_contact_mm: None,
+            decoder_opposed_mm: None,
+            decoder_labelled_mm: None,
             tracking_base_mm: 0.0,
             tracking_joint: 0.0,
             holds: 0,
             error: None,
         };
-        let cell = CellResult { mode: "full".into(), task: "t".into(), source: "s".into(), target: "g".into(), episodes: (0..3).map(ep).collect(), discarded: 1, wall_s: 1.0, latent_id: "abc".into(), decoder_iterations: 4 };
+        let cell = CellResult { mode: "full".into(), task: "t".into(), source: "s".into(), target: "g".into(), episodes: (0..3).map(ep).collect(), discarded: 1, wall_s: 1.0, latent_id: "abc".into(), decoder_iterations: 4, press: PressSettings::off(), slot_rule: SlotRule::Mean };
         let file = dir.path().join("cell.json");
         std::fs::write(&file, serde_json::to_string(&cell).unwrap()).unwrap();
         let policy = dir.path().join("policy");
@@ -559,6 +719,8 @@ mod tests {
             record: false,
             table_stem: "table",
             decoder_iterations,
+            press: PressSettings::off(),
+            slot_rule: SlotRule::Mean,
             policy_root: dir.path(),
             reuse: true,
         };

@@ -63,6 +63,8 @@ pub struct SufficiencyOptions<'a> {
     pub steps: u64,
     pub demo_fraction: f64,
     pub decoder_iterations: usize,
+    /// The press after the decoder.
+    pub press: crate::runtime::press::PressSettings,
     /// Everything goes under `<out>/sufficiency/`.
     pub out: &'a Path,
     /// Keep points of `<stem>.json` measured with the same settings (base
@@ -97,7 +99,7 @@ pub enum Stage<'a> {
 /// Decoder pairs of one target demonstration (see the module docs); none when
 /// the extraction finds no contact.
 pub fn demo_pairs(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation]) -> Vec<Example> {
-    let Some(x) = extract_episode(template, body, graph, ep, objects, None) else {
+    let Some(x) = extract_episode(template, body, graph, ep, objects, None, crate::contact::SlotRule::default()) else {
         return Vec::new();
     };
     let k = x.indices.len().min(K_MAX);
@@ -171,6 +173,7 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
             && p.finetune_steps == opts.steps
             && p.result.episodes.len() + p.result.discarded == opts.episodes
             && p.result.decoder_iterations == opts.decoder_iterations
+            && p.result.press == opts.press
             && p.result.source == opts.source
             && p.result.target == opts.target
     };
@@ -232,8 +235,8 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         };
         let checkpoint = Checkpoint::dir(&run_dir);
         // 4: the cell, labelled with the new psi (held-out source demonstrations under `dir`).
-        let (labels, _) = held_out_labels(opts.task_path, opts.source, opts.episodes, &checkpoint, &dir, &mut |_, _, _| {})?;
-        let result = eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, None, &mut |done, total, successes| {
+        let (labels, _) = held_out_labels(opts.task_path, opts.source, opts.episodes, &checkpoint, crate::contact::SlotRule::default(), &dir, &mut |_, _, _| {})?;
+        let result = eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, opts.press, None, &mut |done, total, successes| {
             progress(Stage::Rollouts { n_demo: n, done, total, successes })
         })?;
         points.push(SufficiencyPoint { n_demo: n, pairs, base_latent_id: base_id.clone(), demo_fraction: opts.demo_fraction, finetune_steps: opts.steps, finetune_s: summary.seconds, checkpoint, result });

@@ -101,13 +101,13 @@ pub(crate) fn csv_opt(v: Option<f64>) -> String {
 /// Markdown of the cells (Table 1 cells first, then any others) with the paper's figure beside ours.
 pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "| task | source -> target | ours: success | episodes | paper ({mode}) | decoder contact error (mm) | measured contact error (mm) | base tracking (mm) | episodes/min |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| task | source -> target | ours: success | episodes | paper ({mode}) | decoder contact error (mm) | to a facing body point (mm) | to the labelled point (mm) | measured contact error (mm) | base tracking (mm) | episodes/min |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p:.0}%")).unwrap_or_else(|| "-".into());
         let _ = writeln!(
             s,
-            "| {} | {} -> {} | **{:.0}%** ({}/{}) | {} | {} | {} | {} | {:.2} | {:.0} |",
+            "| {} | {} -> {} | **{:.0}%** ({}/{}) | {} | {} | {} | {} | {} | {} | {:.2} | {:.0} |",
             short_task(&r.task),
             short_body(&r.source),
             short_body(&r.target),
@@ -117,6 +117,8 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
             r.episodes.len(),
             paper,
             opt(r.mean_decoder_contact_mm(), 1),
+            opt(r.mean_decoder_opposed_mm(), 1),
+            opt(r.mean_decoder_labelled_mm(), 1),
             opt(r.mean_measured_contact_mm(), 1),
             r.mean_tracking_base_mm(),
             r.episodes_per_min()
@@ -127,12 +129,12 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
 
 /// CSV of the same (one header line; plain numbers).
 pub fn csv(mode: &str, cells: &[CellResult]) -> String {
-    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations\n");
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm\n");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{:.3},{:.2},{},{},{}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{:.3},{:.2},{},{},{},{}",
             r.task,
             r.source,
             r.target,
@@ -140,12 +142,15 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.successes(),
             r.success_pct(),
             csv_opt(r.mean_decoder_contact_mm()),
+            csv_opt(r.mean_decoder_opposed_mm()),
+            csv_opt(r.mean_decoder_labelled_mm()),
             csv_opt(r.mean_measured_contact_mm()),
             r.mean_tracking_base_mm(),
             r.episodes_per_min(),
             r.discarded,
             r.episodes.iter().filter(|e| e.error.is_some()).count(),
-            r.decoder_iterations
+            r.decoder_iterations,
+            1000.0 * r.press.depth_m
         );
     }
     s
@@ -176,4 +181,54 @@ pub fn write_table(dir: &Path, stem: &str, mode: &str, cells: &[CellResult]) -> 
         y_step: 20.0,
     };
     bar_chart(&chart, 160 + 110 * cells.len() as u32, 440, &dir.join(format!("{stem}.png"))).map_err(input)
+}
+
+/// Markdown of one cell's ceiling ladder ([`super::ladder`]): one row per rung, bottom to top.
+pub fn ladder_markdown(rows: &[CellResult]) -> String {
+    let mut s = String::new();
+    if let Some(r) = rows.first() {
+        let _ = writeln!(s, "Ceiling ladder, {} {} -> {}\n", short_task(&r.task), short_body(&r.source), short_body(&r.target));
+    }
+    let _ = writeln!(s, "| rung | success | episodes | press (mm) | decoder contact error (mm) | to a facing body point (mm) | to the labelled point (mm) | measured contact error (mm) |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | **{:.0}%** ({}/{}) | {} | {:.1} | {} | {} | {} | {} |",
+            r.mode,
+            r.success_pct(),
+            r.successes(),
+            r.episodes.len(),
+            r.episodes.len(),
+            1000.0 * r.press.depth_m,
+            opt(r.mean_decoder_contact_mm(), 1),
+            opt(r.mean_decoder_opposed_mm(), 1),
+            opt(r.mean_decoder_labelled_mm(), 1),
+            opt(r.mean_measured_contact_mm(), 1),
+        );
+    }
+    s
+}
+
+/// Writes a ladder's `<stem>.md`, `.csv` (the cell CSV's columns) and `.png` into `dir`.
+pub fn write_ladder(dir: &Path, stem: &str, rows: &[CellResult]) -> Result<(), EvalError> {
+    std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+    let md = format!("# {}", ladder_markdown(rows));
+    write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    let mut text = String::new();
+    for (i, r) in rows.iter().enumerate() {
+        let c = csv(&r.mode, std::slice::from_ref(r));
+        text.push_str(if i == 0 { &c } else { c.split_once('\n').map_or("", |(_, rest)| rest) });
+    }
+    write_atomic(&dir.join(format!("{stem}.csv")), text.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    let Some(first) = rows.first() else { return Ok(()) };
+    let chart = BarChart {
+        title: format!("Ceiling ladder: {} {} -> {}", short_task(&first.task), short_body(&first.source), short_body(&first.target)),
+        y_label: "success (%)".into(),
+        series: vec![("ours (this machine)".into(), OURS_RGB)],
+        groups: rows.iter().map(|r| BarGroup { label: r.mode.replace('-', "\n"), values: vec![Some(r.success_pct())] }).collect(),
+        y_max: 100.0,
+        y_step: 20.0,
+    };
+    bar_chart(&chart, 200 + 110 * rows.len() as u32, 400, &dir.join(format!("{stem}.png"))).map_err(input)
 }

@@ -94,7 +94,7 @@ pub fn retarget_policy(o: &RetargetOptions<'_>, progress: RetargetProgress<'_>) 
         "contact-slots" => Some(ablation_slots(&task_name).ok_or_else(|| data(format!("task `{task_name}` has no w/o-Latent slot count (appendix B.2 names cube_pick, keyboard_press, bottle_pump)")))?),
         other => return Err(data(format!("target kind `{other}`; expected `latent` or `contact-slots`"))),
     };
-    let labels = label_demos_with(o.demos, o.latent, Some(o.task_path), slots, ContactSource::default(), &mut |d, t| progress("labelling", d, t, f32::NAN)).map_err(|e| data(e.to_string()))?;
+    let labels = label_demos_with(o.demos, o.latent, Some(o.task_path), slots, ContactSource::default(), crate::contact::SlotRule::default(), &mut |d, t| progress("labelling", d, t, f32::NAN)).map_err(|e| data(e.to_string()))?;
     let demos = read_demos(o.demos).map_err(|e| data(e.to_string()))?;
     let mut episodes = Vec::with_capacity(labels.episodes.len());
     for le in &labels.episodes {

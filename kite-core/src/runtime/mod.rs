@@ -28,6 +28,7 @@
 //! in radians or metres), time in seconds since reset.
 
 pub mod policy;
+pub mod press;
 pub mod run;
 pub mod wuji;
 
@@ -237,6 +238,14 @@ pub trait EpisodeHooks {
     fn on_step(&mut self, backend: &mut dyn Backend, obs: &Observation, rec: &StepRecord) -> Result<bool, RuntimeError>;
 }
 
+/// A last stage between the decoder and the backend: it sees the step's intent,
+/// observation and measured configuration and may change the decoded command
+/// (for example [`press::ContactPress`]). A returned command with a non-finite
+/// value is not sent (the loop holds, as for the decoder's own output).
+pub trait CommandFilter {
+    fn filter(&self, z: &[f32], obs: &Observation, q_measured: &[f64], command: Vec<f64>) -> Vec<f64>;
+}
+
 struct StepFn<'a>(&'a mut dyn FnMut(&mut dyn Backend, &StepRecord) -> Result<bool, RuntimeError>);
 
 impl EpisodeHooks for StepFn<'_> {
@@ -278,6 +287,19 @@ pub fn run_episode_with(
     max_steps: usize,
     hooks: &mut dyn EpisodeHooks,
 ) -> Result<EpisodeOutcome, RuntimeError> {
+    run_episode_filtered(backend, source, decoder, None, episode_seed, max_steps, hooks)
+}
+
+/// [`run_episode_with`] with a [`CommandFilter`] applied to every decoded command before it is checked and sent.
+pub fn run_episode_filtered(
+    backend: &mut dyn Backend,
+    source: &mut dyn IntentSource,
+    decoder: &dyn Decoder,
+    filter: Option<&dyn CommandFilter>,
+    episode_seed: u64,
+    max_steps: usize,
+    hooks: &mut dyn EpisodeHooks,
+) -> Result<EpisodeOutcome, RuntimeError> {
     check_dimensions(backend, source, decoder)?;
     backend.reset(episode_seed).map_err(RuntimeError::backend(format!("reset (episode seed {episode_seed})")))?;
     source.reset(episode_seed)?;
@@ -309,12 +331,18 @@ pub fn run_episode_with(
                 Ok(cmd) if cmd.len() != dim => {
                     return Err(RuntimeError::Dimension(format!("step {step}: the decoder returned {} values; the backend's body has {dim} slots", cmd.len())));
                 }
-                Ok(cmd) => match cmd.iter().position(|v| !v.is_finite()) {
-                    Some(slot) => Some(HoldCause::NonFiniteCommand { slot }),
-                    None => {
-                        last_command = cmd;
-                        None
-                    }
+                Ok(cmd) => match match filter {
+                    Some(f) => f.filter(&z, &obs, &q, cmd),
+                    None => cmd,
+                } {
+                    cmd if cmd.len() != dim => return Err(RuntimeError::Dimension(format!("step {step}: the command filter returned {} values; the backend's body has {dim} slots", cmd.len()))),
+                    cmd => match cmd.iter().position(|v| !v.is_finite()) {
+                        Some(slot) => Some(HoldCause::NonFiniteCommand { slot }),
+                        None => {
+                            last_command = cmd;
+                            None
+                        }
+                    },
                 },
                 Err(e) => Some(HoldCause::DecoderError(e.to_string())),
             },

@@ -22,7 +22,8 @@ use std::time::Instant;
 use serde_json::json;
 
 use super::wuji::{CloudSource, FileCloud, MountCalibration, NoCamera, PoseSpec, WujiBackend, WujiConfig, WujiStats};
-use super::{run_episode_with, Decoder, EpisodeHooks, FixedIntent, IntentSource, RuntimeError, StepRecord, StopCause};
+use super::press::PressSettings;
+use super::{Decoder, EpisodeHooks, FixedIntent, IntentSource, RuntimeError, StepRecord, StopCause};
 use crate::embodiment::Embodiment;
 use crate::plugin::loader::Plugin;
 use crate::sim::demos::episode_seed;
@@ -151,6 +152,7 @@ pub fn run_backend(
     backend: &mut dyn Backend,
     source: &mut dyn IntentSource,
     decoder: &dyn Decoder,
+    filter: Option<&dyn super::CommandFilter>,
     task: Option<&Task>,
     opts: &RunOptions,
     progress: &mut dyn FnMut(&EpisodeSummary),
@@ -170,7 +172,7 @@ pub fn run_backend(
     for e in 0..opts.episodes {
         let seed = episode_seed(opts.seed, e);
         let mut hooks = Hooks { task, writer: writer.as_mut(), detector: None, episode: e, stride: opts.max_steps + 1, period, slot_names: slot_names.clone() };
-        let result = run_episode_with(backend, source, decoder, seed, opts.max_steps, &mut hooks);
+        let result = super::run_episode_filtered(backend, source, decoder, filter, seed, opts.max_steps, &mut hooks);
         let success = hooks.detector.as_ref().map(|d| d.succeeded());
         let (summary, error) = match result {
             Ok(out) => (EpisodeSummary { episode: e, seed, steps: out.steps, stopped: out.stopped, holds: out.holds, success }, None),
@@ -283,6 +285,36 @@ pub struct RunArgs {
     pub cloud: Option<PathBuf>,
     /// Decoder applications per control step ([`super::IteratedDecoder`]; 1 = the paper's).
     pub decoder_iterations: usize,
+    /// The press after the decoder ([`super::press`]).
+    pub press: PressSettings,
+}
+
+/// The press stage of `kite run`: the driven body's template and the plugin's anchor count.
+struct Press {
+    body: Embodiment,
+    template: Option<crate::geometry::Template>,
+    anchors: usize,
+    settings: PressSettings,
+}
+
+impl Press {
+    fn new(body: &Embodiment, plugin: &Plugin, settings: PressSettings) -> Result<Press, RuntimeError> {
+        settings.check().map_err(|e| RuntimeError::Config(format!("--press-mm / --press-activity-mm: {e}")))?;
+        let model = &plugin.meta().model;
+        if settings.is_on() && model.anchors != crate::latent::model::AnchorMode::SortedContacts {
+            return Err(RuntimeError::Config("the press reads the requested contacts from z's anchors, which this plugin's latent space blends (model.anchors: pointer); pass --press-mm 0".into()));
+        }
+        let template = if settings.is_on() {
+            Some(crate::geometry::Template::load_or_build(body, &crate::geometry::default_cache_dir()).map_err(|e| RuntimeError::Config(format!("the press needs {}'s template: {e}", body.model.name)))?.0)
+        } else {
+            None
+        };
+        Ok(Press { body: body.clone(), template, anchors: model.anchor_count(), settings })
+    }
+    fn filter(&self) -> Option<super::press::ContactPress<'_>> {
+        let anchors = self.anchors;
+        self.template.as_ref().map(|template| super::press::ContactPress { model: &self.body.model, template, settings: self.settings, requests: Box::new(move |z: &[f32]| super::press::anchor_requests(z, anchors)) })
+    }
 }
 
 /// `kite run`: loads the plugin, builds the backend and the intent source, runs
@@ -309,12 +341,16 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             let body = &plugin.meta().body;
             let mut env = MujocoBackend::new(task, body).map_err(|e| RuntimeError::Config(format!("the plugin's body `{body}` in task `{}`: {e}", task.name())))?;
             plugin.expect_body(&env.body)?;
-            run_backend(&mut env, source.as_mut(), &decoder, Some(task), &opts, progress)
+            let press = Press::new(&env.body, &plugin, args.press)?;
+            let filter = press.filter();
+            let report = run_backend(&mut env, source.as_mut(), &decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), Some(task), &opts, progress);
+            report
         }
         BackendKind::Wuji => {
             let body_path = args.body.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_WUJI_BODY));
             let body = Embodiment::load(&body_path).map_err(|e| RuntimeError::Config(e.to_string()))?;
             plugin.expect_body(&body)?;
+            let press = Press::new(&body, &plugin, args.press)?;
             let mount = wuji_mount(args.calibration.as_deref(), task.as_ref(), &body)?;
             let mut cloud: Box<dyn CloudSource> = match &args.cloud {
                 Some(p) => Box::new(FileCloud::load(p)?),
@@ -330,28 +366,31 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             if args.fake {
                 let fake = kite_wuji::FakeHand::new(kite_wuji::FakeConfig::default());
                 let mut hand = WujiBackend::start(fake.transport(), &body, mount, cloud, cfg)?;
-                run_wuji(&mut hand, source.as_mut(), &decoder, task.as_ref(), &opts, progress)
+                run_wuji(&mut hand, source.as_mut(), &decoder, &press, task.as_ref(), &opts, progress)
             } else {
                 let t = kite_wuji::usb::UsbTransport::open(&kite_wuji::usb::UsbFilter { serial: args.serial.clone(), ..Default::default() }).map_err(|e| {
                     RuntimeError::Config(format!("opening the Wuji hand over USB: {e} (udev rule and first run: docs/wuji-hardware.md; --fake for the simulated hand)"))
                 })?;
                 let mut hand = WujiBackend::start(t, &body, mount, cloud, cfg)?;
-                run_wuji(&mut hand, source.as_mut(), &decoder, task.as_ref(), &opts, progress)
+                run_wuji(&mut hand, source.as_mut(), &decoder, &press, task.as_ref(), &opts, progress)
             }
         }
     }
 }
 
 /// Runs on the hand, then disables it whatever happened (a fault keeps its error).
+#[allow(clippy::too_many_arguments)]
 fn run_wuji<T: kite_wuji::Transport>(
     hand: &mut WujiBackend<T>,
     source: &mut dyn IntentSource,
     decoder: &dyn Decoder,
+    press: &Press,
     task: Option<&Task>,
     opts: &RunOptions,
     progress: &mut dyn FnMut(&EpisodeSummary),
 ) -> Result<RunReport, RuntimeError> {
-    let result = run_backend(hand, source, decoder, task, opts, progress);
+    let filter = press.filter();
+    let result = run_backend(hand, source, decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), task, opts, progress);
     let stats = hand.stats();
     let stop = if hand.fault().is_none() { hand.shutdown() } else { Ok(()) };
     let mut report = result?;

@@ -1,0 +1,228 @@
+//! Contact realized with force, from kinematics and the intent alone.
+//!
+//! A position-controlled body commanded to a configuration whose contacts lie
+//! exactly on the object's surface touches it but barely pushes: the servo's
+//! force is proportional to the gap between command and measurement, and that
+//! gap is zero at the surface. A source demonstration's grip lives in exactly
+//! that gap (its command lies past the surface, its measurement on it), and the
+//! contacts of a label are taken at the measured configuration. [`ContactPress`]
+//! puts the press back, body-neutrally, after the decoder:
+//!
+//! - a requested contact is **active** when it lies within
+//!   [`PressSettings::activity_m`] of the observed object cloud (the runtime's
+//!   object-only points; no object model, no source data);
+//! - for every active contact, the body point that realizes it (the template
+//!   point given with the request, or else the template point at the decoded
+//!   configuration that matches the request best in position and normal) is
+//!   moved [`PressSettings::depth_m`] further along the requested contact normal
+//!   (the body's outward normal at the contact, so into the object) by a few
+//!   damped least-squares iterations ([`crate::ik`]) from the decoded command.
+//!
+//! The anchor in the field is DexGraspNet's grasp validation, which sets joint
+//! targets that move each contact point a few millimetres further into the
+//! object along its normal, only for points within 1 cm of the object.
+
+use nalgebra::{Point3, Vector3};
+
+use super::CommandFilter;
+use crate::embodiment::KinematicModel;
+use crate::geometry::Template;
+use crate::ik::{dls_ik, IkOptions};
+use crate::sim::Observation;
+
+/// Default press depth past the surface, metres: the middle of DexGraspNet's
+/// 3-5 mm, and the depth at which the bottle self cell succeeded on the
+/// ceiling ladder (2 mm did not).
+pub const DEFAULT_PRESS_DEPTH_M: f64 = 0.005;
+/// Default activity radius: a requested contact within this distance of an
+/// observed object point is pressed (DexGraspNet presses points within 1 cm).
+pub const DEFAULT_PRESS_ACTIVITY_M: f64 = 0.01;
+/// DLS iterations per press (the move is a few millimetres from a nearby configuration).
+pub const DEFAULT_PRESS_ITERATIONS: usize = 10;
+/// A request farther than this from every body point at the decoded
+/// configuration is not pressed: the body does not realize it (metres).
+pub const PRESS_MATCH_RADIUS_M: f64 = 0.02;
+/// Matching cost of a fully opposed normal, as a distance (metres), when the
+/// request names no body point: cost = |x - p|^2 + (cost (1 - n . n_p) / 2)^2.
+pub const PRESS_NORMAL_COST_M: f64 = 0.01;
+
+/// Settings of [`ContactPress`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PressSettings {
+    /// How far past the surface an active contact is pressed, metres (0: off).
+    pub depth_m: f64,
+    /// A requested contact this close to an observed object point is active, metres.
+    pub activity_m: f64,
+    /// DLS iterations per pressed command.
+    pub iterations: usize,
+}
+
+impl Default for PressSettings {
+    fn default() -> Self {
+        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS }
+    }
+}
+
+impl PressSettings {
+    /// No press.
+    pub fn off() -> Self {
+        PressSettings { depth_m: 0.0, ..PressSettings::default() }
+    }
+    pub fn is_on(&self) -> bool {
+        self.depth_m > 0.0
+    }
+    /// Refuses non-finite or negative settings.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.depth_m.is_finite() && (0.0..=0.05).contains(&self.depth_m)) {
+            return Err(format!("press depth {} m; expected 0 to 0.05 m", self.depth_m));
+        }
+        if !(self.activity_m.is_finite() && self.activity_m > 0.0 && self.activity_m <= 0.1) {
+            return Err(format!("press activity radius {} m; expected more than 0 and at most 0.1 m", self.activity_m));
+        }
+        if self.iterations == 0 || self.iterations > 1000 {
+            return Err(format!("press iterations {}; expected 1 to 1000", self.iterations));
+        }
+        Ok(())
+    }
+}
+
+/// One requested contact: world position (metres), the body's outward unit
+/// normal there (toward the object), and the template point meant to realize
+/// it when that is known (the labels' own point on a self pair).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactRequest {
+    pub position: Point3<f64>,
+    pub normal: Vector3<f64>,
+    pub point: Option<usize>,
+}
+
+/// The requested contacts of a step, from its intent.
+pub type Requests<'a> = Box<dyn Fn(&[f32]) -> Vec<ContactRequest> + 'a>;
+
+/// The press stage (module docs) as a [`CommandFilter`].
+pub struct ContactPress<'a> {
+    pub model: &'a KinematicModel,
+    pub template: &'a Template,
+    pub settings: PressSettings,
+    pub requests: Requests<'a>,
+}
+
+impl ContactPress<'_> {
+    /// The pressed command for `requests` given the observed object points (see the module docs).
+    pub fn press(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
+        if !self.settings.is_on() || requests.is_empty() || object_points.is_empty() || command.iter().any(|v| !v.is_finite()) {
+            return command;
+        }
+        let r2 = self.settings.activity_m * self.settings.activity_m;
+        let active: Vec<&ContactRequest> = requests
+            .iter()
+            .filter(|r| object_points.iter().any(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm_squared() <= r2))
+            .collect();
+        if active.is_empty() {
+            return command;
+        }
+        let poses = self.model.fk_plan::<f64>().poses(&command);
+        let (xs, ns) = self.template.world_all(self.model, &command, &poses);
+        let (mut indices, mut goals) = (Vec::new(), Vec::new());
+        for r in active {
+            let index = match r.point {
+                Some(i) if i < xs.len() => Some(i),
+                Some(_) => None,
+                None => best_match(&xs, &ns, r),
+            };
+            if let Some(i) = index {
+                if !indices.contains(&i) {
+                    indices.push(i);
+                    goals.push(xs[i] + r.normal * self.settings.depth_m);
+                }
+            }
+        }
+        if indices.is_empty() {
+            return command;
+        }
+        let opts = IkOptions { max_iterations: self.settings.iterations, ..IkOptions::default() };
+        dls_ik(self.model, self.template, &command, &indices, &goals, &opts).q
+    }
+}
+
+/// The template point at the decoded configuration that realizes `r` best, or
+/// None when none is within [`PRESS_MATCH_RADIUS_M`].
+fn best_match(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest) -> Option<usize> {
+    let mut best: Option<(f64, usize)> = None;
+    for (i, (x, n)) in xs.iter().zip(ns).enumerate() {
+        let d2 = (x - r.position).norm_squared();
+        if d2 > PRESS_MATCH_RADIUS_M * PRESS_MATCH_RADIUS_M {
+            continue;
+        }
+        let c = d2 + (PRESS_NORMAL_COST_M * 0.5 * (1.0 - n.dot(&r.normal))).powi(2);
+        if best.is_none_or(|(b, _)| c < b) {
+            best = Some((c, i));
+        }
+    }
+    best.map(|(_, i)| i)
+}
+
+impl CommandFilter for ContactPress<'_> {
+    fn filter(&self, z: &[f32], obs: &Observation, _q_measured: &[f64], command: Vec<f64>) -> Vec<f64> {
+        let requests = (self.requests)(z);
+        self.press(&requests, &obs.points, command)
+    }
+}
+
+/// The requested contacts carried by a latent intent whose first `anchors`
+/// anchors are the contacts themselves (recipes with `anchors: sorted_contacts`).
+pub fn anchor_requests(z: &[f32], anchors: usize) -> Vec<ContactRequest> {
+    crate::latent::refine::anchor_targets(z, anchors).into_iter().map(|(position, normal)| ContactRequest { position, normal, point: None }).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::embodiment::Embodiment;
+
+    fn wuji() -> (Embodiment, Template) {
+        let body = Embodiment::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../embodiments/wuji.yaml")).unwrap();
+        let template = Template::build(&body, 512, 0).unwrap();
+        (body, template)
+    }
+
+    #[test]
+    fn an_active_contact_is_pressed_along_its_normal_and_an_inactive_one_is_not() {
+        let (body, template) = wuji();
+        let m = &body.model;
+        let q = m.neutral_configuration();
+        let poses = m.fk_plan::<f64>().poses(&q);
+        let (xs, ns) = template.world_all(m, &q, &poses);
+        // A point on a finger (not the palm): the one farthest from the base origin.
+        let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).unwrap();
+        let request = ContactRequest { position: xs[i], normal: ns[i], point: Some(i) };
+        let settings = PressSettings::default();
+        let press = ContactPress { model: m, template: &template, settings, requests: Box::new(|_| Vec::new()) };
+        let near = [[xs[i].x + 0.003, xs[i].y, xs[i].z]];
+        let pressed = press.press(&[request], &near, q.clone());
+        let p2 = m.fk_plan::<f64>().poses(&pressed);
+        let moved = template.world_all(m, &pressed, &p2).0[i] - xs[i];
+        let along = moved.dot(&ns[i]);
+        assert!((along - settings.depth_m).abs() < 0.5e-3, "moved {:.2} mm along the normal, expected {:.1}", 1e3 * along, 1e3 * settings.depth_m);
+        assert!((moved - ns[i] * along).norm() < 0.5e-3, "sideways {:.2} mm", 1e3 * (moved - ns[i] * along).norm());
+        // No object point within the activity radius: the command is unchanged.
+        let far = [[xs[i].x + 0.05, xs[i].y, xs[i].z]];
+        assert_eq!(press.press(&[request], &far, q.clone()), q);
+        // Without a named point, the best-matching body point is pressed.
+        let unnamed = ContactRequest { point: None, ..request };
+        let pressed = press.press(&[unnamed], &near, q.clone());
+        assert_ne!(pressed, q);
+        // Off: unchanged.
+        let off = ContactPress { settings: PressSettings::off(), ..press };
+        assert_eq!(off.press(&[request], &near, q.clone()), q);
+    }
+
+    #[test]
+    fn settings_out_of_range_are_refused() {
+        assert!(PressSettings::default().check().is_ok());
+        assert!(PressSettings { depth_m: f64::NAN, ..Default::default() }.check().is_err());
+        assert!(PressSettings { depth_m: -0.001, ..Default::default() }.check().is_err());
+        assert!(PressSettings { activity_m: 0.0, ..Default::default() }.check().is_err());
+        assert!(PressSettings { iterations: 0, ..Default::default() }.check().is_err());
+    }
+}
