@@ -215,7 +215,7 @@ enum Cmd {
         mode: String,
         /// The ceiling ladder of one cell: replay-commanded, replay-measured and labelled-ik
         /// (self cells), oracle and full (when its policy exists), side by side ->
-        /// <out>/ladder/<cell>.md, .csv, .png.
+        /// <out>/ladder/<cell>.md, .csv, .png. The replays run without the press.
         #[arg(long, conflicts_with_all = ["table", "picture", "init_robustness", "sufficiency"])]
         ladder: bool,
         /// Press after the decoder: an active requested contact (within --press-activity-mm of
@@ -226,6 +226,10 @@ enum Cmd {
         /// The press's activity radius around the observed object cloud, millimetres.
         #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
         press_activity_mm: f64,
+        /// Before the press, land every requested contact within this distance of a body
+        /// point facing it on that point (positions and normals), millimetres (0: off).
+        #[arg(long, default_value_t = 0.0)]
+        land_mm: f64,
         /// Contact slots of the held-out labels: mean (the paper's rule), max or kmax (see `kite label --help`).
         #[arg(long, value_enum, default_value_t = kite_core::contact::SlotRule::default())]
         slot_rule: kite_core::contact::SlotRule,
@@ -371,6 +375,10 @@ enum Cmd {
         /// The press's activity radius around the observed object cloud, millimetres.
         #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
         press_activity_mm: f64,
+        /// Before the press, land every requested contact within this distance of a body
+        /// point facing it on that point, millimetres (0: off).
+        #[arg(long, default_value_t = 0.0)]
+        land_mm: f64,
         /// Wuji: use the in-process simulated hand instead of USB.
         #[arg(long)]
         fake: bool,
@@ -602,8 +610,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Label { demos, latent, task, out, contact_source, slot_rule } => cli_label(&demos, &latent, task.as_deref(), out, contact_source, slot_rule),
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press_mm, press_activity_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm)?;
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |_, _, _| {})?;
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
@@ -611,9 +619,9 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("episode {n} at step {step} -> {}", png.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press_mm, press_activity_mm, .. } => {
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press_mm, press_activity_mm, land_mm, .. } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
-            let press = press_settings(press_mm, press_activity_mm)?;
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, press, out: &out, reuse };
@@ -642,8 +650,8 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} points in {:.1} s -> {}.md, .csv, .png, .json", points.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press_mm, press_activity_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm)?;
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             let (task, source, target) = oracle_study_cell("--init-robustness", &mode, task, source, target, ["keyboard_press", "wuji", "wuji"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let pb = progress_bar(episodes as u64, "episodes");
@@ -665,13 +673,13 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm)?;
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             cli_eval_ladder(&task, &source, &target, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
         }
         Cmd::Eval { ladder: true, .. } => bail!("--ladder takes one cell: --task T --source S --target E"),
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press_mm, press_activity_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm)?;
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
         }
         Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
@@ -704,8 +712,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press_mm, press_activity_mm } => {
-            let press = press_settings(press_mm, press_activity_mm)?;
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press_mm, press_activity_mm, land_mm } => {
+            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy { policy: p, latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))? },
@@ -1100,8 +1108,8 @@ fn oracle_study_cell(flag: &str, mode: &str, task: Option<String>, source: Optio
 
 #[allow(clippy::too_many_arguments)]
 /// The press settings of `kite eval` from its millimetre flags.
-fn press_settings(depth_mm: f64, activity_mm: f64) -> Result<kite_core::runtime::press::PressSettings> {
-    let p = kite_core::runtime::press::PressSettings { depth_m: depth_mm / 1000.0, activity_m: activity_mm / 1000.0, ..Default::default() };
+fn press_settings(depth_mm: f64, activity_mm: f64, land_mm: f64) -> Result<kite_core::runtime::press::PressSettings> {
+    let p = kite_core::runtime::press::PressSettings { depth_m: depth_mm / 1000.0, activity_m: activity_mm / 1000.0, land_m: land_mm / 1000.0, ..Default::default() };
     p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm: {e}"))?;
     Ok(p)
 }
@@ -1121,6 +1129,8 @@ fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, late
             pb.suspend(|| println!("{mode}: skipped, no policy in {}", policy_root.join(task).join("latent").display()));
             continue;
         }
+        // The replays are the source's own commands and measurements: no press on top.
+        let press = if matches!(ladder::Rung::from_mode(mode), Some(ladder::Rung::ReplayCommanded | ladder::Rung::ReplayMeasured)) { kite_core::runtime::press::PressSettings::off() } else { press };
         let plan = kite_core::eval::EvalPlan { mode, cells: vec![Cell::new(task, source, target)], episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, press, slot_rule, policy_root, reuse };
         let mut r = kite_core::eval::run_plan(&plan, &mut |_, _, what, done, total, ok| {
             pb.set_length(total as u64);

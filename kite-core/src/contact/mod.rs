@@ -480,6 +480,19 @@ mod tests {
     }
 
     #[test]
+    fn slot_rules_count_the_mean_the_largest_or_k_max_components() {
+        // A pick whose contact frames had 2, 2, 2 and (briefly) 4 components.
+        let (mean, max) = (2.5_f64, 4);
+        assert_eq!(SlotRule::Mean.k_traj(mean, max), 3, "the paper's rule rounds the mean");
+        assert_eq!(SlotRule::Mean.k_traj(2.4, max), 2);
+        assert_eq!(SlotRule::Max.k_traj(mean, max), 4, "a brief contact keeps its slot");
+        assert_eq!(SlotRule::Kmax.k_traj(mean, max), K_TRAJ_MAX);
+        // Capped at K_max and at least one cluster.
+        assert_eq!(SlotRule::Max.k_traj(9.0, 9), K_TRAJ_MAX);
+        assert_eq!(SlotRule::Mean.k_traj(0.2, 1), 1);
+    }
+
+    #[test]
     fn kmeans_separates_two_blobs_and_is_deterministic() {
         let mut pts = Vec::new();
         for i in 0..10 {

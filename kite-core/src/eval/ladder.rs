@@ -15,7 +15,9 @@
 //! | `oracle` | the learnt decoder on the labels' intents | all |
 //! | `full` | the policy's intents through the learnt decoder | all |
 //!
-//! The first three need the source's own body (its configuration layout and
+//! `kite eval --ladder` runs the two replays without the press
+//! ([`crate::runtime::press`]; a recorded command already carries the source's
+//! squeeze) and the other rungs with it. The first three need the source's own body (its configuration layout and
 //! template indices), so they run on self cells only.
 //!
 //! The rungs that replay frames use a two-value "intent" (episode, frame) and a

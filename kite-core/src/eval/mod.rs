@@ -79,12 +79,23 @@ pub struct EpisodeResult {
     /// of the requested contact's (so that it faces the object the way the
     /// source's point did): unlike the nearest surface, a wrong body part that
     /// happens to pass near the contact does not count.
+    /// Requests with no facing body point at all are left out of that mean and
+    /// counted here (percent of requested contacts over the steps): the body is
+    /// turned more than [`OPPOSED_NORMAL_DEG`] away from every way the request faces.
     #[serde(default)]
     pub decoder_opposed_mm: Option<f64>,
+    #[serde(default)]
+    pub unfaced_pct: Option<f64>,
     /// Self cells: mean distance (mm) at the commanded q from the requested
     /// contacts to the labels' own template points (the true correspondence).
     #[serde(default)]
     pub decoder_labelled_mm: Option<f64>,
+    /// The object's largest rise above its initial height over the rollout (mm).
+    #[serde(default)]
+    pub peak_lift_mm: f64,
+    /// The largest depression of any of the object's slide joints (keys, pump) over the rollout (mm).
+    #[serde(default)]
+    pub peak_depress_mm: f64,
     /// Mean over steps of |base translation measured - commanded| (mm), floating bases only.
     pub tracking_base_mm: f64,
     /// Mean over steps of the largest |joint measured - commanded| (rad or m).
@@ -143,6 +154,15 @@ impl CellResult {
     pub fn mean_decoder_opposed_mm(&self) -> Option<f64> {
         self.mean_of(|e| e.decoder_opposed_mm)
     }
+    pub fn mean_unfaced_pct(&self) -> Option<f64> {
+        self.mean_of(|e| e.unfaced_pct)
+    }
+    pub fn mean_peak_lift_mm(&self) -> f64 {
+        self.mean(|e| e.peak_lift_mm)
+    }
+    pub fn mean_peak_depress_mm(&self) -> f64 {
+        self.mean(|e| e.peak_depress_mm)
+    }
     pub fn mean_decoder_labelled_mm(&self) -> Option<f64> {
         self.mean_of(|e| e.decoder_labelled_mm)
     }
@@ -195,7 +215,12 @@ struct Diagnostics {
     decoder_mm: f64,
     measured_mm: f64,
     opposed_mm: f64,
+    opposed_n: usize,
+    unfaced: usize,
+    requested: usize,
     labelled_mm: f64,
+    peak_lift_mm: f64,
+    peak_depress_mm: f64,
     base_mm: f64,
     joint: f64,
 }
@@ -207,26 +232,29 @@ fn contact_distance_mm(body: &Embodiment, probe: &SurfaceProbe, q: &[f64], conta
     1000.0 * sum / contacts.len().max(1) as f64
 }
 
-/// Mean over `contacts` of (distance in mm to the nearest template point whose
-/// normal is within [`OPPOSED_NORMAL_DEG`] of the contact's, distance in mm to
-/// the template point `labelled[i]` when given).
-fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, Option<f64>) {
+/// Over `contacts`: (the sum of distances in mm to the nearest template point whose
+/// normal is within [`OPPOSED_NORMAL_DEG`] of the contact's, how many contacts had
+/// such a point, the mean distance in mm to the template point `labelled[i]` when given).
+fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
     let poses = body.model.fk_plan::<f64>().poses(q);
     let (xs, ns) = template.world_all(&body.model, q, &poses);
     let cos = OPPOSED_NORMAL_DEG.to_radians().cos();
-    let (mut opposed, mut own) = (0.0, 0.0);
+    let (mut opposed, mut faced, mut own) = (0.0, 0, 0.0);
     for (i, c) in contacts.iter().enumerate() {
         let p = nalgebra::Point3::new(c[0], c[1], c[2]);
         let n = nalgebra::Vector3::new(c[3], c[4], c[5]);
         let n = n / n.norm().max(1e-12);
         let best = xs.iter().zip(&ns).filter(|(_, m)| m.dot(&n) >= cos).map(|(x, _)| (x - p).norm_squared()).fold(f64::INFINITY, f64::min);
-        opposed += best.sqrt();
+        if best.is_finite() {
+            opposed += best.sqrt();
+            faced += 1;
+        }
         if let Some(&j) = labelled.and_then(|l| l.get(i)) {
             own += xs.get(j).map_or(f64::INFINITY, |x| (x - p).norm());
         }
     }
     let k = contacts.len().max(1) as f64;
-    (1000.0 * opposed / k, labelled.map(|_| 1000.0 * own / k))
+    (1000.0 * opposed, faced, labelled.map(|_| 1000.0 * own / k))
 }
 
 /// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
@@ -415,8 +443,11 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             if let Some(contacts) = requested {
                 diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
                 diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
-                let (opposed, own) = correspondence_mm(&body, &template, &r.q_command, contacts, job.indices);
+                let (opposed, faced, own) = correspondence_mm(&body, &template, &r.q_command, contacts, job.indices);
                 diag.opposed_mm += opposed;
+                diag.opposed_n += faced;
+                diag.unfaced += contacts.len() - faced;
+                diag.requested += contacts.len();
                 diag.labelled_mm += own.unwrap_or(0.0);
             }
             if base {
@@ -425,6 +456,8 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             diag.joint += joint_slots.iter().map(|&s| (q_after[s] - r.q_command[s]).abs()).fold(0.0, f64::max);
             let state = b.object_state().ok_or_else(|| RuntimeError::Callback("the backend reports no object state".into()))?;
             let done = detector.update(&state);
+            diag.peak_lift_mm = diag.peak_lift_mm.max(1000.0 * (state.pos_m[2] - initial.pos_m[2]));
+            diag.peak_depress_mm = state.joints_m.iter().fold(diag.peak_depress_mm, |m, (_, v)| m.max(-1000.0 * v));
             tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m", r.step, q_after.get(..3), state.pos_m);
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
@@ -460,7 +493,10 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             source_frames: job.contacts.map(<[_]>::len).unwrap_or(0),
             decoder_contact_mm: job.contacts.map(|_| diag.decoder_mm / k),
             measured_contact_mm: job.contacts.map(|_| diag.measured_mm / k),
-            decoder_opposed_mm: job.contacts.map(|_| diag.opposed_mm / k),
+            decoder_opposed_mm: job.contacts.and((diag.opposed_n > 0).then(|| diag.opposed_mm / diag.opposed_n as f64)),
+            unfaced_pct: job.contacts.map(|_| 100.0 * diag.unfaced as f64 / diag.requested.max(1) as f64),
+            peak_lift_mm: diag.peak_lift_mm,
+            peak_depress_mm: diag.peak_depress_mm,
             decoder_labelled_mm: job.contacts.and(job.indices).map(|_| diag.labelled_mm / k),
             tracking_base_mm: diag.base_mm / k,
             tracking_joint: diag.joint / k,
@@ -693,6 +729,9 @@ mod tests {
             decoder_contact_mm: None,
             measured_contact_mm: None,
             decoder_opposed_mm: None,
+            unfaced_pct: None,
+            peak_lift_mm: 0.0,
+            peak_depress_mm: 0.0,
             decoder_labelled_mm: None,
             tracking_base_mm: 0.0,
             tracking_joint: 0.0,

@@ -129,12 +129,12 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
 
 /// CSV of the same (one header line; plain numbers).
 pub fn csv(mode: &str, cells: &[CellResult]) -> String {
-    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm\n");
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,unfaced_pct,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm,slot_rule,peak_lift_mm,peak_depress_mm\n");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{:.3},{:.2},{},{},{},{}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{},{:.3},{:.2},{},{},{},{},{},{:.2},{:.2}",
             r.task,
             r.source,
             r.target,
@@ -143,6 +143,7 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.success_pct(),
             csv_opt(r.mean_decoder_contact_mm()),
             csv_opt(r.mean_decoder_opposed_mm()),
+            csv_opt(r.mean_unfaced_pct()),
             csv_opt(r.mean_decoder_labelled_mm()),
             csv_opt(r.mean_measured_contact_mm()),
             r.mean_tracking_base_mm(),
@@ -150,7 +151,10 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.discarded,
             r.episodes.iter().filter(|e| e.error.is_some()).count(),
             r.decoder_iterations,
-            1000.0 * r.press.depth_m
+            1000.0 * r.press.depth_m,
+            r.slot_rule.name(),
+            r.mean_peak_lift_mm(),
+            r.mean_peak_depress_mm()
         );
     }
     s
@@ -189,12 +193,12 @@ pub fn ladder_markdown(rows: &[CellResult]) -> String {
     if let Some(r) = rows.first() {
         let _ = writeln!(s, "Ceiling ladder, {} {} -> {}\n", short_task(&r.task), short_body(&r.source), short_body(&r.target));
     }
-    let _ = writeln!(s, "| rung | success | episodes | press (mm) | decoder contact error (mm) | to a facing body point (mm) | to the labelled point (mm) | measured contact error (mm) |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| rung | success | episodes | press (mm) | decoder contact error (mm) | to a facing body point (mm) | requests facing no body point | to the labelled point (mm) | measured contact error (mm) | peak lift (mm) | peak key/pump travel (mm) |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | **{:.0}%** ({}/{}) | {} | {:.1} | {} | {} | {} | {} |",
+            "| {} | **{:.0}%** ({}/{}) | {} | {:.1} | {} | {} | {} | {} | {} | {:.1} | {:.1} |",
             r.mode,
             r.success_pct(),
             r.successes(),
@@ -203,8 +207,11 @@ pub fn ladder_markdown(rows: &[CellResult]) -> String {
             1000.0 * r.press.depth_m,
             opt(r.mean_decoder_contact_mm(), 1),
             opt(r.mean_decoder_opposed_mm(), 1),
+            r.mean_unfaced_pct().map(|v| format!("{v:.0}%")).unwrap_or_else(|| "-".into()),
             opt(r.mean_decoder_labelled_mm(), 1),
             opt(r.mean_measured_contact_mm(), 1),
+            r.mean_peak_lift_mm(),
+            r.mean_peak_depress_mm(),
         );
     }
     s

@@ -18,6 +18,12 @@
 //!   (the body's outward normal at the contact, so into the object) by a few
 //!   damped least-squares iterations ([`crate::ik`]) from the decoded command.
 //!
+//! With [`PressSettings::land_m`] set, every request (active or not) within that
+//! distance of a body point facing it (position plus a normal-disagreement cost)
+//! is first landed on it: the matched points are moved onto the requested
+//! positions and turned to the requested normals, active ones also pressed.
+//! The matching is the decoder's own pose's; no ground-truth correspondence.
+//!
 //! The anchor in the field is DexGraspNet's grasp validation, which sets joint
 //! targets that move each contact point a few millimetres further into the
 //! object along its normal, only for points within 1 cm of the object.
@@ -46,6 +52,12 @@ pub const PRESS_MATCH_RADIUS_M: f64 = 0.02;
 /// request names no body point: cost = |x - p|^2 + (cost (1 - n . n_p) / 2)^2.
 pub const PRESS_NORMAL_COST_M: f64 = 0.01;
 
+/// Matching cost of a fully opposed normal when landing (metres, as a distance):
+/// a body point turned 90 degrees away from a request costs like 2.1 cm of distance.
+pub const LAND_NORMAL_COST_M: f64 = 0.03;
+/// Weight of the normal residual when landing, see [`IkOptions::normal_weight_m`].
+pub const LAND_NORMAL_WEIGHT_M: f64 = 0.01;
+
 /// Settings of [`ContactPress`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PressSettings {
@@ -55,21 +67,24 @@ pub struct PressSettings {
     pub activity_m: f64,
     /// DLS iterations per pressed command.
     pub iterations: usize,
+    /// Land every request within this distance of a facing body point on it first, metres (0: off).
+    #[serde(default)]
+    pub land_m: f64,
 }
 
 impl Default for PressSettings {
     fn default() -> Self {
-        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS }
+        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0 }
     }
 }
 
 impl PressSettings {
     /// No press.
     pub fn off() -> Self {
-        PressSettings { depth_m: 0.0, ..PressSettings::default() }
+        PressSettings { depth_m: 0.0, land_m: 0.0, ..PressSettings::default() }
     }
     pub fn is_on(&self) -> bool {
-        self.depth_m > 0.0
+        self.depth_m > 0.0 || self.land_m > 0.0
     }
     /// Refuses non-finite or negative settings.
     pub fn check(&self) -> Result<(), String> {
@@ -78,6 +93,9 @@ impl PressSettings {
         }
         if !(self.activity_m.is_finite() && self.activity_m > 0.0 && self.activity_m <= 0.1) {
             return Err(format!("press activity radius {} m; expected more than 0 and at most 0.1 m", self.activity_m));
+        }
+        if !(self.land_m.is_finite() && (0.0..=0.1).contains(&self.land_m)) {
+            return Err(format!("landing radius {} m; expected 0 to 0.1 m", self.land_m));
         }
         if self.iterations == 0 || self.iterations > 1000 {
             return Err(format!("press iterations {}; expected 1 to 1000", self.iterations));
@@ -110,17 +128,25 @@ pub struct ContactPress<'a> {
 impl ContactPress<'_> {
     /// The pressed command for `requests` given the observed object points (see the module docs).
     pub fn press(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
-        if !self.settings.is_on() || requests.is_empty() || object_points.is_empty() || command.iter().any(|v| !v.is_finite()) {
+        if !self.settings.is_on() || requests.is_empty() || command.iter().any(|v| !v.is_finite()) {
             return command;
         }
-        let r2 = self.settings.activity_m * self.settings.activity_m;
-        let active: Vec<&ContactRequest> = requests
-            .iter()
-            .filter(|r| object_points.iter().any(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm_squared() <= r2))
-            .collect();
+        if self.settings.land_m > 0.0 {
+            return self.land(requests, object_points, command);
+        }
+        if object_points.is_empty() {
+            return command;
+        }
+        let active: Vec<&ContactRequest> = requests.iter().filter(|r| self.is_active(r, object_points)).collect();
         if active.is_empty() {
+            if tracing::enabled!(tracing::Level::DEBUG) {
+                let nearest = |r: &ContactRequest| object_points.iter().map(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm()).fold(f64::INFINITY, f64::min);
+                let d: Vec<String> = requests.iter().map(|r| format!("{:.3} m at {:?}", nearest(r), r.position.coords.as_slice())).collect();
+                tracing::debug!("press: none of {} requests within {} m of the {} object points (nearest: {})", requests.len(), self.settings.activity_m, object_points.len(), d.join(", "));
+            }
             return command;
         }
+        let n_active = active.len();
         let poses = self.model.fk_plan::<f64>().poses(&command);
         let (xs, ns) = self.template.world_all(self.model, &command, &poses);
         let (mut indices, mut goals) = (Vec::new(), Vec::new());
@@ -137,6 +163,7 @@ impl ContactPress<'_> {
                 }
             }
         }
+        tracing::debug!("press: {n_active} of {} requests active, {} body points pressed", requests.len(), indices.len());
         if indices.is_empty() {
             return command;
         }
@@ -145,21 +172,61 @@ impl ContactPress<'_> {
     }
 }
 
-/// The template point at the decoded configuration that realizes `r` best, or
-/// None when none is within [`PRESS_MATCH_RADIUS_M`].
-fn best_match(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest) -> Option<usize> {
+impl ContactPress<'_> {
+    fn is_active(&self, r: &ContactRequest, object_points: &[[f64; 3]]) -> bool {
+        let r2 = self.settings.activity_m * self.settings.activity_m;
+        object_points.iter().any(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm_squared() <= r2)
+    }
+
+    /// Landing (module docs): every request within `land_m` of a facing body point.
+    fn land(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
+        let poses = self.model.fk_plan::<f64>().poses(&command);
+        let (xs, ns) = self.template.world_all(self.model, &command, &poses);
+        let (mut indices, mut goals, mut normals) = (Vec::new(), Vec::new(), Vec::new());
+        for r in requests {
+            let index = match r.point {
+                Some(i) if i < xs.len() => Some(i),
+                Some(_) => None,
+                None => matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M),
+            };
+            let Some(i) = index else { continue };
+            if indices.contains(&i) {
+                continue;
+            }
+            let depth = if self.settings.depth_m > 0.0 && self.is_active(r, object_points) { self.settings.depth_m } else { 0.0 };
+            indices.push(i);
+            goals.push(r.position + r.normal * depth);
+            normals.push(r.normal);
+        }
+        if indices.is_empty() {
+            return command;
+        }
+        let opts = IkOptions { max_iterations: self.settings.iterations, use_normals: true, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
+        crate::ik::dls_ik_with_normals(self.model, self.template, &command, &indices, &goals, &normals, &opts).q
+    }
+}
+
+/// The body point at the decoded configuration that matches `r` best within
+/// `radius_m`: cost |x - p|^2 + (normal_cost_m (1 - n . n_p) / 2)^2.
+fn matching(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest, radius_m: f64, normal_cost_m: f64) -> Option<usize> {
     let mut best: Option<(f64, usize)> = None;
     for (i, (x, n)) in xs.iter().zip(ns).enumerate() {
         let d2 = (x - r.position).norm_squared();
-        if d2 > PRESS_MATCH_RADIUS_M * PRESS_MATCH_RADIUS_M {
+        if d2 > radius_m * radius_m {
             continue;
         }
-        let c = d2 + (PRESS_NORMAL_COST_M * 0.5 * (1.0 - n.dot(&r.normal))).powi(2);
+        let c = d2 + (normal_cost_m * 0.5 * (1.0 - n.dot(&r.normal))).powi(2);
         if best.is_none_or(|(b, _)| c < b) {
             best = Some((c, i));
         }
     }
     best.map(|(_, i)| i)
+}
+
+/// The template point at the decoded configuration that realizes `r` best, or
+/// None when none is within [`PRESS_MATCH_RADIUS_M`].
+fn best_match(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest) -> Option<usize> {
+    matching(xs, ns, r, PRESS_MATCH_RADIUS_M, PRESS_NORMAL_COST_M)
 }
 
 impl CommandFilter for ContactPress<'_> {

@@ -1,0 +1,87 @@
+//! `kite eval` end to end on a tiny latent space: the ceiling ladder's rungs on a
+//! self cell (two held-out cube picks of the scripted Robotiq), the ladder table,
+//! and the refusals (a rung on a cross-body cell, the press on a checkpoint whose
+//! anchors are not the contacts).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use kite_tests::{kite_bin, root, stderr, stdout};
+
+fn run(dir: &Path, args: &[&str]) -> Output {
+    Command::new(kite_bin()).args(args).env("KITE_CACHE_DIR", dir.join("cache")).current_dir(root()).output().unwrap()
+}
+
+fn cell(out: &Path, mode: &str) -> serde_json::Value {
+    let p = out.join(mode).join("cube_pick_robotiq_2f85_robotiq_2f85.json");
+    serde_json::from_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+fn successes(v: &serde_json::Value) -> usize {
+    v["episodes"].as_array().unwrap().iter().filter(|e| e["success"].as_bool().unwrap()).count()
+}
+
+#[test]
+fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let latent = d.join("latent");
+    let o = run(d, &["train-latent", "--recipe", "recipes/tiny.yaml", "-o", latent.to_str().unwrap(), "--no-eval"]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let ck = latent.join("checkpoint");
+    let out = d.join("eval");
+    let common = ["--task", "cube_pick", "--source", "robotiq_2f85", "--episodes", "2", "--latent", ck.to_str().unwrap(), "--out", out.to_str().unwrap()];
+
+    // The source's own commanded trajectory, replayed on itself, picks the cube (the
+    // scripted Robotiq succeeds on every held-out scene).
+    let mut args = vec!["eval", "--mode", "replay-commanded", "--target", "robotiq_2f85", "--press-mm", "0"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let c = cell(&out, "replay-commanded");
+    assert_eq!(c["episodes"].as_array().unwrap().len(), 2);
+    assert_eq!(successes(&c), 2, "{}", stdout(&o));
+    assert_eq!(c["press"]["depth_m"].as_f64(), Some(0.0));
+
+    // Labelled IK lands the labels' own points: the error to them is the error to the
+    // requested contacts' own points, and it is small (the IK converges on reachable targets).
+    let mut args = vec!["eval", "--mode", "labelled-ik", "--target", "robotiq_2f85", "--press-mm", "5"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let c = cell(&out, "labelled-ik");
+    let own = c["episodes"][0]["decoder_labelled_mm"].as_f64().expect("self cells report the error to the labelled points");
+    assert!(own < 5.0, "labelled IK left its own points {own:.2} mm from the requested contacts");
+    assert!((c["press"]["depth_m"].as_f64().unwrap() - 0.005).abs() < 1e-12, "the cell records its press");
+    assert!(std::fs::read_to_string(out.join("labelled-ik").join("cube_pick_robotiq_2f85_robotiq_2f85.md")).unwrap().contains("to the labelled point"));
+
+    // A rung on a cross-body cell is refused before anything runs.
+    let mut args = vec!["eval", "--mode", "replay-measured", "--target", "barrett"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("self cells only"), "{}", stderr(&o));
+
+    // The tiny recipe's psi blends the contacts into its anchors: the press cannot read them.
+    let mut args = vec!["eval", "--mode", "oracle", "--target", "robotiq_2f85", "--press-mm", "5"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--press-mm 0"), "{}", stderr(&o));
+    let o = run(d, &["eval", "--mode", "oracle", "--task", "cube_pick", "--source", "robotiq_2f85", "--target", "robotiq_2f85", "--press-mm=-1"]);
+    assert!(!o.status.success() && stderr(&o).contains("press depth"), "{}", stderr(&o));
+
+    // The ladder of the cell: every rung (no policy: full is skipped) in one table.
+    let mut args = vec!["eval", "--ladder", "--target", "robotiq_2f85", "--press-mm", "0", "--reuse"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let s = stdout(&o);
+    for rung in ["replay-commanded", "replay-measured", "labelled-ik", "oracle"] {
+        assert!(s.contains(&format!("| {rung} |")), "{rung} missing: {s}");
+    }
+    assert!(s.contains("full: skipped"), "{s}");
+    for ext in ["md", "csv", "png"] {
+        assert!(out.join("ladder").join(format!("cube_pick_robotiq_2f85_robotiq_2f85.{ext}")).exists(), "{ext}");
+    }
+}
