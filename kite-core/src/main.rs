@@ -216,7 +216,9 @@ enum Cmd {
         /// The ceiling ladder of one cell: replay-commanded, replay-measured and labelled-ik
         /// (self cells), oracle and full (when its policy exists), side by side ->
         /// <out>/ladder/<cell>.md, .csv, .png. The replays run without the press.
-        #[arg(long, conflicts_with_all = ["table", "picture", "init_robustness", "sufficiency"])]
+        /// With --table (and --self): every cell's ladder and one table of all of them
+        /// -> <out>/ladder/table.md, .csv, .png.
+        #[arg(long, conflicts_with_all = ["picture", "init_robustness", "sufficiency"])]
         ladder: bool,
         /// Press after the decoder: an active requested contact (within --press-activity-mm of
         /// the observed object cloud) is pressed this far past the surface along its normal,
@@ -673,11 +675,30 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+        Cmd::Eval { task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+            use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
             let press = press_settings(press_mm, press_activity_mm, land_mm)?;
-            cli_eval_ladder(&task, &source, &target, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
+            let mut cells: Vec<Cell> = match (task, source, target) {
+                (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
+                _ if table => cell_list(&TABLE1),
+                _ if self_cells => Vec::new(),
+                _ => bail!("--ladder takes one cell (--task T --source S --target E) or --table (and --self)"),
+            };
+            if self_cells {
+                cells.extend(cell_list(&SELF_CELLS));
+            }
+            let mut all = Vec::new();
+            for c in &cells {
+                all.push(cli_eval_ladder(&c.task, &c.source, &c.target, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)?);
+            }
+            if all.len() > 1 {
+                let dir = out.join("ladder");
+                kite_core::eval::table::write_ladder_table(&dir, "table", &all)?;
+                print!("{}", kite_core::eval::table::ladder_table_markdown(&all));
+                println!("-> {}/table.md, .csv, .png", dir.display());
+            }
+            Ok(())
         }
-        Cmd::Eval { ladder: true, .. } => bail!("--ladder takes one cell: --task T --source S --target E"),
         Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
             let press = press_settings(press_mm, press_activity_mm, land_mm)?;
             cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
@@ -1116,7 +1137,7 @@ fn press_settings(depth_mm: f64, activity_mm: f64, land_mm: f64) -> Result<kite_
 
 /// `kite eval --ladder`: every rung of one cell, then the ladder table.
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<()> {
+fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<Vec<kite_core::eval::CellResult>> {
     use kite_core::eval::{ladder, table::Cell};
     let stem = format!("{task}_{source}_{target}");
     let pb = progress_bar(episodes as u64, "episodes");
@@ -1146,7 +1167,7 @@ fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, late
     kite_core::eval::table::write_ladder(&dir, &stem, &rows)?;
     print!("{}", kite_core::eval::table::ladder_markdown(&rows));
     println!("-> {}/{stem}.md, .csv, .png", dir.display());
-    Ok(())
+    Ok(rows)
 }
 
 #[allow(clippy::too_many_arguments)]

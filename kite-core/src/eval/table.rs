@@ -239,3 +239,54 @@ pub fn write_ladder(dir: &Path, stem: &str, rows: &[CellResult]) -> Result<(), E
     };
     bar_chart(&chart, 200 + 110 * rows.len() as u32, 400, &dir.join(format!("{stem}.png"))).map_err(input)
 }
+
+/// Markdown of several cells' ladders: one row per cell, one column per rung
+/// ([`super::ladder::LADDER_MODES`]; `-` where a rung does not apply or was not run).
+pub fn ladder_table_markdown(ladders: &[Vec<CellResult>]) -> String {
+    use super::ladder::LADDER_MODES;
+    let mut s = String::new();
+    let _ = writeln!(s, "| task | source -> target | {} | paper (oracle) |", LADDER_MODES.join(" | "));
+    let _ = writeln!(s, "|---|---|{}---|", "---|".repeat(LADDER_MODES.len()));
+    for rows in ladders {
+        let Some(first) = rows.first() else { continue };
+        let rungs: Vec<String> = LADDER_MODES.iter().map(|m| rows.iter().find(|r| r.mode == *m).map(|r| format!("{:.0}%", r.success_pct())).unwrap_or_else(|| "-".into())).collect();
+        let paper = paper_for("oracle", first).map(|p| format!("{p:.0}%")).unwrap_or_else(|| "-".into());
+        let _ = writeln!(s, "| {} | {} -> {} | {} | {paper} |", short_task(&first.task), short_body(&first.source), short_body(&first.target), rungs.join(" | "));
+    }
+    s
+}
+
+/// Writes the ladders of several cells as `<stem>.md`, `.csv` (one line per cell and rung) and `.png` into `dir`.
+pub fn write_ladder_table(dir: &Path, stem: &str, ladders: &[Vec<CellResult>]) -> Result<(), EvalError> {
+    use super::ladder::LADDER_MODES;
+    std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
+    let md = format!("# Ceiling ladder: success per rung and cell\n\n{}", ladder_table_markdown(ladders));
+    write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    let mut text = String::new();
+    for r in ladders.iter().flatten() {
+        let c = csv(&r.mode, std::slice::from_ref(r));
+        text.push_str(if text.is_empty() { &c } else { c.split_once('\n').map_or("", |(_, rest)| rest) });
+    }
+    write_atomic(&dir.join(format!("{stem}.csv")), text.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
+    const RUNG_RGB: [[u8; 3]; 5] = [[90, 90, 90], [150, 150, 150], [60, 130, 200], [214, 96, 40], [120, 60, 160]];
+    let groups: Vec<BarGroup> = ladders
+        .iter()
+        .filter_map(|rows| {
+            let first = rows.first()?;
+            let values = LADDER_MODES.iter().map(|m| rows.iter().find(|r| r.mode == *m).map(|r| r.success_pct())).collect();
+            Some(BarGroup { label: format!("{}\n{}\n-> {}", short_task(&first.task), short_body(&first.source), short_body(&first.target)), values })
+        })
+        .collect();
+    if groups.is_empty() {
+        return Ok(());
+    }
+    let chart = BarChart {
+        title: "Ceiling ladder: where each cell loses success (missing bar: rung not applicable or not run)".into(),
+        y_label: "success (%)".into(),
+        series: LADDER_MODES.iter().zip(RUNG_RGB).map(|(m, c)| (m.to_string(), c)).collect(),
+        groups,
+        y_max: 100.0,
+        y_step: 20.0,
+    };
+    bar_chart(&chart, 200 + 150 * ladders.len() as u32, 460, &dir.join(format!("{stem}.png"))).map_err(input)
+}
