@@ -222,8 +222,9 @@ enum Cmd {
         ladder: bool,
         /// Press after the decoder: an active requested contact (within --press-activity-mm of
         /// the observed object cloud) is pressed this far past the surface along its normal,
-        /// millimetres (0: off; kite_core::runtime::press).
-        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
+        /// millimetres (kite_core::runtime::press; 5 is the DexGraspNet-style depth). Off by
+        /// default: on the default checkpoint it lowered cube success (docs/results/ladder.md).
+        #[arg(long, default_value_t = 0.0)]
         press_mm: f64,
         /// The press's activity radius around the observed object cloud, millimetres.
         #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
@@ -371,8 +372,9 @@ enum Cmd {
         #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
         /// Press after the decoder: an active requested contact (within --press-activity-mm of
-        /// the observed object cloud) is pressed this far past the surface, millimetres (0: off).
-        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
+        /// the observed object cloud) is pressed this far past the surface, millimetres
+        /// (off by default, as in `kite eval`; 5 is the DexGraspNet-style depth).
+        #[arg(long, default_value_t = 0.0)]
         press_mm: f64,
         /// The press's activity radius around the observed object cloud, millimetres.
         #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]

@@ -36,9 +36,10 @@ use crate::geometry::Template;
 use crate::ik::{dls_ik, IkOptions};
 use crate::sim::Observation;
 
-/// Default press depth past the surface, metres: the middle of DexGraspNet's
-/// 3-5 mm, and the depth at which the bottle self cell succeeded on the
-/// ceiling ladder (2 mm did not).
+/// The press depth past the surface when the press is on ([`PressSettings::default`]),
+/// metres: DexGraspNet's upper 5 mm. `kite eval` and `kite run` leave the press off
+/// unless asked (`--press-mm`): measured on the default checkpoint it lowered cube
+/// success (docs/results/ladder.md).
 pub const DEFAULT_PRESS_DEPTH_M: f64 = 0.005;
 /// Default activity radius: a requested contact within this distance of an
 /// observed object point is pressed (DexGraspNet presses points within 1 cm).
