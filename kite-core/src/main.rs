@@ -220,19 +220,8 @@ enum Cmd {
         /// -> <out>/ladder/table.md, .csv, .png.
         #[arg(long, conflicts_with_all = ["picture", "init_robustness", "sufficiency"])]
         ladder: bool,
-        /// Press after the decoder: an active requested contact (within --press-activity-mm of
-        /// the observed object cloud) is pressed this far past the surface along its normal,
-        /// millimetres (kite_core::runtime::press; 5 is the DexGraspNet-style depth). Off by
-        /// default: on the default checkpoint it lowered cube success (docs/results/ladder.md).
-        #[arg(long, default_value_t = 0.0)]
-        press_mm: f64,
-        /// The press's activity radius around the observed object cloud, millimetres.
-        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
-        press_activity_mm: f64,
-        /// Before the press, land every requested contact within this distance of a body
-        /// point facing it on that point (positions and normals), millimetres (0: off).
-        #[arg(long, default_value_t = 0.0)]
-        land_mm: f64,
+        #[command(flatten)]
+        press: PressArgs,
         /// Contact slots of the held-out labels: mean (the paper's rule), max or kmax (see `kite label --help`).
         #[arg(long, value_enum, default_value_t = kite_core::contact::SlotRule::default())]
         slot_rule: kite_core::contact::SlotRule,
@@ -371,18 +360,8 @@ enum Cmd {
         /// Decoder applications per control step, q <- g(z, q) (1: the paper's q_{t+1} = g(z_t, q_t)).
         #[arg(long, default_value_t = kite_core::runtime::DEFAULT_DECODER_ITERATIONS)]
         decoder_iterations: usize,
-        /// Press after the decoder: an active requested contact (within --press-activity-mm of
-        /// the observed object cloud) is pressed this far past the surface, millimetres
-        /// (off by default, as in `kite eval`; 5 is the DexGraspNet-style depth).
-        #[arg(long, default_value_t = 0.0)]
-        press_mm: f64,
-        /// The press's activity radius around the observed object cloud, millimetres.
-        #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
-        press_activity_mm: f64,
-        /// Before the press, land every requested contact within this distance of a body
-        /// point facing it on that point, millimetres (0: off).
-        #[arg(long, default_value_t = 0.0)]
-        land_mm: f64,
+        #[command(flatten)]
+        press: PressArgs,
         /// Wuji: use the in-process simulated hand instead of USB.
         #[arg(long)]
         fake: bool,
@@ -614,8 +593,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Label { demos, latent, task, out, contact_source, slot_rule } => cli_label(&demos, &latent, task.as_deref(), out, contact_source, slot_rule),
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press, slot_rule, .. } => {
+            let press = press.settings()?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |_, _, _| {})?;
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
@@ -623,9 +602,9 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("episode {n} at step {step} -> {}", png.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press_mm, press_activity_mm, land_mm, .. } => {
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press, .. } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+            let press = press.settings()?;
             let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, press, out: &out, reuse };
@@ -654,8 +633,8 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} points in {:.1} s -> {}.md, .csv, .png, .json", points.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press, slot_rule, .. } => {
+            let press = press.settings()?;
             let (task, source, target) = oracle_study_cell("--init-robustness", &mode, task, source, target, ["keyboard_press", "wuji", "wuji"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let pb = progress_bar(episodes as u64, "episodes");
@@ -677,9 +656,9 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
+        Cmd::Eval { task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press, slot_rule, .. } => {
             use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+            let press = press.settings()?;
             let mut cells: Vec<Cell> = match (task, source, target) {
                 (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
                 _ if table => cell_list(&TABLE1),
@@ -701,8 +680,8 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press_mm, press_activity_mm, land_mm, slot_rule, .. } => {
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press, slot_rule, .. } => {
+            let press = press.settings()?;
             cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
         }
         Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
@@ -735,8 +714,8 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press_mm, press_activity_mm, land_mm } => {
-            let press = press_settings(press_mm, press_activity_mm, land_mm)?;
+        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press } => {
+            let press = press.settings()?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy { policy: p, latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))? },
@@ -1130,11 +1109,30 @@ fn oracle_study_cell(flag: &str, mode: &str, task: Option<String>, source: Optio
 }
 
 #[allow(clippy::too_many_arguments)]
-/// The press settings of `kite eval` from its millimetre flags.
-fn press_settings(depth_mm: f64, activity_mm: f64, land_mm: f64) -> Result<kite_core::runtime::press::PressSettings> {
-    let p = kite_core::runtime::press::PressSettings { depth_m: depth_mm / 1000.0, activity_m: activity_mm / 1000.0, land_m: land_mm / 1000.0, ..Default::default() };
-    p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm: {e}"))?;
-    Ok(p)
+/// The press after the decoder (`kite eval`, `kite run`; kite_core::runtime::press).
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct PressArgs {
+    /// Press after the decoder: an active requested contact (within --press-activity-mm of
+    /// the observed object cloud) is pressed this far past the surface along its normal,
+    /// millimetres (5 is the DexGraspNet-style depth). Off by default: on the default
+    /// checkpoint it lowered cube success (docs/results/ladder.md).
+    #[arg(long, default_value_t = 0.0)]
+    press_mm: f64,
+    /// The press's activity radius around the observed object cloud, millimetres.
+    #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
+    press_activity_mm: f64,
+    /// Before the press, land every requested contact within this distance of a body
+    /// point facing it on that point (positions and normals), millimetres (0: off).
+    #[arg(long, default_value_t = 0.0)]
+    land_mm: f64,
+}
+
+impl PressArgs {
+    fn settings(&self) -> Result<kite_core::runtime::press::PressSettings> {
+        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, ..Default::default() };
+        p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm: {e}"))?;
+        Ok(p)
+    }
 }
 
 /// `kite eval --ladder`: every rung of one cell, then the ladder table.
