@@ -72,7 +72,8 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     assert!(!o.status.success() && stderr(&o).contains("press depth"), "{}", stderr(&o));
 
     // The ladder of the cell: every rung (no policy: full is skipped) in one table.
-    let mut args = vec!["eval", "--ladder", "--target", "robotiq_2f85", "--press-mm", "0", "--reuse"];
+    let policies = d.join("no-policies");
+    let mut args = vec!["eval", "--ladder", "--target", "robotiq_2f85", "--press-mm", "0", "--reuse", "--policy-root", policies.to_str().unwrap()];
     args.extend(common);
     let o = run(d, &args);
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
