@@ -15,6 +15,8 @@ use kite_core::latent::recipe::Recipe;
 use kite_core::latent::train::{self, Checkpoint, Start};
 use kite_core::plugin::runtime::PsiEncoder;
 use kite_core::runtime::{IntentSource, LabelIntents};
+use kite_core::contact::SlotRule;
+use kite_core::runtime::press::PressSettings;
 use kite_core::sim::Observation;
 
 fn root() -> PathBuf {
@@ -38,12 +40,12 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     let task = root().join("tasks/cube_pick.yaml");
 
     // Held-out demonstrations, labelled; a second call reuses both files.
-    let (labels, demos) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, work.path(), &mut |_, _, _| {}).unwrap();
+    let (labels, demos) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, SlotRule::Mean, work.path(), &mut |_, _, _| {}).unwrap();
     assert!(demos.file_name().unwrap().to_string_lossy().contains(&format!("seed{HELD_OUT_DEMO_SEED}")));
     assert_eq!(labels.episodes.len() + labels.meta.discarded.len(), 2);
     assert_eq!(labels.episodes.len(), 2, "both picks touch the cube");
     let mtime = std::fs::metadata(&demos).unwrap().modified().unwrap();
-    let (again, _) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, work.path(), &mut |_, _, _| {}).unwrap();
+    let (again, _) = held_out_labels(&task, "robotiq_2f85", 2, &ckpt, SlotRule::Mean, work.path(), &mut |_, _, _| {}).unwrap();
     assert_eq!(again.meta, labels.meta);
     assert_eq!(std::fs::metadata(&demos).unwrap().modified().unwrap(), mtime);
 
@@ -75,7 +77,7 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     // Closed-loop rollouts of the Barrett hand; every episode runs and reports finite diagnostics.
     let rec = work.path().join("rollouts.mcap");
     let mut calls = 0;
-    let cell = eval_oracle(&task, "barrett", &labels, &ckpt, 2, Some(&rec), &mut |_, _, _| calls += 1).unwrap();
+    let cell = eval_oracle(&task, "barrett", &labels, &ckpt, 2, PressSettings::off(), Some(&rec), &mut |_, _, _| calls += 1).unwrap();
     assert_eq!(calls, 2);
     assert_eq!(cell.episodes.len(), 2);
     for e in &cell.episodes {
@@ -99,11 +101,11 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     }
 
     // A body outside the checkpoint's family, and labels of another checkpoint, are refused.
-    let e = eval_oracle(&task, "allegro", &labels, &ckpt, 1, None, &mut |_, _, _| {}).unwrap_err().to_string();
+    let e = eval_oracle(&task, "allegro", &labels, &ckpt, 1, PressSettings::off(), None, &mut |_, _, _| {}).unwrap_err().to_string();
     assert!(e.contains("allegro") && e.contains("family"), "{e}");
     let mut other = labels.clone();
     other.meta.latent_id = "0".repeat(64);
-    let e = eval_oracle(&task, "barrett", &other, &ckpt, 1, None, &mut |_, _, _| {}).unwrap_err().to_string();
+    let e = eval_oracle(&task, "barrett", &other, &ckpt, 1, PressSettings::off(), None, &mut |_, _, _| {}).unwrap_err().to_string();
     assert!(e.contains("label the demonstrations again"), "{e}");
 }
 
@@ -139,7 +141,7 @@ fn a_retargeted_policy_drives_rollouts_and_belongs_to_its_latent_space() {
         assert_eq!((info.episodes, info.target_kind.as_str(), info.initial_target.len()), (2, kind, dim));
         assert_eq!(info.slots, (kind == "contact-slots").then_some(2), "cube: two slots (appendix B.2)");
         assert_eq!(RetargetInfo::load(&out).unwrap(), info);
-        let cell = eval_policy(&task, "barrett", &out, &ckpt, 1, 1, None, &mut |_, _, _| {}).unwrap();
+        let cell = eval_policy(&task, "barrett", &out, &ckpt, 1, 1, PressSettings::off(), None, &mut |_, _, _| {}).unwrap();
         assert_eq!((cell.mode.as_str(), cell.episodes.len()), (mode, 1));
         assert!(cell.episodes[0].steps >= 1 && cell.episodes[0].decoder_contact_mm.is_none(), "{:?}", cell.episodes[0]);
     }
@@ -218,6 +220,7 @@ fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refuse
         steps: 2,
         demo_fraction,
         decoder_iterations: 1,
+        press: PressSettings::off(),
         out: work.path(),
         reuse: false,
     };

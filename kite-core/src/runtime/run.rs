@@ -152,6 +152,18 @@ pub fn run_backend(
     backend: &mut dyn Backend,
     source: &mut dyn IntentSource,
     decoder: &dyn Decoder,
+    task: Option<&Task>,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(&EpisodeSummary),
+) -> Result<RunReport, RuntimeError> {
+    run_backend_filtered(backend, source, decoder, None, task, opts, progress)
+}
+
+/// [`run_backend`] with a [`super::CommandFilter`] (e.g. the press) after the decoder.
+pub fn run_backend_filtered(
+    backend: &mut dyn Backend,
+    source: &mut dyn IntentSource,
+    decoder: &dyn Decoder,
     filter: Option<&dyn super::CommandFilter>,
     task: Option<&Task>,
     opts: &RunOptions,
@@ -343,7 +355,7 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             plugin.expect_body(&env.body)?;
             let press = Press::new(&env.body, &plugin, args.press)?;
             let filter = press.filter();
-            let report = run_backend(&mut env, source.as_mut(), &decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), Some(task), &opts, progress);
+            let report = run_backend_filtered(&mut env, source.as_mut(), &decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), Some(task), &opts, progress);
             report
         }
         BackendKind::Wuji => {
@@ -390,7 +402,7 @@ fn run_wuji<T: kite_wuji::Transport>(
     progress: &mut dyn FnMut(&EpisodeSummary),
 ) -> Result<RunReport, RuntimeError> {
     let filter = press.filter();
-    let result = run_backend(hand, source, decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), task, opts, progress);
+    let result = run_backend_filtered(hand, source, decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), task, opts, progress);
     let stats = hand.stats();
     let stop = if hand.fault().is_none() { hand.shutdown() } else { Ok(()) };
     let mut report = result?;
