@@ -355,6 +355,8 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             plugin.expect_body(&env.body)?;
             let press = Press::new(&env.body, &plugin, args.press)?;
             let filter = press.filter();
+            // Bound to a name: the filter borrows `press`, which a tail expression's temporaries would outlive.
+            #[allow(clippy::let_and_return)]
             let report = run_backend_filtered(&mut env, source.as_mut(), &decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), Some(task), &opts, progress);
             report
         }
