@@ -38,7 +38,7 @@ use crate::geometry::surface::SurfaceProbe;
 use crate::geometry::{default_cache_dir, Template};
 use crate::plugin::runtime::RuntimeDecoder;
 use crate::runtime::policy::PolicyIntents;
-use crate::runtime::press::{anchor_requests, ContactPress, PressSettings};
+use crate::runtime::press::{ContactPress, PressSettings};
 use crate::runtime::{run_episode_filtered, CommandFilter, Decoder, EpisodeHooks, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
 use crate::sim::success::SuccessDetector;
 use crate::sim::{Backend, MujocoBackend, Task};
@@ -225,19 +225,17 @@ struct Diagnostics {
     joint: f64,
 }
 
-/// Mean distance (mm) from `contacts` (world positions) to the surface of `body` at `q`.
-fn contact_distance_mm(body: &Embodiment, probe: &SurfaceProbe, q: &[f64], contacts: &[[f64; 6]]) -> f64 {
-    let poses = body.model.fk_plan::<f64>().poses(q);
-    let sum: f64 = contacts.iter().map(|c| probe.distance(&nalgebra::Point3::new(c[0], c[1], c[2]), &poses, &[])).sum();
+/// Mean distance (mm) from `contacts` (world positions) to the body's surface at the link `poses`.
+fn contact_distance_mm(probe: &SurfaceProbe, poses: &[crate::embodiment::model::Pose64], contacts: &[[f64; 6]]) -> f64 {
+    let sum: f64 = contacts.iter().map(|c| probe.distance(&nalgebra::Point3::new(c[0], c[1], c[2]), poses, &[])).sum();
     1000.0 * sum / contacts.len().max(1) as f64
 }
 
 /// Over `contacts`: (the sum of distances in mm to the nearest template point whose
 /// normal is within [`OPPOSED_NORMAL_DEG`] of the contact's, how many contacts had
 /// such a point, the mean distance in mm to the template point `labelled[i]` when given).
-fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
-    let poses = body.model.fk_plan::<f64>().poses(q);
-    let (xs, ns) = template.world_all(&body.model, q, &poses);
+fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], poses: &[crate::embodiment::model::Pose64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
+    let (xs, ns) = template.world_all(&body.model, q, poses);
     let cos = OPPOSED_NORMAL_DEG.to_radians().cos();
     let (mut opposed, mut faced, mut own) = (0.0, 0, 0.0);
     for (i, c) in contacts.iter().enumerate() {
@@ -283,7 +281,7 @@ pub fn eval_rung(task_path: &Path, rung: ladder::Rung, labels: &Labels, demos: &
     let (template, _) = Template::load_or_build(&body, &default_cache_dir()).map_err(input)?;
     let decoder = ladder::LadderDecoder { rung, episodes: &episodes, model: &body.model, template: &template, ik: crate::ik::IkOptions::default() };
     let press_stage = ContactPress { model: &body.model, template: &template, settings: press, requests: Box::new(|z: &[f32]| ladder::frame_requests(&episodes, z)) };
-    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
+    let filter = press_stage.as_filter();
     let mut source = ladder::FrameIntents::new(&episodes);
     let jobs = label_jobs(labels, &target);
     let cell = Cell { mode: rung.mode(), source: &labels.meta.source, target: &target, discarded: labels.meta.discarded.len(), init: None };
@@ -329,24 +327,23 @@ pub fn eval_oracle_from(
     Ok(r)
 }
 
+/// The press after `decoder` (the latent checkpoint `latent`'s), reading z's anchors.
+fn anchor_press<'a>(decoder: &'a RuntimeDecoder, press: PressSettings, latent: &Path) -> Result<ContactPress<'a>, EvalError> {
+    let data = decoder.body_data();
+    ContactPress::from_anchors(&data.body.model, data.template, press, &decoder.meta.model).map_err(|e| input(format!("{}: {e}", latent.display())))
+}
+
 /// The learnt decoder of `cell.target` (applied `decoder_iterations` times, then `press`) over `jobs`.
 #[allow(clippy::too_many_arguments)]
 fn decoder_rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, latent_id: &str, decoder_iterations: usize, press: PressSettings, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
     if decoder_iterations == 0 {
         return Err(input("decoder iterations must be at least 1"));
     }
-    press.check().map_err(input)?;
     let target_yaml = task.body_path(cell.target).map_err(input)?;
     let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
     let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations };
-    let model = &inner.meta.model;
-    if press.is_on() && model.anchors != crate::latent::model::AnchorMode::SortedContacts {
-        return Err(input(format!("{}: the press reads the requested contacts from z's anchors, which this checkpoint's psi blends (model.anchors: pointer); pass --press-mm 0", latent.display())));
-    }
-    let anchors = model.anchor_count();
-    let data = inner.body_data();
-    let press_stage = ContactPress { model: &data.body.model, template: data.template, settings: press, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) };
-    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
+    let press_stage = anchor_press(&inner, press, latent)?;
+    let filter = press_stage.as_filter();
     let driver = Driver { decoder: &decoder, filter, iterations: decoder_iterations, press };
     rollouts(task, cell, latent_id, &driver, jobs, source, record, progress)
 }
@@ -441,9 +438,10 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             diag.steps += 1;
             let requested = job.contacts.map(|c| &c[(r.step + 1).min(c.len() - 1)]);
             if let Some(contacts) = requested {
-                diag.decoder_mm += contact_distance_mm(&body, &probe, &r.q_command, contacts);
-                diag.measured_mm += contact_distance_mm(&body, &probe, &q_after, contacts);
-                let (opposed, faced, own) = correspondence_mm(&body, &template, &r.q_command, contacts, job.indices);
+                let commanded = body.model.fk_plan::<f64>().poses(&r.q_command);
+                diag.decoder_mm += contact_distance_mm(&probe, &commanded, contacts);
+                diag.measured_mm += contact_distance_mm(&probe, &body.model.fk_plan::<f64>().poses(&q_after), contacts);
+                let (opposed, faced, own) = correspondence_mm(&body, &template, &r.q_command, &commanded, contacts, job.indices);
                 diag.opposed_mm += opposed;
                 diag.opposed_n += faced;
                 diag.unfaced += contacts.len() - faced;
@@ -685,11 +683,8 @@ pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: 
     let target_yaml = task.body_path(target).map_err(input)?;
     let inner = RuntimeDecoder::from_checkpoint(latent, &target_yaml).map_err(input)?;
     let decoder = IteratedDecoder { inner: &inner, iterations: decoder_iterations.max(1) };
-    press.check().map_err(input)?;
-    let anchors = inner.meta.model.anchor_count();
-    let data = inner.body_data();
-    let press_stage = ContactPress { model: &data.body.model, template: data.template, settings: press, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) };
-    let filter: Option<&dyn CommandFilter> = press.is_on().then_some(&press_stage as &dyn CommandFilter);
+    let press_stage = anchor_press(&inner, press, latent)?;
+    let filter = press_stage.as_filter();
     let mut env = MujocoBackend::new(&task, target).map_err(input)?;
     env.reset(ep.meta.seed).map_err(input)?;
     let mut detector = SuccessDetector::new(&task, &MujocoBackend::object_state(&env));

@@ -34,6 +34,7 @@ use super::CommandFilter;
 use crate::embodiment::KinematicModel;
 use crate::geometry::Template;
 use crate::ik::{dls_ik, IkOptions};
+use crate::latent::model::{AnchorMode, ModelConfig};
 use crate::sim::Observation;
 
 /// The press depth past the surface when the press is on ([`PressSettings::default`]),
@@ -126,7 +127,24 @@ pub struct ContactPress<'a> {
     pub requests: Requests<'a>,
 }
 
-impl ContactPress<'_> {
+impl<'a> ContactPress<'a> {
+    /// The press of a decoder whose latent space is `config`, reading the requested
+    /// contacts from z's anchors. Refuses bad settings, and a press on a latent
+    /// space whose psi blends the contacts into its anchors (`model.anchors: pointer`).
+    pub fn from_anchors(model: &'a KinematicModel, template: &'a Template, settings: PressSettings, config: &ModelConfig) -> Result<Self, String> {
+        settings.check()?;
+        if settings.is_on() && config.anchors != AnchorMode::SortedContacts {
+            return Err("the press reads the requested contacts from z's anchors, which this latent space's psi blends (model.anchors: pointer); pass --press-mm 0".into());
+        }
+        let anchors = config.anchor_count();
+        Ok(ContactPress { model, template, settings, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) })
+    }
+
+    /// This stage as the runtime loop's filter, or None when the press is off.
+    pub fn as_filter(&self) -> Option<&dyn CommandFilter> {
+        self.settings.is_on().then_some(self as &dyn CommandFilter)
+    }
+
     /// The pressed command for `requests` given the observed object points (see the module docs).
     pub fn press(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
         if !self.settings.is_on() || requests.is_empty() || command.iter().any(|v| !v.is_finite()) {

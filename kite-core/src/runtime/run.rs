@@ -301,31 +301,31 @@ pub struct RunArgs {
     pub press: PressSettings,
 }
 
-/// The press stage of `kite run`: the driven body's template and the plugin's anchor count.
+/// What the press stage of `kite run` needs: the driven body and its template
+/// (loaded only when the press is on) and the plugin's latent-space settings.
 struct Press {
     body: Embodiment,
     template: Option<crate::geometry::Template>,
-    anchors: usize,
+    config: crate::latent::model::ModelConfig,
     settings: PressSettings,
 }
 
 impl Press {
     fn new(body: &Embodiment, plugin: &Plugin, settings: PressSettings) -> Result<Press, RuntimeError> {
-        settings.check().map_err(|e| RuntimeError::Config(format!("--press-mm / --press-activity-mm: {e}")))?;
-        let model = &plugin.meta().model;
-        if settings.is_on() && model.anchors != crate::latent::model::AnchorMode::SortedContacts {
-            return Err(RuntimeError::Config("the press reads the requested contacts from z's anchors, which this plugin's latent space blends (model.anchors: pointer); pass --press-mm 0".into()));
-        }
+        settings.check().map_err(|e| RuntimeError::Config(format!("--press-mm / --press-activity-mm / --land-mm: {e}")))?;
         let template = if settings.is_on() {
             Some(crate::geometry::Template::load_or_build(body, &crate::geometry::default_cache_dir()).map_err(|e| RuntimeError::Config(format!("the press needs {}'s template: {e}", body.model.name)))?.0)
         } else {
             None
         };
-        Ok(Press { body: body.clone(), template, anchors: model.anchor_count(), settings })
+        let press = Press { body: body.clone(), template, config: plugin.meta().model.clone(), settings };
+        press.filter()?;
+        Ok(press)
     }
-    fn filter(&self) -> Option<super::press::ContactPress<'_>> {
-        let anchors = self.anchors;
-        self.template.as_ref().map(|template| super::press::ContactPress { model: &self.body.model, template, settings: self.settings, requests: Box::new(move |z: &[f32]| super::press::anchor_requests(z, anchors)) })
+    /// The stage (None when the press is off); its settings were checked in [`Press::new`].
+    fn filter(&self) -> Result<Option<super::press::ContactPress<'_>>, RuntimeError> {
+        let Some(template) = &self.template else { return Ok(None) };
+        super::press::ContactPress::from_anchors(&self.body.model, template, self.settings, &self.config).map(Some).map_err(|e| RuntimeError::Config(format!("{}: {e}", self.body.model.name)))
     }
 }
 
@@ -354,10 +354,10 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
             let mut env = MujocoBackend::new(task, body).map_err(|e| RuntimeError::Config(format!("the plugin's body `{body}` in task `{}`: {e}", task.name())))?;
             plugin.expect_body(&env.body)?;
             let press = Press::new(&env.body, &plugin, args.press)?;
-            let filter = press.filter();
+            let filter = press.filter()?;
             // Bound to a name: the filter borrows `press`, which a tail expression's temporaries would outlive.
             #[allow(clippy::let_and_return)]
-            let report = run_backend_filtered(&mut env, source.as_mut(), &decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), Some(task), &opts, progress);
+            let report = run_backend_filtered(&mut env, source.as_mut(), &decoder, filter.as_ref().and_then(|p| p.as_filter()), Some(task), &opts, progress);
             report
         }
         BackendKind::Wuji => {
@@ -403,8 +403,15 @@ fn run_wuji<T: kite_wuji::Transport>(
     opts: &RunOptions,
     progress: &mut dyn FnMut(&EpisodeSummary),
 ) -> Result<RunReport, RuntimeError> {
-    let filter = press.filter();
-    let result = run_backend_filtered(hand, source, decoder, filter.as_ref().map(|p| p as &dyn super::CommandFilter), task, opts, progress);
+    // Checked in Press::new; should it fail here, the hand is disabled before the error returns.
+    let filter = match press.filter() {
+        Ok(f) => f,
+        Err(e) => {
+            let _ = hand.shutdown();
+            return Err(e);
+        }
+    };
+    let result = run_backend_filtered(hand, source, decoder, filter.as_ref().and_then(|p| p.as_filter()), task, opts, progress);
     let stats = hand.stats();
     let stop = if hand.fault().is_none() { hand.shutdown() } else { Ok(()) };
     let mut report = result?;
