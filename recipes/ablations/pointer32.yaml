@@ -1,4 +1,4 @@
-# The default recipe until session 11 (pointer anchors, 32 geometry tokens, a soft anchor
+# The default recipe until 2026-12-17 (pointer anchors, 32 geometry tokens, a soft anchor
 # assignment of weight 0.3): the reference the ablations in this folder were described
 # against. It misses the held-out decoder bar on Barrett, Allegro and Wuji
 # (docs/results/README.md).

@@ -1,4 +1,4 @@
-# Ablation (session 9): sorted32.yaml plus the contact refinement after every decoder
+# Ablation (2026-12-17): sorted32.yaml plus the contact refinement after every decoder
 # application (kite-core/src/latent/refine.rs): three damped-least-squares iterations
 # that land the best-matching body points on z's anchors. Training is the same as
 # sorted32.yaml's (the refinement is not trained through). It meets the held-out decoder

@@ -1,4 +1,4 @@
-# Ablation (session 9): the default recipe with sorted-contact anchors (psi's anchors are
+# Ablation (2026-12-17): the default recipe with sorted-contact anchors (psi's anchors are
 # the contacts themselves) and the default's 32 geometry tokens. Measured in
 # docs/results/README.md: a lower held-out decoder error than the default and an equal
 # or higher Oracle-Intent success on the cells run, yet still above the bar on Allegro

@@ -53,13 +53,13 @@ pub struct Figures {
 /// Decoder applications per control step by default (the runtime's
 /// `IteratedDecoder`): with the CPU-trained decoders one application leaves too
 /// much of a moving source's contact error behind (Oracle Intent, 10 episodes,
-/// the session-3 default checkpoint with pointer anchors: keyboard Wuji -> Wuji
+/// an early default checkpoint with pointer anchors (2026-12-13): keyboard Wuji -> Wuji
 /// 6/10 with 1, 8/10 with 2, 10/10 with 4; cube Robotiq -> Wuji 0/10, 2/10,
-/// 4/10). The default recipe's decoder since session 11 (sorted-contact anchors,
+/// 4/10). The default recipe's decoder since 2026-12-17 (sorted-contact anchors,
 /// each pulling the body tokens within about 1 cm, over 128 geometry tokens) moves
 /// less per application and needs 8 (its held-out error is about the same with 4): Oracle cube Robotiq -> Wuji
 /// 32% with 4 and 57% with 8, keyboard Wuji -> Robotiq+Stick 75% and 97%
-/// (100 episodes each, session 11). 1 is the paper's form.
+/// (100 episodes each, measured 2026-12-17). 1 is the paper's form.
 pub const DEFAULT_DECODER_ITERATIONS: usize = 8;
 
 #[derive(Debug, Clone, Serialize)]
