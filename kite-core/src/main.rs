@@ -1125,12 +1125,16 @@ struct PressArgs {
     /// point facing it on that point (positions and normals), millimetres (0: off).
     #[arg(long, default_value_t = 0.0)]
     land_mm: f64,
+    /// With --land-mm: each requested contact keeps the body point it was first landed
+    /// with for the whole episode (followed from step to step by its position).
+    #[arg(long, requires = "land_mm")]
+    stick: bool,
 }
 
 impl PressArgs {
     fn settings(&self) -> Result<kite_core::runtime::press::PressSettings> {
-        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, ..Default::default() };
-        p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm: {e}"))?;
+        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, stick: self.stick, ..Default::default() };
+        p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm / --stick: {e}"))?;
         Ok(p)
     }
 }

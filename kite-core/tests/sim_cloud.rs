@@ -104,3 +104,26 @@ fn picture_of_every_task_is_written() {
         assert_eq!(&bytes[1..4], b"PNG");
     }
 }
+
+#[test]
+fn an_occluded_object_keeps_its_last_cloud_within_an_episode_and_not_across_one() {
+    let mut env = env("cube_pick", "robotiq_2f85");
+    env.reset(1).unwrap();
+    let seen = env.observe().unwrap();
+    assert_eq!(seen.points.len(), 256);
+    // The cube far outside both cameras' view: no camera sees it.
+    let mut away = env.object_state();
+    away.pos_m = [5.0, 5.0, -5.0];
+    env.set_object_state(&away).unwrap();
+    env.forward();
+    let err = env.point_cloud().unwrap_err().to_string();
+    assert!(err.contains("no camera sees the object"), "{err}");
+    // The observation holds the last cloud seen this episode.
+    assert_eq!(env.observe().unwrap().points, seen.points);
+    // A new episode has seen nothing yet: the same view is an error there.
+    env.reset(1).unwrap();
+    env.set_object_state(&away).unwrap();
+    env.forward();
+    let err = env.observe().unwrap_err().to_string();
+    assert!(err.contains("no camera sees the object"), "{err}");
+}

@@ -280,7 +280,7 @@ pub fn eval_rung(task_path: &Path, rung: ladder::Rung, labels: &Labels, demos: &
     let body = Embodiment::load(&task.body_path(&target).map_err(input)?).map_err(input)?;
     let (template, _) = Template::load_or_build(&body, &default_cache_dir()).map_err(input)?;
     let decoder = ladder::LadderDecoder { rung, episodes: &episodes, model: &body.model, template: &template, ik: crate::ik::IkOptions::default() };
-    let press_stage = ContactPress { model: &body.model, template: &template, settings: press, requests: Box::new(|z: &[f32]| ladder::frame_requests(&episodes, z)) };
+    let press_stage = ContactPress::new(&body.model, &template, press, Box::new(|z: &[f32]| ladder::frame_requests(&episodes, z)));
     let filter = press_stage.as_filter();
     let mut source = ladder::FrameIntents::new(&episodes);
     let jobs = label_jobs(labels, &target);

@@ -243,6 +243,8 @@ pub trait EpisodeHooks {
 /// (for example [`press::ContactPress`]). A returned command with a non-finite
 /// value is not sent (the loop holds, as for the decoder's own output).
 pub trait CommandFilter {
+    /// A new episode begins (forget what earlier steps chose).
+    fn reset(&self) {}
     fn filter(&self, z: &[f32], obs: &Observation, q_measured: &[f64], command: Vec<f64>) -> Vec<f64>;
 }
 
@@ -303,6 +305,9 @@ pub fn run_episode_filtered(
     check_dimensions(backend, source, decoder)?;
     backend.reset(episode_seed).map_err(RuntimeError::backend(format!("reset (episode seed {episode_seed})")))?;
     source.reset(episode_seed)?;
+    if let Some(f) = filter {
+        f.reset();
+    }
     let z_dim = decoder.z_dim();
     let dim = backend.layout().dim();
     let mut last_command = backend.q();

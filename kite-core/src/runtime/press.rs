@@ -24,6 +24,13 @@
 //! positions and turned to the requested normals, active ones also pressed.
 //! The matching is the decoder's own pose's; no ground-truth correspondence.
 //!
+//! With [`PressSettings::stick`] as well, the match is made once: a request
+//! keeps the body point it was first landed with for the rest of the episode
+//! (a request is followed from step to step by its position, the nearest of
+//! the previous step's within [`STICK_TRACK_M`]). Re-matching every step lets
+//! an imperfect decoder slide its contacts along the surface, step after step,
+//! onto other body parts; a stuck match holds the part it started with.
+//!
 //! The anchor in the field is DexGraspNet's grasp validation, which sets joint
 //! targets that move each contact point a few millimetres further into the
 //! object along its normal, only for points within 1 cm of the object.
@@ -60,6 +67,19 @@ pub const LAND_NORMAL_COST_M: f64 = 0.03;
 /// Weight of the normal residual when landing, see [`IkOptions::normal_weight_m`].
 pub const LAND_NORMAL_WEIGHT_M: f64 = 0.01;
 
+/// A request is the same contact as the previous step's nearest request when
+/// they are this close, metres (a source's contact moves a few millimetres per
+/// 50 ms control step; two contacts of one intent are centimetres apart).
+pub const STICK_TRACK_M: f64 = 0.02;
+
+/// A new stuck request is matched on the measured configuration when a body
+/// point there is this close to it (metres), before the decoded command is
+/// searched: a contact the body already realizes keeps its body point.
+pub const STICK_MEASURED_M: f64 = 0.005;
+
+/// DLS iterations of a landing on stuck points (at most; it stops at 0.1 mm).
+pub const STICK_ITERATIONS: usize = 100;
+
 /// Settings of [`ContactPress`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PressSettings {
@@ -72,18 +92,21 @@ pub struct PressSettings {
     /// Land every request within this distance of a facing body point on it first, metres (0: off).
     #[serde(default)]
     pub land_m: f64,
+    /// Keep each request's first landed body point for the episode (needs `land_m`).
+    #[serde(default)]
+    pub stick: bool,
 }
 
 impl Default for PressSettings {
     fn default() -> Self {
-        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0 }
+        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0, stick: false }
     }
 }
 
 impl PressSettings {
     /// No press.
     pub fn off() -> Self {
-        PressSettings { depth_m: 0.0, land_m: 0.0, ..PressSettings::default() }
+        PressSettings { depth_m: 0.0, land_m: 0.0, stick: false, ..PressSettings::default() }
     }
     pub fn is_on(&self) -> bool {
         self.depth_m > 0.0 || self.land_m > 0.0
@@ -98,6 +121,9 @@ impl PressSettings {
         }
         if !(self.land_m.is_finite() && (0.0..=0.1).contains(&self.land_m)) {
             return Err(format!("landing radius {} m; expected 0 to 0.1 m", self.land_m));
+        }
+        if self.stick && self.land_m <= 0.0 {
+            return Err("sticking to the first landed body points needs a landing radius (land more than 0 m)".into());
         }
         if self.iterations == 0 || self.iterations > 1000 {
             return Err(format!("press iterations {}; expected 1 to 1000", self.iterations));
@@ -125,9 +151,16 @@ pub struct ContactPress<'a> {
     pub template: &'a Template,
     pub settings: PressSettings,
     pub requests: Requests<'a>,
+    /// The previous step's landed requests and their body points ([`PressSettings::stick`]).
+    stuck: std::cell::RefCell<Vec<(Point3<f64>, usize)>>,
 }
 
 impl<'a> ContactPress<'a> {
+    /// The press of `settings` on the body `model` / `template`, reading each step's requests with `requests`.
+    pub fn new(model: &'a KinematicModel, template: &'a Template, settings: PressSettings, requests: Requests<'a>) -> Self {
+        ContactPress { model, template, settings, requests, stuck: Default::default() }
+    }
+
     /// The press of a decoder whose latent space is `config`, reading the requested
     /// contacts from z's anchors. Refuses bad settings, and a press on a latent
     /// space whose psi blends the contacts into its anchors (`model.anchors: pointer`).
@@ -137,7 +170,7 @@ impl<'a> ContactPress<'a> {
             return Err("the press reads the requested contacts from z's anchors, which this latent space's psi blends (model.anchors: pointer); pass --press-mm 0".into());
         }
         let anchors = config.anchor_count();
-        Ok(ContactPress { model, template, settings, requests: Box::new(move |z: &[f32]| anchor_requests(z, anchors)) })
+        Ok(ContactPress::new(model, template, settings, Box::new(move |z: &[f32]| anchor_requests(z, anchors))))
     }
 
     /// This stage as the runtime loop's filter, or None when the press is off.
@@ -147,11 +180,16 @@ impl<'a> ContactPress<'a> {
 
     /// The pressed command for `requests` given the observed object points (see the module docs).
     pub fn press(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
+        self.press_from(requests, object_points, None, command)
+    }
+
+    /// [`Self::press`] with the measured configuration, where a new stuck request is matched first ([`PressSettings::stick`]).
+    pub fn press_from(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], q_measured: Option<&[f64]>, command: Vec<f64>) -> Vec<f64> {
         if !self.settings.is_on() || requests.is_empty() || command.iter().any(|v| !v.is_finite()) {
             return command;
         }
         if self.settings.land_m > 0.0 {
-            return self.land(requests, object_points, command);
+            return self.land(requests, object_points, q_measured, command);
         }
         if object_points.is_empty() {
             return command;
@@ -198,31 +236,95 @@ impl ContactPress<'_> {
     }
 
     /// Landing (module docs): every request within `land_m` of a facing body point.
-    fn land(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], command: Vec<f64>) -> Vec<f64> {
+    fn land(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], q_measured: Option<&[f64]>, command: Vec<f64>) -> Vec<f64> {
         let poses = self.model.fk_plan::<f64>().poses(&command);
         let (xs, ns) = self.template.world_all(self.model, &command, &poses);
+        // Where the body is now: a new stuck request that the measured body already realizes keeps that point.
+        let measured = q_measured.filter(|q| self.settings.stick && q.len() == command.len() && q.iter().all(|v| v.is_finite())).map(|q| {
+            let poses = self.model.fk_plan::<f64>().poses(q);
+            self.template.world_all(self.model, q, &poses)
+        });
         let (mut indices, mut goals, mut normals) = (Vec::new(), Vec::new(), Vec::new());
-        for r in requests {
+        let previous = if self.settings.stick { std::mem::take(&mut *self.stuck.borrow_mut()) } else { Vec::new() };
+        let mut stuck = Vec::new();
+        let tracks = track(&previous, requests);
+        for (r, tracked) in requests.iter().zip(tracks) {
             let index = match r.point {
                 Some(i) if i < xs.len() => Some(i),
                 Some(_) => None,
-                None => matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M),
+                None => tracked.or_else(|| {
+                    let at_measured = measured.as_ref().and_then(|(xm, nm)| matching(xm, nm, r, STICK_MEASURED_M, LAND_NORMAL_COST_M));
+                    let m = at_measured.or_else(|| matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M));
+                    if self.settings.stick {
+                        let link = m.map(|i| self.model.links[self.template.points[i].link].name.as_str());
+                        tracing::debug!("stick: a new request at {:?} matched body point {m:?} (link {link:?}, at the measured configuration: {})", r.position.coords.as_slice(), at_measured.is_some());
+                    }
+                    m
+                }),
             };
             let Some(i) = index else { continue };
             if indices.contains(&i) {
                 continue;
+            }
+            if self.settings.stick {
+                stuck.push((r.position, i));
             }
             let depth = if self.settings.depth_m > 0.0 && self.is_active(r, object_points) { self.settings.depth_m } else { 0.0 };
             indices.push(i);
             goals.push(r.position + r.normal * depth);
             normals.push(r.normal);
         }
+        if self.settings.stick {
+            *self.stuck.borrow_mut() = stuck;
+        }
         if indices.is_empty() {
             return command;
         }
-        let opts = IkOptions { max_iterations: self.settings.iterations, use_normals: true, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
+        // A stuck point may be centimetres from where the decoder put it: iterate to convergence.
+        let iterations = if self.settings.stick { STICK_ITERATIONS.max(self.settings.iterations) } else { self.settings.iterations };
+        let opts = IkOptions { max_iterations: iterations, use_normals: true, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
         crate::ik::dls_ik_with_normals(self.model, self.template, &command, &indices, &goals, &normals, &opts).q
     }
+}
+
+/// The body point each request inherits from the previous step's stuck requests:
+/// the one-to-one pairing of requests with previous requests (each pair within
+/// [`STICK_TRACK_M`]) that pairs the most requests, then has the least sum of
+/// squared distances. Every contact of a step moves about alike, and two
+/// contacts of one pad can be closer together than that motion, so pairing each
+/// request with its nearest alone can give two of them one point. K <= 6.
+fn track(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest]) -> Vec<Option<usize>> {
+    let candidates: Vec<Vec<(usize, f64)>> = requests
+        .iter()
+        .map(|r| previous.iter().enumerate().map(|(pi, (p, _))| (pi, (p - r.position).norm_squared())).filter(|(_, d2)| *d2 <= STICK_TRACK_M * STICK_TRACK_M).collect())
+        .collect();
+    struct Search<'c> {
+        candidates: &'c [Vec<(usize, f64)>],
+        used: Vec<bool>,
+        current: Vec<Option<usize>>,
+        best: (usize, f64, Vec<Option<usize>>),
+    }
+    fn visit(s: &mut Search<'_>, ri: usize, paired: usize, cost: f64) {
+        if ri == s.candidates.len() {
+            if paired > s.best.0 || (paired == s.best.0 && cost < s.best.1) {
+                s.best = (paired, cost, s.current.clone());
+            }
+            return;
+        }
+        for &(pi, d2) in &s.candidates[ri] {
+            if !s.used[pi] {
+                s.used[pi] = true;
+                s.current[ri] = Some(pi);
+                visit(s, ri + 1, paired + 1, cost + d2);
+                s.used[pi] = false;
+                s.current[ri] = None;
+            }
+        }
+        visit(s, ri + 1, paired, cost);
+    }
+    let mut search = Search { candidates: &candidates, used: vec![false; previous.len()], current: vec![None; requests.len()], best: (0, 0.0, vec![None; requests.len()]) };
+    visit(&mut search, 0, 0, 0.0);
+    search.best.2.into_iter().map(|p| p.map(|pi| previous[pi].1)).collect()
 }
 
 /// The body point at the decoded configuration that matches `r` best within
@@ -249,9 +351,15 @@ fn best_match(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest) -> Op
 }
 
 impl CommandFilter for ContactPress<'_> {
-    fn filter(&self, z: &[f32], obs: &Observation, _q_measured: &[f64], command: Vec<f64>) -> Vec<f64> {
+    fn reset(&self) {
+        if self.settings.stick {
+            tracing::debug!("stick: a new episode");
+        }
+        self.stuck.borrow_mut().clear();
+    }
+    fn filter(&self, z: &[f32], obs: &Observation, q_measured: &[f64], command: Vec<f64>) -> Vec<f64> {
         let requests = (self.requests)(z);
-        self.press(&requests, &obs.points, command)
+        self.press_from(&requests, &obs.points, Some(q_measured), command)
     }
 }
 
@@ -283,7 +391,7 @@ mod tests {
         let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).unwrap();
         let request = ContactRequest { position: xs[i], normal: ns[i], point: Some(i) };
         let settings = PressSettings::default();
-        let press = ContactPress { model: m, template: &template, settings, requests: Box::new(|_| Vec::new()) };
+        let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
         let near = [[xs[i].x + 0.003, xs[i].y, xs[i].z]];
         let pressed = press.press(&[request], &near, q.clone());
         let p2 = m.fk_plan::<f64>().poses(&pressed);
@@ -299,12 +407,63 @@ mod tests {
         let pressed = press.press(&[unnamed], &near, q.clone());
         assert_ne!(pressed, q);
         // Off: unchanged.
-        let off = ContactPress { settings: PressSettings::off(), ..press };
+        let off = ContactPress::new(m, &template, PressSettings::off(), Box::new(|_| Vec::new()));
         assert_eq!(off.press(&[request], &near, q.clone()), q);
     }
 
     #[test]
+    fn requests_inherit_their_points_one_to_one_even_when_two_are_closer_than_a_step() {
+        // Two contacts of one pad 17 mm apart, a third across the grip; every contact moves 9 mm
+        // along the pad between steps, so the second's new position is nearer the first's old one.
+        let old = [Point3::new(0.0, -0.042, 0.185), Point3::new(0.0, -0.042, 0.168), Point3::new(0.0, 0.042, 0.185)];
+        let previous: Vec<(Point3<f64>, usize)> = old.iter().zip([140, 360, 835]).map(|(p, i)| (*p, i)).collect();
+        let step = Vector3::new(0.0, 0.0, -0.0093);
+        let requests: Vec<ContactRequest> = old.iter().map(|p| ContactRequest { position: p + step, normal: Vector3::y(), point: None }).collect();
+        assert_eq!(track(&previous, &requests), vec![Some(140), Some(360), Some(835)]);
+        // A request farther than the tracking radius from every previous one is new.
+        let far = [ContactRequest { position: Point3::new(0.3, 0.0, 0.0), normal: Vector3::y(), point: None }];
+        assert_eq!(track(&previous, &far), vec![None]);
+        // More requests than previous ones: the extra one is new, the others keep theirs.
+        let mut more = requests.clone();
+        more.push(ContactRequest { position: Point3::new(0.0, 0.0, 0.1), normal: Vector3::y(), point: None });
+        assert_eq!(track(&previous, &more), vec![Some(140), Some(360), Some(835), None]);
+    }
+
+    #[test]
+    fn a_stuck_request_keeps_its_first_point_until_the_episode_ends() {
+        let (body, template) = wuji();
+        let m = &body.model;
+        let q = m.neutral_configuration();
+        let poses = m.fk_plan::<f64>().poses(&q);
+        let (xs, ns) = template.world_all(m, &q, &poses);
+        let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).unwrap();
+        // The body point nearest to i other than i itself: a request moved onto it
+        // would be matched to it afresh, but a stuck request follows i.
+        let j = (0..xs.len()).filter(|&j| j != i).min_by(|&a, &b| (xs[a] - xs[i]).norm().total_cmp(&(xs[b] - xs[i]).norm())).unwrap();
+        assert!((xs[j] - xs[i]).norm() < STICK_TRACK_M);
+        let settings = PressSettings { depth_m: 0.0, land_m: 0.02, stick: true, ..PressSettings::default() };
+        let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
+        let at = |p: Point3<f64>| [ContactRequest { position: p, normal: ns[i], point: None }];
+        let landed = |q: &[f64], k: usize| {
+            let poses = m.fk_plan::<f64>().poses(q);
+            template.world_all(m, q, &poses).0[k]
+        };
+        // Step 1: the request sits on i; landing changes nothing of note.
+        let q1 = press.press_from(&at(xs[i]), &[], Some(&q), q.clone());
+        assert!((landed(&q1, i) - xs[i]).norm() < 1e-3);
+        // Step 2: the request moves onto j's position; the stuck point i is landed there.
+        let q2 = press.press_from(&at(xs[j]), &[], Some(&q), q.clone());
+        assert!((landed(&q2, i) - xs[j]).norm() < 1e-3, "point {i} is {:.2} mm from the request", 1e3 * (landed(&q2, i) - xs[j]).norm());
+        // A new episode forgets: the same request is matched afresh, to j (already there).
+        CommandFilter::reset(&press);
+        let q3 = press.press_from(&at(xs[j]), &[], Some(&q), q.clone());
+        assert!((landed(&q3, j) - xs[j]).norm() < 1e-3);
+        assert!((landed(&q3, i) - xs[i]).norm() < 1e-3, "a fresh match leaves point {i} where it was");
+    }
+
+    #[test]
     fn settings_out_of_range_are_refused() {
+        assert!(PressSettings { stick: true, ..PressSettings::off() }.check().is_err(), "sticking needs a landing radius");
         assert!(PressSettings::default().check().is_ok());
         assert!(PressSettings { depth_m: f64::NAN, ..Default::default() }.check().is_err());
         assert!(PressSettings { depth_m: -0.001, ..Default::default() }.check().is_err());

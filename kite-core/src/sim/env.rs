@@ -139,6 +139,8 @@ pub struct MujocoBackend {
     episode: EpisodeParams,
     rig: CameraRig,
     noise: Option<(NoiseSpec, ChaCha8Rng)>,
+    /// The last object cloud [`Backend::observe`] returned this episode (held while no camera sees the object).
+    last_cloud: Vec<[f64; 3]>,
 }
 
 impl MujocoBackend {
@@ -180,7 +182,7 @@ impl MujocoBackend {
         rig.check(&model, &task)?;
         let data = MjData::new(model);
         let episode = EpisodeParams { seed: 0, offset_xy_m: [0.0; 2], object_pos_m: [0.0; 3], cube_side_m: None, cube_yaw_rad: None };
-        Ok(Self { task, body, body_mjcf, spec, data, ids, substeps, initial_q, episode, rig, noise: None })
+        Ok(Self { task, body, body_mjcf, spec, data, ids, substeps, initial_q, episode, rig, noise: None, last_cloud: Vec::new() })
     }
 
     /// Adds the appendix C.4 noise to every later observation (None: clean clouds).
@@ -524,6 +526,7 @@ impl Backend for MujocoBackend {
         let model = Arc::new(compile(&mut self.spec, &self.task)?);
         self.data = MjData::new(model);
         self.episode = ep;
+        self.last_cloud.clear();
         let q0 = self.initial_q.clone();
         self.set_configuration(&q0)?;
         Ok(())
@@ -567,8 +570,19 @@ impl Backend for MujocoBackend {
         Ok(())
     }
 
+    /// The object cloud; while no camera sees the object (the hand around it, or
+    /// lifted out of view) the last cloud of the episode is held, as a tracker
+    /// holds its last detection. Before any cloud was seen that is an error.
     fn observe(&mut self) -> Result<Observation> {
-        let (points, _) = self.point_cloud()?;
+        let points = match self.point_cloud() {
+            Ok((points, _)) => points,
+            Err(e) if self.last_cloud.is_empty() => return Err(e),
+            Err(e) => {
+                tracing::debug!("t = {:.3} s: {e}; holding the last object cloud", self.data.time());
+                self.last_cloud.clone()
+            }
+        };
+        self.last_cloud.clone_from(&points);
         Ok(Observation { time_s: self.data.time(), points })
     }
 
