@@ -505,20 +505,20 @@ mod tests {
         assert!((xs[j] - xs[i]).norm() < STICK_TRACK_M);
         let settings = PressSettings { depth_m: 0.0, land_m: 0.02, stick: true, ..PressSettings::default() };
         let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
-        let at = |p: Point3<f64>| [ContactRequest { position: p, normal: ns[i], point: None }];
+        let at = |k: usize| [ContactRequest { position: xs[k], normal: ns[k], point: None }];
         let landed = |q: &[f64], k: usize| {
             let poses = m.fk_plan::<f64>().poses(q);
             template.world_all(m, q, &poses).0[k]
         };
         // Step 1: the request sits on i; landing changes nothing of note.
-        let q1 = press.press_from(&at(xs[i]), &[], Some(&q), q.clone());
+        let q1 = press.press_from(&at(i), &[], Some(&q), q.clone());
         assert!((landed(&q1, i) - xs[i]).norm() < 1e-3);
         // Step 2: the request moves onto j's position; the stuck point i is landed there.
-        let q2 = press.press_from(&at(xs[j]), &[], Some(&q), q.clone());
+        let q2 = press.press_from(&at(j), &[], Some(&q), q.clone());
         assert!((landed(&q2, i) - xs[j]).norm() < 1e-3, "point {i} is {:.2} mm from the request", 1e3 * (landed(&q2, i) - xs[j]).norm());
         // A new episode forgets: the same request is matched afresh, to j (already there).
         CommandFilter::reset(&press);
-        let q3 = press.press_from(&at(xs[j]), &[], Some(&q), q.clone());
+        let q3 = press.press_from(&at(j), &[], Some(&q), q.clone());
         assert!((landed(&q3, j) - xs[j]).norm() < 1e-3);
         assert!((landed(&q3, i) - xs[i]).norm() < 1e-3, "a fresh match leaves point {i} where it was");
     }
