@@ -25,11 +25,17 @@
 //! The matching is the decoder's own pose's; no ground-truth correspondence.
 //!
 //! With [`PressSettings::stick`] as well, the match is made once: a request
-//! keeps the body point it was first landed with for the rest of the episode
-//! (a request is followed from step to step by its position, the nearest of
-//! the previous step's within [`STICK_TRACK_M`]). Re-matching every step lets
-//! an imperfect decoder slide its contacts along the surface, step after step,
-//! onto other body parts; a stuck match holds the part it started with.
+//! keeps the body point it was first landed with for the rest of the episode.
+//! Re-matching every step lets an imperfect decoder slide its contacts along
+//! the surface, step after step, onto other body parts; a stuck match holds the
+//! part it started with. A new request is matched to a body point that faces it
+//! (outward normal within [`STICK_FACING_DEG`] of the request's): the nearest
+//! one within [`STICK_MEASURED_M`] at the measured configuration (a contact the
+//! body already realizes keeps its point), else the nearest within `land_m` at
+//! the decoded command (a request no facing point is near stays the decoder's
+//! alone, and is tried again next step). From step to step requests are
+//! followed by their positions ([`track`]), and the stuck points are landed by
+//! DLS to convergence ([`STICK_ITERATIONS`]).
 //!
 //! The anchor in the field is DexGraspNet's grasp validation, which sets joint
 //! targets that move each contact point a few millimetres further into the
@@ -81,9 +87,6 @@ pub const STICK_MEASURED_M: f64 = 0.005;
 /// this angle of the request's, degrees (the facing rule of the eval's
 /// correspondence metric, `kite_core::eval::OPPOSED_NORMAL_DEG`).
 pub const STICK_FACING_DEG: f64 = 30.0;
-
-/// Stuck requests closer together than this are one contact patch, metres (see [`merge_patches`]).
-pub const STICK_PATCH_M: f64 = 0.01;
 
 /// DLS iterations of a landing on stuck points (at most; it stops at 0.1 mm).
 pub const STICK_ITERATIONS: usize = 100;
@@ -252,13 +255,6 @@ impl ContactPress<'_> {
             let poses = self.model.fk_plan::<f64>().poses(q);
             self.template.world_all(self.model, q, &poses)
         });
-        let merged;
-        let requests = if self.settings.stick {
-            merged = merge_patches(requests);
-            &merged[..]
-        } else {
-            requests
-        };
         let (mut indices, mut goals, mut normals) = (Vec::new(), Vec::new(), Vec::new());
         let previous = if self.settings.stick { std::mem::take(&mut *self.stuck.borrow_mut()) } else { Vec::new() };
         let mut stuck = Vec::new();
@@ -297,34 +293,9 @@ impl ContactPress<'_> {
         }
         // A stuck point may be centimetres from where the decoder put it: iterate to convergence.
         let iterations = if self.settings.stick { STICK_ITERATIONS.max(self.settings.iterations) } else { self.settings.iterations };
-        let opts = IkOptions { max_iterations: iterations, use_normals: !self.settings.stick, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
+        let opts = IkOptions { max_iterations: iterations, use_normals: true, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
         crate::ik::dls_ik_with_normals(self.model, self.template, &command, &indices, &goals, &normals, &opts).q
     }
-}
-
-/// Requests closer together than [`STICK_PATCH_M`] (two points of one contact
-/// patch, as a one-cluster label's two best-scored points are) as one request at
-/// their mean: landing two body points on one patch would fix the body's
-/// orientation along a line that no contact defines (a stick laid on its side
-/// along a fingertip's pad). Requests naming their template point are kept as they are.
-fn merge_patches(requests: &[ContactRequest]) -> Vec<ContactRequest> {
-    let mut groups: Vec<Vec<&ContactRequest>> = Vec::new();
-    for r in requests {
-        match groups.iter_mut().find(|g| r.point.is_none() && g[0].point.is_none() && g.iter().any(|o| (o.position - r.position).norm() < STICK_PATCH_M)) {
-            Some(g) => g.push(r),
-            None => groups.push(vec![r]),
-        }
-    }
-    groups
-        .into_iter()
-        .map(|g| {
-            let n = g.len() as f64;
-            let position = Point3::from(g.iter().map(|r| r.position.coords).sum::<Vector3<f64>>() / n);
-            let normal = g.iter().map(|r| r.normal).sum::<Vector3<f64>>();
-            let normal = if normal.norm() > 1e-9 { normal.normalize() } else { g[0].normal };
-            ContactRequest { position, normal, point: g[0].point }
-        })
-        .collect()
 }
 
 /// The body point each request inherits from the previous step's stuck requests:
@@ -480,15 +451,6 @@ mod tests {
         let mut more = requests.clone();
         more.push(ContactRequest { position: Point3::new(0.0, 0.0, 0.1), normal: Vector3::y(), point: None });
         assert_eq!(track(&previous, &more), vec![Some(140), Some(360), Some(835), None]);
-    }
-
-    #[test]
-    fn requests_of_one_patch_are_merged_and_others_kept() {
-        let r = |x: f64, point: Option<usize>| ContactRequest { position: Point3::new(x, 0.0, 0.0), normal: Vector3::z(), point };
-        let m = merge_patches(&[r(0.0, None), r(0.006, None), r(0.05, None)]);
-        assert_eq!(m.len(), 2);
-        assert!((m[0].position.x - 0.003).abs() < 1e-12 && (m[1].position.x - 0.05).abs() < 1e-12);
-        assert_eq!(merge_patches(&[r(0.0, Some(1)), r(0.006, Some(2))]).len(), 2, "named points stay apart");
     }
 
     #[test]
