@@ -1126,7 +1126,9 @@ struct PressArgs {
     #[arg(long, default_value_t = 0.0)]
     land_mm: f64,
     /// With --land-mm: each requested contact keeps the body point it was first landed
-    /// with for the whole episode (followed from step to step by its position).
+    /// with for the whole episode: a body point facing it (normal within 30 degrees),
+    /// where the measured body already realizes it, else on the decoded command. The
+    /// best measured runtime setting is `--land-mm 20 --stick` (docs/results/ladder.md).
     #[arg(long, requires = "land_mm")]
     stick: bool,
 }

@@ -55,6 +55,20 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     assert!((c["press"]["depth_m"].as_f64().unwrap() - 0.005).abs() < 1e-12, "the cell records its press");
     assert!(std::fs::read_to_string(out.join("labelled-ik").join("cube_pick_robotiq_2f85_robotiq_2f85.md")).unwrap().contains("to the labelled point"));
 
+    // Sticking to the first landed body points needs a landing radius; the cell records both.
+    let mut args = vec!["eval", "--mode", "labelled-ik", "--target", "robotiq_2f85", "--stick"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(!o.status.success() && stderr(&o).contains("--land-mm"), "{}", stderr(&o));
+    let mut args = vec!["eval", "--mode", "labelled-ik", "--target", "robotiq_2f85", "--land-mm", "20", "--stick"];
+    args.extend(common);
+    let o = run(d, &args);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let c = cell(&out, "labelled-ik");
+    assert_eq!(c["press"]["stick"].as_bool(), Some(true), "{}", c["press"]);
+    assert!((c["press"]["land_m"].as_f64().unwrap() - 0.02).abs() < 1e-12);
+    assert_eq!(successes(&c), 2, "the labels' own points, landed and kept, pick the cube: {}", stdout(&o));
+
     // A rung on a cross-body cell is refused before anything runs.
     let mut args = vec!["eval", "--mode", "replay-measured", "--target", "barrett"];
     args.extend(common);
