@@ -34,7 +34,8 @@
 //! body already realizes keeps its point), else the nearest within `land_m` at
 //! the decoded command (a request no facing point is near stays the decoder's
 //! alone, and is tried again next step). From step to step requests are
-//! followed by their positions ([`track`]), and the stuck points are landed by
+//! followed by their positions (an optimal one-to-one pairing with the
+//! previous step's, within [`STICK_TRACK_M`]), and the stuck points are landed by
 //! DLS to convergence ([`STICK_ITERATIONS`]).
 //!
 //! The anchor in the field is DexGraspNet's grasp validation, which sets joint
@@ -73,9 +74,9 @@ pub const LAND_NORMAL_COST_M: f64 = 0.03;
 /// Weight of the normal residual when landing, see [`IkOptions::normal_weight_m`].
 pub const LAND_NORMAL_WEIGHT_M: f64 = 0.01;
 
-/// A request is the same contact as the previous step's nearest request when
-/// they are this close, metres (a source's contact moves a few millimetres per
-/// 50 ms control step; two contacts of one intent are centimetres apart).
+/// A request may be paired with a request of the previous step (the same
+/// contact, moved) only when they are this close, metres (a source's contact
+/// moves up to about 1 cm per 50 ms control step).
 pub const STICK_TRACK_M: f64 = 0.02;
 
 /// A new stuck request is matched on the measured configuration when a body
