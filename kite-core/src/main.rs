@@ -1306,19 +1306,20 @@ fn cli_synth(yaml: &PathBuf, n: u64, seed: u64, out: &PathBuf, shard_size: usize
 
 fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
     let iterations = evals.first().map(|e| e.iterations).unwrap_or(1);
-    println!("\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked");
+    println!("\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked;");
+    println!("facing: to the nearest body point facing the contact (outward normal within {} degrees), the decoder's and q_init's", kite_core::geometry::FACING_NORMAL_DEG);
     println!("decoder: one application q = g(z, q_init), the paper's form; x{iterations}: q <- g(z, q) applied {iterations} times, what the runtime commands");
     println!(
-        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
-        "body", "decoder", "q_init", "IK", "ratio", format!("x{iterations}"), "ratio", "point", "q_init", "ratio", "normal", "unmasked", "dec us", format!("x{iterations} us"), "IK us"
+        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>7} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
+        "body", "decoder", "q_init", "IK", "ratio", format!("x{iterations}"), "ratio", "point", "q_init", "ratio", "facing", "q_init", "normal", "unmasked", "dec us", format!("x{iterations} us"), "IK us"
     );
     println!(
-        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
-        "", "mm", "mm", "mm", "", "mm", "", "mm", "mm", "", "deg", "motion", "/sample", "/sample", "/sample"
+        "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>7} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
+        "", "mm", "mm", "mm", "", "mm", "", "mm", "mm", "", "mm", "mm", "deg", "motion", "/sample", "/sample", "/sample"
     );
     for e in evals {
         println!(
-            "{:<16} {:>8.2} {:>8.2} {:>7.2} {:>6.2} | {:>8.2} {:>6.2} | {:>8.2} {:>8.2} {:>6.2} | {:>7.2} {:>8.4} | {:>8.1} {:>8.1} {:>7.1}",
+            "{:<16} {:>8.2} {:>8.2} {:>7.2} {:>6.2} | {:>8.2} {:>6.2} | {:>8.2} {:>8.2} {:>6.2} | {:>7.2} {:>7.2} | {:>7.2} {:>8.4} | {:>8.1} {:>8.1} {:>7.1}",
             e.body,
             e.decoder.contact_error_mm,
             e.q_init.contact_error_mm,
@@ -1329,6 +1330,8 @@ fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
             e.decoder.selected_point_error_mm,
             e.q_init.selected_point_error_mm,
             e.selected_point_ratio,
+            e.decoder.facing_error_mm,
+            e.q_init.facing_error_mm,
             e.decoder.normal_error_deg,
             e.decoder.unmasked_motion,
             e.decoder.us_per_sample,

@@ -21,6 +21,9 @@ fn train_then_evaluate_and_resume() {
     assert_eq!(ev.as_array().unwrap().len(), 2);
     assert!(ev[0]["q_init"]["contact_error_mm"].as_f64().unwrap() > 1.0, "q_init is off its contacts");
     assert!(ev[0]["ik"]["contact_error_mm"].as_f64().unwrap() < 0.2, "IK with the true correspondence reaches them");
+    // ... with the very points that face them; q_init's facing points are off, as its surface is.
+    assert!(ev[0]["ik"]["facing_error_mm"].as_f64().unwrap() < 0.2, "{}", ev[0]["ik"]);
+    assert!(ev[0]["q_init"]["facing_error_mm"].as_f64().unwrap() >= ev[0]["q_init"]["contact_error_mm"].as_f64().unwrap() - 0.5, "{}", ev[0]["q_init"]);
     let o = run(&["eval-decoder", out.join("checkpoint").to_str().unwrap(), "--examples", "16", "--ik-examples", "4", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();

@@ -206,7 +206,7 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
 
 /// A body point counts for [`EpisodeResult::decoder_opposed_mm`] when its outward
 /// normal is within this angle of the requested contact's normal (degrees).
-pub const OPPOSED_NORMAL_DEG: f64 = 30.0;
+pub const OPPOSED_NORMAL_DEG: f64 = crate::geometry::FACING_NORMAL_DEG;
 
 /// Per-step diagnostics accumulated over one rollout.
 #[derive(Default)]
@@ -236,15 +236,12 @@ fn contact_distance_mm(probe: &SurfaceProbe, poses: &[crate::embodiment::model::
 /// such a point, the mean distance in mm to the template point `labelled[i]` when given).
 fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], poses: &[crate::embodiment::model::Pose64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
     let (xs, ns) = template.world_all(&body.model, q, poses);
-    let cos = OPPOSED_NORMAL_DEG.to_radians().cos();
     let (mut opposed, mut faced, mut own) = (0.0, 0, 0.0);
     for (i, c) in contacts.iter().enumerate() {
         let p = nalgebra::Point3::new(c[0], c[1], c[2]);
         let n = nalgebra::Vector3::new(c[3], c[4], c[5]);
-        let n = n / n.norm().max(1e-12);
-        let best = xs.iter().zip(&ns).filter(|(_, m)| m.dot(&n) >= cos).map(|(x, _)| (x - p).norm_squared()).fold(f64::INFINITY, f64::min);
-        if best.is_finite() {
-            opposed += best.sqrt();
+        if let Some(d) = crate::geometry::facing_distance(&xs, &ns, &p, &n) {
+            opposed += d;
             faced += 1;
         }
         if let Some(&j) = labelled.and_then(|l| l.get(i)) {

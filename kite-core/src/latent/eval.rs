@@ -44,6 +44,11 @@ pub struct Figures {
     pub contact_error_mm: f64,
     /// Requested contact to the template point the synthesis picked.
     pub selected_point_error_mm: f64,
+    /// Requested contact to the nearest body point facing it (outward normal within
+    /// [`crate::geometry::FACING_NORMAL_DEG`] of the contact's): a part that could realize it.
+    pub facing_error_mm: f64,
+    /// Share of requested contacts that no body point faces (left out of `facing_error_mm`), percent.
+    pub unfaced_pct: f64,
     pub normal_error_deg: f64,
     pub joint_rmse: f64,
     pub unmasked_motion: f64,
@@ -118,19 +123,25 @@ fn figures(data: &BodyData, probe: &SurfaceProbe, examples: &[Example], qs: &[Ve
     let j0 = m.layout.joint_offset();
     let mut poses: Vec<Pose64> = vec![Pose64::identity(); data.plan.n_links()];
     let (mut ce, mut ne, mut npts) = (0.0, 0.0, 0usize);
+    let (mut fe, mut nf) = (0.0, 0usize);
     let (mut jse, mut jn) = (0.0, 0usize);
     let (mut um, mut un) = (0.0, 0usize);
     for (e, q) in examples.iter().zip(qs) {
         data.plan.forward(q, &mut poses);
         let skin = data.template.skin_state(m, q, &poses);
-        let skinned: Vec<Point3<f64>> = if probe.is_skinned() { data.template.world_all(m, q, &poses).0 } else { Vec::new() };
+        let (all, all_n) = data.template.world_all(m, q, &poses);
+        let skinned: &[Point3<f64>] = if probe.is_skinned() { &all } else { &[] };
         for j in 0..e.k {
             let (x, n) = data.template.world_point(m, &poses, skin.as_ref(), e.indices[j] as usize);
             let c = &e.contacts[j];
             let cp = Point3::new(c[0], c[1], c[2]);
             ce += (x - cp).norm();
-            se += probe.distance(&cp, &poses, &skinned);
+            se += probe.distance(&cp, &poses, skinned);
             let cn = Vector3::new(c[3], c[4], c[5]);
+            if let Some(d) = crate::geometry::facing_distance(&all, &all_n, &cp, &cn) {
+                fe += d;
+                nf += 1;
+            }
             ne += n.normalize().dot(&cn).clamp(-1.0, 1.0).acos();
             npts += 1;
         }
@@ -146,6 +157,8 @@ fn figures(data: &BodyData, probe: &SurfaceProbe, examples: &[Example], qs: &[Ve
     Figures {
         contact_error_mm: 1e3 * se / npts.max(1) as f64,
         selected_point_error_mm: 1e3 * ce / npts.max(1) as f64,
+        facing_error_mm: 1e3 * fe / nf.max(1) as f64,
+        unfaced_pct: 100.0 * (npts - nf) as f64 / npts.max(1) as f64,
         normal_error_deg: (ne / npts.max(1) as f64).to_degrees(),
         joint_rmse: (jse / jn.max(1) as f64).sqrt(),
         unmasked_motion: um / un.max(1) as f64,

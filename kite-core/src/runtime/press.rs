@@ -85,9 +85,8 @@ pub const STICK_TRACK_M: f64 = 0.02;
 pub const STICK_MEASURED_M: f64 = 0.005;
 
 /// A stuck request is matched only to a body point whose outward normal is within
-/// this angle of the request's, degrees (the facing rule of the eval's
-/// correspondence metric, `kite_core::eval::OPPOSED_NORMAL_DEG`).
-pub const STICK_FACING_DEG: f64 = 30.0;
+/// this angle of the request's, degrees (the facing rule of the correspondence metrics).
+pub const STICK_FACING_DEG: f64 = crate::geometry::FACING_NORMAL_DEG;
 
 /// DLS iterations of a landing on stuck points (at most; it stops at 0.1 mm).
 pub const STICK_ITERATIONS: usize = 100;
