@@ -129,12 +129,12 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
 
 /// CSV of the same (one header line; plain numbers).
 pub fn csv(mode: &str, cells: &[CellResult]) -> String {
-    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,unfaced_pct,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm,slot_rule,peak_lift_mm,peak_depress_mm\n");
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,unfaced_pct,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm,land_mm,stick,slot_rule,peak_lift_mm,peak_depress_mm\n");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{},{:.3},{:.2},{},{},{},{},{},{:.2},{:.2}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{},{:.3},{:.2},{},{},{},{},{},{},{},{:.2},{:.2}",
             r.task,
             r.source,
             r.target,
@@ -152,12 +152,39 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.episodes.iter().filter(|e| e.error.is_some()).count(),
             r.decoder_iterations,
             1000.0 * r.press.depth_m,
+            1000.0 * r.press.land_m,
+            r.press.stick,
             r.slot_rule.name(),
             r.mean_peak_lift_mm(),
             r.mean_peak_depress_mm()
         );
     }
     s
+}
+
+/// What ran after the decoder, when anything did: one line naming the press,
+/// landing and sticky-contact settings of the cells (each distinct setting once).
+fn runtime_line(cells: &[CellResult]) -> String {
+    let mut seen: Vec<String> = Vec::new();
+    for r in cells.iter().filter(|r| r.press.is_on()) {
+        let p = &r.press;
+        let mut parts = Vec::new();
+        if p.depth_m > 0.0 {
+            parts.push(format!("press {:.0} mm (activity {:.0} mm)", 1000.0 * p.depth_m, 1000.0 * p.activity_m));
+        }
+        if p.land_m > 0.0 {
+            parts.push(format!("landing {:.0} mm{}", 1000.0 * p.land_m, if p.stick { ", sticky contacts" } else { "" }));
+        }
+        let line = parts.join(", ");
+        if !seen.contains(&line) {
+            seen.push(line);
+        }
+    }
+    if seen.is_empty() {
+        String::new()
+    } else {
+        format!("After the decoder: {}.\n\n", seen.join("; "))
+    }
 }
 
 /// Colours of our bars and the paper's.
@@ -167,7 +194,7 @@ pub(crate) const PAPER_RGB: [u8; 3] = [130, 130, 130];
 /// Writes `<stem>.md`, `<stem>.csv` and `<stem>.png` into `dir` (each atomically).
 pub fn write_table(dir: &Path, stem: &str, mode: &str, cells: &[CellResult]) -> Result<(), EvalError> {
     std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
-    let md = format!("# Transfer success, mode `{mode}`\n\n{}", markdown(mode, cells));
+    let md = format!("# Transfer success, mode `{mode}`\n\n{}{}", runtime_line(cells), markdown(mode, cells));
     write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
     write_atomic(&dir.join(format!("{stem}.csv")), csv(mode, cells).as_bytes()).map_err(|e| input(format!("{}: {e}", dir.display())))?;
     let chart = BarChart {
