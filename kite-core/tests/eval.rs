@@ -95,6 +95,8 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     let table = csv("oracle", std::slice::from_ref(&cell));
     assert_eq!(table.lines().count(), 2);
     assert!(table.lines().nth(1).unwrap().starts_with("oracle,cube_pick,robotiq_2f85,barrett,2,"));
+    let columns = |i: usize| table.lines().nth(i).unwrap().split(',').count();
+    assert_eq!(columns(0), columns(1), "every header column has a value: {table}");
     write_table(work.path(), "t", "oracle", &[cell]).unwrap();
     for ext in ["md", "csv", "png"] {
         assert!(work.path().join(format!("t.{ext}")).exists());
