@@ -18,13 +18,26 @@ pub use graph::SurfaceGraph;
 /// facing error (`kite eval-decoder`, the eval tables) and of sticky contacts.
 pub const FACING_NORMAL_DEG: f64 = 30.0;
 
-/// The distance from `c` to the nearest of the points `xs` whose normal `ns`
-/// faces `cn` (within [`FACING_NORMAL_DEG`]; `ns` unit, `cn` any length); None when no point faces it.
-pub fn facing_distance(xs: &[nalgebra::Point3<f64>], ns: &[nalgebra::Vector3<f64>], c: &nalgebra::Point3<f64>, cn: &nalgebra::Vector3<f64>) -> Option<f64> {
+/// The nearest of the points `xs` to `c` whose normal `ns` faces `cn` (within
+/// [`FACING_NORMAL_DEG`]; `ns` unit, `cn` any length): its index and distance;
+/// None when no point faces it.
+pub fn nearest_facing(xs: &[nalgebra::Point3<f64>], ns: &[nalgebra::Vector3<f64>], c: &nalgebra::Point3<f64>, cn: &nalgebra::Vector3<f64>) -> Option<(usize, f64)> {
     let cos = FACING_NORMAL_DEG.to_radians().cos();
     let cn = cn / cn.norm().max(1e-12);
-    xs.iter().zip(ns).filter(|(_, n)| n.dot(&cn) >= cos).map(|(x, _)| (x - c).norm_squared()).min_by(f64::total_cmp).map(f64::sqrt)
+    xs.iter()
+        .zip(ns)
+        .enumerate()
+        .filter(|(_, (_, n))| n.dot(&cn) >= cos)
+        .map(|(i, (x, _))| (i, (x - c).norm_squared()))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, d2)| (i, d2.sqrt()))
 }
+
+/// The distance from `c` to the nearest point facing it ([`nearest_facing`]).
+pub fn facing_distance(xs: &[nalgebra::Point3<f64>], ns: &[nalgebra::Vector3<f64>], c: &nalgebra::Point3<f64>, cn: &nalgebra::Vector3<f64>) -> Option<f64> {
+    nearest_facing(xs, ns, c, cn).map(|(_, d)| d)
+}
+
 pub use template::{default_cache_dir, Template, TemplatePoint, TemplateStats};
 pub use tokens::BodyTokens;
 

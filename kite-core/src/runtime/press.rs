@@ -250,11 +250,20 @@ impl ContactPress<'_> {
     fn land(&self, requests: &[ContactRequest], object_points: &[[f64; 3]], q_measured: Option<&[f64]>, command: Vec<f64>) -> Vec<f64> {
         let poses = self.model.fk_plan::<f64>().poses(&command);
         let (xs, ns) = self.template.world_all(self.model, &command, &poses);
-        // Where the body is now: a new stuck request that the measured body already realizes keeps that point.
-        let measured = q_measured.filter(|q| self.settings.stick && q.len() == command.len() && q.iter().all(|v| v.is_finite())).map(|q| {
-            let poses = self.model.fk_plan::<f64>().poses(q);
-            self.template.world_all(self.model, q, &poses)
-        });
+        // Where the body is now: a new stuck request that the measured body already
+        // realizes keeps that point (computed only when a request is new).
+        let measured = std::cell::OnceCell::new();
+        let at_measured = |r: &ContactRequest| {
+            let (xm, nm) = measured
+                .get_or_init(|| {
+                    q_measured.filter(|q| q.len() == command.len() && q.iter().all(|v| v.is_finite())).map(|q| {
+                        let poses = self.model.fk_plan::<f64>().poses(q);
+                        self.template.world_all(self.model, q, &poses)
+                    })
+                })
+                .as_ref()?;
+            matching_facing(xm, nm, r, STICK_MEASURED_M)
+        };
         let (mut indices, mut goals, mut normals) = (Vec::new(), Vec::new(), Vec::new());
         let previous = if self.settings.stick { std::mem::take(&mut *self.stuck.borrow_mut()) } else { Vec::new() };
         let mut stuck = Vec::new();
@@ -264,12 +273,13 @@ impl ContactPress<'_> {
                 Some(i) if i < xs.len() => Some(i),
                 Some(_) => None,
                 None => tracked.or_else(|| {
-                    let at_measured = measured.as_ref().and_then(|(xm, nm)| matching_facing(xm, nm, r, STICK_MEASURED_M));
-                    let m = if self.settings.stick { at_measured.or_else(|| matching_facing(&xs, &ns, r, self.settings.land_m)) } else { matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M) };
-                    if self.settings.stick {
-                        let link = m.map(|i| self.model.links[self.template.points[i].link].name.as_str());
-                        tracing::debug!("stick: a new request at {:?} matched body point {m:?} (link {link:?}, at the measured configuration: {})", r.position.coords.as_slice(), at_measured.is_some());
+                    if !self.settings.stick {
+                        return matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M);
                     }
+                    let measured_match = at_measured(r);
+                    let m = measured_match.or_else(|| matching_facing(&xs, &ns, r, self.settings.land_m));
+                    let link = m.map(|i| self.model.links[self.template.points[i].link].name.as_str());
+                    tracing::debug!("stick: a new request at {:?} matched body point {m:?} (link {link:?}, at the measured configuration: {})", r.position.coords.as_slice(), measured_match.is_some());
                     m
                 }),
             };
@@ -356,16 +366,10 @@ fn matching(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest, radius_
 }
 
 /// The body point nearest to `r` within `radius_m` among those that face the way
-/// it does (outward normal within [`STICK_FACING_DEG`] of the request's): a
-/// stuck point is one that can realize the contact, not only one that is near.
+/// it does ([`crate::geometry::nearest_facing`]): a stuck point is one that can
+/// realize the contact, not only one that is near.
 fn matching_facing(xs: &[Point3<f64>], ns: &[Vector3<f64>], r: &ContactRequest, radius_m: f64) -> Option<usize> {
-    let cos = STICK_FACING_DEG.to_radians().cos();
-    xs.iter()
-        .zip(ns)
-        .enumerate()
-        .filter(|(_, (x, n))| n.dot(&r.normal) >= cos && (*x - r.position).norm_squared() <= radius_m * radius_m)
-        .min_by(|a, b| (a.1 .0 - r.position).norm_squared().total_cmp(&(b.1 .0 - r.position).norm_squared()))
-        .map(|(i, _)| i)
+    crate::geometry::nearest_facing(xs, ns, &r.position, &r.normal).filter(|&(_, d)| d <= radius_m).map(|(i, _)| i)
 }
 
 /// The template point at the decoded configuration that realizes `r` best, or
@@ -404,15 +408,22 @@ mod tests {
         (body, template)
     }
 
-    #[test]
-    fn an_active_contact_is_pressed_along_its_normal_and_an_inactive_one_is_not() {
-        let (body, template) = wuji();
+    /// The body's neutral configuration, its template points there (positions,
+    /// normals) and a point on a finger (not the palm): the one farthest from the base origin.
+    fn neutral_points(body: &Embodiment, template: &Template) -> (Vec<f64>, Vec<Point3<f64>>, Vec<Vector3<f64>>, usize) {
         let m = &body.model;
         let q = m.neutral_configuration();
         let poses = m.fk_plan::<f64>().poses(&q);
         let (xs, ns) = template.world_all(m, &q, &poses);
-        // A point on a finger (not the palm): the one farthest from the base origin.
-        let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).unwrap();
+        let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).expect("a template has points");
+        (q, xs, ns, i)
+    }
+
+    #[test]
+    fn an_active_contact_is_pressed_along_its_normal_and_an_inactive_one_is_not() {
+        let (body, template) = wuji();
+        let m = &body.model;
+        let (q, xs, ns, i) = neutral_points(&body, &template);
         let request = ContactRequest { position: xs[i], normal: ns[i], point: Some(i) };
         let settings = PressSettings::default();
         let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
@@ -457,10 +468,7 @@ mod tests {
     fn a_stuck_request_keeps_its_first_point_until_the_episode_ends() {
         let (body, template) = wuji();
         let m = &body.model;
-        let q = m.neutral_configuration();
-        let poses = m.fk_plan::<f64>().poses(&q);
-        let (xs, ns) = template.world_all(m, &q, &poses);
-        let i = (0..xs.len()).max_by(|&a, &b| xs[a].coords.norm().total_cmp(&xs[b].coords.norm())).unwrap();
+        let (q, xs, ns, i) = neutral_points(&body, &template);
         // The body point nearest to i other than i itself: a request moved onto it
         // would be matched to it afresh, but a stuck request follows i.
         let j = (0..xs.len()).filter(|&j| j != i).min_by(|&a, &b| (xs[a] - xs[i]).norm().total_cmp(&(xs[b] - xs[i]).norm())).unwrap();
