@@ -176,6 +176,11 @@ enum Cmd {
         /// Output MCAP (Foxglove opens it).
         #[arg(short, long)]
         out: PathBuf,
+        /// Where an episode ends: script (the source's whole scripted program; its
+        /// success is whether the task's detector fired) or success (the frame the
+        /// detector fires).
+        #[arg(long, value_enum, default_value_t = kite_core::sim::demos::DemoEnd::Script)]
+        end: kite_core::sim::demos::DemoEnd,
     },
     /// Label demonstrations with latent intents: contact extraction (appendix A.2.1), then z_t = psi(c_t).
     Label {
@@ -582,9 +587,9 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Synth { yaml, n, seed, out, shard_size, preview } => cli_synth(&yaml, n, seed, &out, shard_size, preview),
         Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
         Cmd::EvalDecoder { checkpoint, examples, ik_examples, iterations, json } => cli_eval(&checkpoint, examples, ik_examples, iterations, json),
-        Cmd::Demo { task, source, episodes, seed, out } => {
+        Cmd::Demo { task, source, episodes, seed, out, end } => {
             let pb = progress_bar(episodes as u64, "episodes");
-            let st = kite_core::sim::demos::record(&task, &source, episodes, seed, &out, None, &mut |done, _, ok| {
+            let st = kite_core::sim::demos::record(&task, &source, episodes, seed, end, &out, None, &mut |done, _, ok| {
                 pb.set_position(done as u64);
                 pb.set_message(format!("{ok} ok"));
             })?;
@@ -708,7 +713,7 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 let dir = tempfile::tempdir()?;
-                let st = kite_core::sim::demos::record(std::path::Path::new(&format!("tasks/{t}.yaml")), s, demos, 0, &dir.path().join("d.mcap"), None, &mut |_, _, _| {})?;
+                let st = kite_core::sim::demos::record(std::path::Path::new(&format!("tasks/{t}.yaml")), s, demos, 0, Default::default(), &dir.path().join("d.mcap"), None, &mut |_, _, _| {})?;
                 println!("{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful", st.episodes, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, st.successes, st.episodes);
             }
             Ok(())

@@ -148,7 +148,7 @@ fn recorded_robotiq_picks_contact_the_object_with_both_fingers() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cube.mcap");
     let task_path = root().join("tasks/cube_pick.yaml");
-    let stats = record(&task_path, "robotiq_2f85", 2, 5, &out, None, &mut |_, _, _| {}).unwrap();
+    let stats = record(&task_path, "robotiq_2f85", 2, 5, kite_core::sim::demos::DemoEnd::Script, &out, None, &mut |_, _, _| {}).unwrap();
     assert_eq!(stats.successes, 2);
     let demos = read_demos(&out).unwrap();
     assert_eq!((demos.task.as_str(), demos.source.as_str(), demos.episodes.len()), ("cube_pick", "robotiq_2f85", 2));

@@ -133,7 +133,7 @@ fn a_retargeted_policy_drives_rollouts_and_belongs_to_its_latent_space() {
     let ckpt = tiny_checkpoint(&work.path().join("latent"));
     let task = root().join("tasks/cube_pick.yaml");
     let demos = work.path().join("train.mcap");
-    kite_core::sim::demos::record(&task, "robotiq_2f85", 2, 0, &demos, None, &mut |_, _, _| {}).unwrap();
+    kite_core::sim::demos::record(&task, "robotiq_2f85", 2, 0, Default::default(), &demos, None, &mut |_, _, _| {}).unwrap();
     let recipe = PolicyRecipe::load(&root().join("recipes/policy/tiny.yaml")).unwrap();
     for (kind, mode, dim) in [("latent", "full", 32), ("contact-slots", "no-latent", 2 * 6)] {
         let out = work.path().join(kind);
@@ -166,7 +166,7 @@ fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refuse
     let work = tempfile::tempdir().unwrap();
     let task = root().join("tasks/bottle_pump.yaml");
     let demos = work.path().join("allegro.mcap");
-    kite_core::sim::demos::record(&task, "allegro", 1, 2000, &demos, None, &mut |_, _, _| {}).unwrap();
+    kite_core::sim::demos::record(&task, "allegro", 1, 2000, Default::default(), &demos, None, &mut |_, _, _| {}).unwrap();
     let ep = &kite_core::sim::demos::read_demos(&demos).unwrap().episodes[0];
     assert!(ep.success, "the scripted Allegro pumps the bottle");
     let body = Embodiment::load(root().join("embodiments/allegro.yaml")).unwrap();

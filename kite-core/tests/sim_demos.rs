@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use kite_core::sim::demos::{bench_steps, evaluate_scripted, record};
+use kite_core::sim::demos::{bench_steps, evaluate_scripted, read_demos, record, DemoEnd};
 use kite_core::sim::Task;
 
 fn root() -> PathBuf {
@@ -30,7 +30,7 @@ fn recording_writes_an_mcap_with_every_topic() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demos.mcap");
     let mut calls = Vec::new();
-    let stats = record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, &out, None, &mut |d, n, s| calls.push((d, n, s))).unwrap();
+    let stats = record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, DemoEnd::Script, &out, None, &mut |d, n, s| calls.push((d, n, s))).unwrap();
     assert_eq!(stats.episodes, 2);
     assert_eq!(calls.last().unwrap().0, 2);
     let bytes = std::fs::read(&out).unwrap();
@@ -42,8 +42,33 @@ fn recording_writes_an_mcap_with_every_topic() {
     }
     // deterministic: the same call writes the same bytes
     let out2 = dir.path().join("demos2.mcap");
-    record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, &out2, None, &mut |_, _, _| {}).unwrap();
+    record(&root().join("tasks/cube_pick.yaml"), "robotiq_2f85", 2, 3, DemoEnd::Script, &out2, None, &mut |_, _, _| {}).unwrap();
     assert_eq!(bytes, std::fs::read(&out2).unwrap());
+}
+
+#[test]
+fn a_demonstration_runs_its_whole_script_unless_asked_to_stop_at_success() {
+    let dir = tempfile::tempdir().unwrap();
+    let task_path = root().join("tasks/cube_pick.yaml");
+    let lift_threshold_m = 0.05;
+    let mut last_lift_m = Vec::new();
+    let mut frames = Vec::new();
+    for end in [DemoEnd::Script, DemoEnd::Success] {
+        let out = dir.path().join(format!("{}.mcap", end.name()));
+        let stats = record(&task_path, "robotiq_2f85", 1, 3, end, &out, None, &mut |_, _, _| {}).unwrap();
+        assert_eq!(stats.successes, 1, "{end:?}");
+        let demos = read_demos(&out).unwrap();
+        let e = &demos.episodes[0];
+        assert!(e.success);
+        let z = |f: &kite_core::sim::demos::DemoFrame| f.object.as_ref().unwrap().pos_m[2];
+        last_lift_m.push(z(e.frames.last().unwrap()) - z(&e.frames[0]));
+        frames.push(e.frames.len());
+    }
+    // cut at success, the last frame is the first one over the threshold; the whole
+    // script lifts the cube well past it and records more frames
+    assert!(last_lift_m[1] >= lift_threshold_m && last_lift_m[1] < lift_threshold_m + 0.01, "{last_lift_m:?}");
+    assert!(last_lift_m[0] > last_lift_m[1] + 0.02, "{last_lift_m:?}");
+    assert!(frames[0] > frames[1], "{frames:?}");
 }
 
 #[test]
@@ -86,7 +111,7 @@ fn human_presses_keys_kinematically_and_only_the_targets() {
     // the MCAP of the human source records the 54-value MANO configuration
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("human.mcap");
-    let stats = record(&root().join("tasks/keyboard_press.yaml"), "human", 1, 0, &out, None, &mut |_, _, _| {}).unwrap();
+    let stats = record(&root().join("tasks/keyboard_press.yaml"), "human", 1, 0, DemoEnd::Script, &out, None, &mut |_, _, _| {}).unwrap();
     assert_eq!(stats.successes, 1);
 }
 

@@ -40,6 +40,7 @@ use crate::plugin::runtime::RuntimeDecoder;
 use crate::runtime::policy::PolicyIntents;
 use crate::runtime::press::{ContactPress, PressSettings};
 use crate::runtime::{run_episode_filtered, CommandFilter, Decoder, EpisodeHooks, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
+use crate::sim::demos::DemoEnd;
 use crate::sim::success::SuccessDetector;
 use crate::sim::{Backend, MujocoBackend, Task};
 use crate::viz::mcap::McapWriter;
@@ -182,7 +183,8 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     let task = Task::load(task_path).map_err(input)?;
     let dir = work_dir.join("demos");
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
-    let demos = dir.join(format!("{}_{source}_seed{HELD_OUT_DEMO_SEED}_n{episodes}.mcap", task.name()));
+    let end = DemoEnd::default();
+    let demos = dir.join(format!("{}_{source}_seed{HELD_OUT_DEMO_SEED}_n{episodes}_{}.mcap", task.name(), end.name()));
     // The paper's rule keeps the historical name; another rule has its own file.
     let labels_path = match rule {
         SlotRule::Mean => demos.with_extension("labels.safetensors"),
@@ -197,7 +199,7 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
         }
     }
     if !demos.exists() {
-        crate::sim::demos::record(task_path, source, episodes, HELD_OUT_DEMO_SEED, &demos, None, progress).map_err(input)?;
+        crate::sim::demos::record(task_path, source, episodes, HELD_OUT_DEMO_SEED, end, &demos, None, progress).map_err(input)?;
     }
     let labels = label_demos_with(&demos, latent, Some(task_path), None, ContactSource::default(), rule, &mut |_, _| {}).map_err(input)?;
     labels.save(&labels_path).map_err(input)?;

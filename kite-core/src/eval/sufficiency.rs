@@ -181,9 +181,10 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
     let most = opts.n_demo.iter().copied().filter(|&n| !stored.iter().any(|p| same(p, n))).max().unwrap_or(0);
     let mut per_demo: Vec<Vec<Example>> = Vec::new();
     if most > 0 {
-        let demos_path = dir.join(format!("{}_{}_seed{TARGET_DEMO_SEED}_n{most}.mcap", task.name(), opts.target));
+        let end = crate::sim::demos::DemoEnd::default();
+        let demos_path = dir.join(format!("{}_{}_seed{TARGET_DEMO_SEED}_n{most}_{}.mcap", task.name(), opts.target, end.name()));
         if !demos_path.exists() {
-            crate::sim::demos::record(opts.task_path, opts.target, most, TARGET_DEMO_SEED, &demos_path, None, &mut |done, total, _| {
+            crate::sim::demos::record(opts.task_path, opts.target, most, TARGET_DEMO_SEED, end, &demos_path, None, &mut |done, total, _| {
                 progress(Stage::TargetDemos { done, total })
             })
             .map_err(input)?;

@@ -57,7 +57,7 @@ pub fn episode_seed(seed: u64, i: usize) -> u64 {
 
 const SOURCE_Q_SCHEMA: &str = r#"{"title":"kite.SourceConfiguration","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"q":{"type":"array","items":{"type":"number"}},"q_target":{"type":"array","items":{"type":"number"}},"slot_names":{"type":"array","items":{"type":"string"}}},"required":["episode","step","time_s","q"]}"#;
 const OBJECT_STATE_SCHEMA: &str = r#"{"title":"kite.ObjectState","type":"object","properties":{"episode":{"type":"integer"},"step":{"type":"integer"},"time_s":{"type":"number"},"pos_m":{"type":"array","items":{"type":"number"}},"quat_wxyz":{"type":"array","items":{"type":"number"}},"joints_m":{"type":"object","additionalProperties":{"type":"number"}}},"required":["episode","step","pos_m","quat_wxyz"]}"#;
-const EPISODE_SCHEMA: &str = r#"{"title":"kite.Episode","type":"object","properties":{"task":{"type":"string"},"source":{"type":"string"},"episode":{"type":"integer"},"seed":{"type":"integer"},"success":{"type":"boolean"},"steps":{"type":"integer"},"object_pos_m":{"type":"array","items":{"type":"number"}},"cube_side_m":{"type":["number","null"]},"cube_yaw_rad":{"type":["number","null"]}},"required":["task","source","episode","seed","success"]}"#;
+const EPISODE_SCHEMA: &str = r#"{"title":"kite.Episode","type":"object","properties":{"task":{"type":"string"},"source":{"type":"string"},"episode":{"type":"integer"},"seed":{"type":"integer"},"success":{"type":"boolean"},"steps":{"type":"integer"},"end":{"type":"string","enum":["script","success"]},"object_pos_m":{"type":"array","items":{"type":"number"}},"cube_side_m":{"type":["number","null"]},"cube_yaw_rad":{"type":["number","null"]}},"required":["task","source","episode","seed","success"]}"#;
 
 fn viz(e: crate::viz::VizError) -> SimError {
     SimError::new(e.to_string())
@@ -139,16 +139,42 @@ impl Runner {
     }
 }
 
+/// Where a recorded demonstration ends.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum DemoEnd {
+    /// The source's whole scripted program: the cube lifted to the script's lift
+    /// height, the pump held down. An episode succeeds when its detector fired
+    /// at any frame. Cut at the detector's frame instead, the last intent of a
+    /// demonstration sits exactly on the success threshold (the cube 50 mm up),
+    /// and a target that follows it a few millimetres short fails.
+    #[default]
+    Script,
+    /// The frame its success detector fires (the source's own task termination).
+    Success,
+}
+
+impl DemoEnd {
+    pub fn name(self) -> &'static str {
+        match self {
+            DemoEnd::Script => "script",
+            DemoEnd::Success => "success",
+        }
+    }
+}
+
 /// Records `episodes` scripted demonstrations of `source` (a simulated body, or the
 /// kinematic `human`) on the task file `task_path` to `out_mcap`, episode `i` with seed
 /// [`episode_seed`]`(seed, i)`. `noise`: the appendix C.4 augmentation on the recorded clouds.
-/// An episode is recorded until its success detector fires (the appendix's task
-/// termination; that frame is the last) or its script ends.
+/// An episode is recorded until its script ends, or with [`DemoEnd::Success`] until its
+/// success detector fires (that frame is the last).
+#[allow(clippy::too_many_arguments)]
 pub fn record(
     task_path: &Path,
     source: &str,
     episodes: usize,
     seed: u64,
+    end: DemoEnd,
     out_mcap: &Path,
     noise: Option<NoiseSpec>,
     progress: Progress<'_>,
@@ -183,7 +209,7 @@ pub fn record(
             let joints: serde_json::Map<String, serde_json::Value> = f.object.joints_m.iter().map(|(n, v)| (n.clone(), json!(v))).collect();
             let msg = json!({"episode": e, "step": k, "time_s": f.time_s, "pos_m": f.object.pos_m, "quat_wxyz": f.object.quat_wxyz, "joints_m": joints});
             w.json("/object/state", "kite.ObjectState", OBJECT_STATE_SCHEMA, t, &msg).map_err(viz)?;
-            Ok(!done)
+            Ok(!(done && end == DemoEnd::Success))
         })?;
         stats.frames += steps + 1;
         let ok = det.map(|d| d.succeeded()).unwrap_or(false);
@@ -191,7 +217,7 @@ pub fn record(
             stats.successes += 1;
         }
         let msg = json!({
-            "task": task.name(), "source": source, "episode": e, "seed": s, "success": ok, "steps": steps,
+            "task": task.name(), "source": source, "episode": e, "seed": s, "success": ok, "steps": steps, "end": end.name(),
             "object_pos_m": ep.object_pos_m, "cube_side_m": ep.cube_side_m, "cube_yaw_rad": ep.cube_yaw_rad,
         });
         w.json("/episode", "kite.Episode", EPISODE_SCHEMA, t_ns(steps), &msg).map_err(viz)?;
