@@ -24,7 +24,10 @@ cameras:
 bodies:
   robotiq_2f85: { base_xyz_m: [0.0, 0.0, 0.30], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   robotiq_stick: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
-  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
+  # Barrett: its zero configuration holds the fingers straight out, across its approach
+  # axis; it starts in an open pre-grasp instead, each finger bent 0.8 rad toward the
+  # approach axis (fingertips 15.6 cm apart), as the other hands' fingers lie along it.
+  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0], joints: { finger_1_proximal_joint: 0.8, finger_2_proximal_joint: 0.8, finger_3_proximal_joint: 0.8 } }
   allegro: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   wuji: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   human: { base_xyz_m: [0.0, -0.15, 0.25], base_rpy_rad: [0.0, 0.0, 1.5707963267948966] }

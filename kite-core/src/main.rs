@@ -1132,8 +1132,9 @@ struct PressArgs {
     land_mm: f64,
     /// With --land-mm: each requested contact keeps the body point it was first landed
     /// with for the whole episode: a body point facing it (normal within 30 degrees),
-    /// where the measured body already realizes it, else on the decoded command. The
-    /// best measured runtime setting is `--land-mm 20 --stick` (docs/results/ladder.md).
+    /// where the measured body already realizes it, else on the decoded command.
+    /// `--land-mm 20 --stick` lifts every cube on the Robotiq self cell (17% alone)
+    /// and lowers the cross-body cube cells (docs/results/ladder.md).
     #[arg(long, requires = "land_mm")]
     stick: bool,
 }

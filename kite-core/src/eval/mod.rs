@@ -8,8 +8,9 @@
 //! step k the target's measured q_k is read from MuJoCo, q_{k+1} = g(z_{k+1}, q_k)
 //! is commanded and tracked (the intent of the source's next frame: the source
 //! reached frame k+1 by executing its command of step k). When the source's
-//! demonstration ends (it is recorded until its own success), its last intent is
-//! held until the task's step limit or the target's success.
+//! demonstration ends (it is recorded through its whole script,
+//! [`crate::sim::demos::DemoEnd::Script`]), its last intent is held until the
+//! task's step limit or the target's success.
 //!
 //! The target starts from its own initial configuration (task YAML) in the same
 //! randomized scene as the source episode (the same episode seed), or from a
