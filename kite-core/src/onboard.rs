@@ -340,7 +340,7 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
     md.push_str(&format!("| total | {:.1} | 100% | |\n\n", r.total_s));
     let e = &r.eval;
     md.push_str(&format!(
-        "## Decoder on {} held-out pairs\n\n| | decoder | q_init | IK (true correspondence) |\n|---|---|---|---|\n| contact to body surface (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the picked template point (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the nearest facing body point (mm; normal within 30 degrees) | {:.2} | {:.2} | {:.2} |\n| normal error (deg) | {:.2} | {:.2} | {:.2} |\n| time per pair (us) | {:.0} | | {:.0} |\n\nRatio decoder / q_init: {:.2} (surface), {:.2} (picked point). The decoder applied {} times (q <- g(z, q), what the runtime commands): {:.2} mm to the surface, ratio {:.2}, {:.0} us per pair.\n\n",
+        "## Decoder on {} held-out pairs\n\n| | decoder | q_init | IK (true correspondence) |\n|---|---|---|---|\n| contact to body surface (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the picked template point (mm) | {:.2} | {:.2} | {:.2} |\n| contact to the nearest facing body point (mm; normal within {} degrees) | {:.2} | {:.2} | {:.2} |\n| normal error (deg) | {:.2} | {:.2} | {:.2} |\n| time per pair (us) | {:.0} | | {:.0} |\n\nRatio decoder / q_init: {:.2} (surface), {:.2} (picked point). The decoder applied {} times (q <- g(z, q), what the runtime commands): {:.2} mm to the surface, ratio {:.2}, {:.0} us per pair.\n\n",
         e.examples,
         e.decoder.contact_error_mm,
         e.q_init.contact_error_mm,
@@ -348,6 +348,7 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
         e.decoder.selected_point_error_mm,
         e.q_init.selected_point_error_mm,
         e.ik.selected_point_error_mm,
+        crate::geometry::FACING_NORMAL_DEG,
         e.decoder.facing_error_mm,
         e.q_init.facing_error_mm,
         e.ik.facing_error_mm,

@@ -50,7 +50,10 @@ fn recording_writes_an_mcap_with_every_topic() {
 fn a_demonstration_runs_its_whole_script_unless_asked_to_stop_at_success() {
     let dir = tempfile::tempdir().unwrap();
     let task_path = root().join("tasks/cube_pick.yaml");
-    let lift_threshold_m = 0.05;
+    let lift_threshold_m = match Task::load(&task_path).unwrap().spec.object.kind() {
+        kite_core::sim::task::ObjectKind::Cube(c) => c.success_lift_m,
+        _ => unreachable!("cube_pick holds a cube"),
+    };
     let mut last_lift_m = Vec::new();
     let mut frames = Vec::new();
     for end in [DemoEnd::Script, DemoEnd::Success] {

@@ -41,7 +41,7 @@ use crate::plugin::runtime::RuntimeDecoder;
 use crate::runtime::policy::PolicyIntents;
 use crate::runtime::press::{ContactPress, PressSettings};
 use crate::runtime::{run_episode_filtered, CommandFilter, Decoder, EpisodeHooks, IteratedDecoder, LabelIntents, RuntimeError, StepRecord};
-use crate::sim::demos::DemoEnd;
+use crate::sim::demos::{recording_name, DemoEnd};
 use crate::sim::success::SuccessDetector;
 use crate::sim::{Backend, MujocoBackend, Task};
 use crate::viz::mcap::McapWriter;
@@ -77,13 +77,13 @@ pub struct EpisodeResult {
     /// The same at the measured q after the step: decoder and tracking together.
     pub measured_contact_mm: Option<f64>,
     /// Mean distance (mm) at the commanded q from the requested contacts to the
-    /// nearest body point whose outward normal is within [`OPPOSED_NORMAL_DEG`]
+    /// nearest body point whose outward normal is within [`crate::geometry::FACING_NORMAL_DEG`]
     /// of the requested contact's (so that it faces the object the way the
     /// source's point did): unlike the nearest surface, a wrong body part that
     /// happens to pass near the contact does not count.
     /// Requests with no facing body point at all are left out of that mean and
     /// counted here (percent of requested contacts over the steps): the body is
-    /// turned more than [`OPPOSED_NORMAL_DEG`] away from every way the request faces.
+    /// turned more than [`crate::geometry::FACING_NORMAL_DEG`] away from every way the request faces.
     #[serde(default)]
     pub decoder_opposed_mm: Option<f64>,
     #[serde(default)]
@@ -185,7 +185,7 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     let dir = work_dir.join("demos");
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let end = DemoEnd::default();
-    let demos = dir.join(format!("{}_{source}_seed{HELD_OUT_DEMO_SEED}_n{episodes}_{}.mcap", task.name(), end.name()));
+    let demos = dir.join(recording_name(task.name(), source, HELD_OUT_DEMO_SEED, episodes, end));
     // The paper's rule keeps the historical name; another rule has its own file.
     let labels_path = match rule {
         SlotRule::Mean => demos.with_extension("labels.safetensors"),
@@ -206,10 +206,6 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     labels.save(&labels_path).map_err(input)?;
     Ok((labels, demos))
 }
-
-/// A body point counts for [`EpisodeResult::decoder_opposed_mm`] when its outward
-/// normal is within this angle of the requested contact's normal (degrees).
-pub const OPPOSED_NORMAL_DEG: f64 = crate::geometry::FACING_NORMAL_DEG;
 
 /// Per-step diagnostics accumulated over one rollout.
 #[derive(Default)]
@@ -235,7 +231,7 @@ fn contact_distance_mm(probe: &SurfaceProbe, poses: &[crate::embodiment::model::
 }
 
 /// Over `contacts`: (the sum of distances in mm to the nearest template point whose
-/// normal is within [`OPPOSED_NORMAL_DEG`] of the contact's, how many contacts had
+/// normal is within [`crate::geometry::FACING_NORMAL_DEG`] of the contact's, how many contacts had
 /// such a point, the mean distance in mm to the template point `labelled[i]` when given).
 fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], poses: &[crate::embodiment::model::Pose64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
     let (xs, ns) = template.world_all(&body.model, q, poses);

@@ -182,7 +182,7 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
     let mut per_demo: Vec<Vec<Example>> = Vec::new();
     if most > 0 {
         let end = crate::sim::demos::DemoEnd::default();
-        let demos_path = dir.join(format!("{}_{}_seed{TARGET_DEMO_SEED}_n{most}_{}.mcap", task.name(), opts.target, end.name()));
+        let demos_path = dir.join(crate::sim::demos::recording_name(task.name(), opts.target, TARGET_DEMO_SEED, most, end));
         if !demos_path.exists() {
             crate::sim::demos::record(opts.task_path, opts.target, most, TARGET_DEMO_SEED, end, &demos_path, None, &mut |done, total, _| {
                 progress(Stage::TargetDemos { done, total })

@@ -29,7 +29,7 @@
 //! Re-matching every step lets an imperfect decoder slide its contacts along
 //! the surface, step after step, onto other body parts; a stuck match holds the
 //! part it started with. A new request is matched to a body point that faces it
-//! (outward normal within [`STICK_FACING_DEG`] of the request's): the nearest
+//! (outward normal within [`crate::geometry::FACING_NORMAL_DEG`] of the request's): the nearest
 //! one within [`STICK_MEASURED_M`] at the measured configuration (a contact the
 //! body already realizes keeps its point), else the nearest within `land_m` at
 //! the decoded command (a request no facing point is near stays the decoder's
@@ -83,10 +83,6 @@ pub const STICK_TRACK_M: f64 = 0.02;
 /// point there is this close to it (metres), before the decoded command is
 /// searched: a contact the body already realizes keeps its body point.
 pub const STICK_MEASURED_M: f64 = 0.005;
-
-/// A stuck request is matched only to a body point whose outward normal is within
-/// this angle of the request's, degrees (the facing rule of the correspondence metrics).
-pub const STICK_FACING_DEG: f64 = crate::geometry::FACING_NORMAL_DEG;
 
 /// DLS iterations of a landing on stuck points (at most; it stops at 0.1 mm).
 pub const STICK_ITERATIONS: usize = 100;

@@ -163,6 +163,12 @@ impl DemoEnd {
     }
 }
 
+/// The file name of a recording of `episodes` demonstrations of `source` on
+/// `task` from base seed `seed`, ended by `end`: `<task>_<source>_seed<seed>_n<episodes>_<end>.mcap`.
+pub fn recording_name(task: &str, source: &str, seed: u64, episodes: usize, end: DemoEnd) -> String {
+    format!("{task}_{source}_seed{seed}_n{episodes}_{}.mcap", end.name())
+}
+
 /// Records `episodes` scripted demonstrations of `source` (a simulated body, or the
 /// kinematic `human`) on the task file `task_path` to `out_mcap`, episode `i` with seed
 /// [`episode_seed`]`(seed, i)`. `noise`: the appendix C.4 augmentation on the recorded clouds.
