@@ -1137,11 +1137,16 @@ struct PressArgs {
     /// and lowers the cross-body cube cells (docs/results/ladder.md).
     #[arg(long, requires = "land_mm")]
     stick: bool,
+    /// With --stick: a requested contact is matched and stuck only once it lies within
+    /// --press-activity-mm of the observed object cloud; until then the decoder alone
+    /// places it.
+    #[arg(long, requires = "stick")]
+    stick_on_contact: bool,
 }
 
 impl PressArgs {
     fn settings(&self) -> Result<kite_core::runtime::press::PressSettings> {
-        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, stick: self.stick, ..Default::default() };
+        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, stick: self.stick, stick_on_contact: self.stick_on_contact, ..Default::default() };
         p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm / --stick: {e}"))?;
         Ok(p)
     }

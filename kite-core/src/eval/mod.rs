@@ -452,7 +452,7 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             let done = detector.update(&state);
             diag.peak_lift_mm = diag.peak_lift_mm.max(1000.0 * (state.pos_m[2] - initial.pos_m[2]));
             diag.peak_depress_mm = state.joints_m.iter().fold(diag.peak_depress_mm, |m, (_, v)| m.max(-1000.0 * v));
-            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m", r.step, q_after.get(..3), state.pos_m);
+            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m, joints {:?} m", r.step, q_after.get(..3), state.pos_m, state.joints_m);
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
                 if let Some(contacts) = requested {

@@ -102,18 +102,24 @@ pub struct PressSettings {
     /// Keep each request's first landed body point for the episode (needs `land_m`).
     #[serde(default)]
     pub stick: bool,
+    /// With `stick`: a request is matched and stuck only once it is active (within
+    /// `activity_m` of the observed object cloud); until then the decoder alone
+    /// places it, so the body parts are chosen where the contact is made, not at
+    /// the episode's first step.
+    #[serde(default)]
+    pub stick_on_contact: bool,
 }
 
 impl Default for PressSettings {
     fn default() -> Self {
-        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0, stick: false }
+        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0, stick: false, stick_on_contact: false }
     }
 }
 
 impl PressSettings {
     /// No press.
     pub fn off() -> Self {
-        PressSettings { depth_m: 0.0, land_m: 0.0, stick: false, ..PressSettings::default() }
+        PressSettings { depth_m: 0.0, land_m: 0.0, stick: false, stick_on_contact: false, ..PressSettings::default() }
     }
     pub fn is_on(&self) -> bool {
         self.depth_m > 0.0 || self.land_m > 0.0
@@ -131,6 +137,9 @@ impl PressSettings {
         }
         if self.stick && self.land_m <= 0.0 {
             return Err("sticking to the first landed body points needs a landing radius (land more than 0 m)".into());
+        }
+        if self.stick_on_contact && !self.stick {
+            return Err("sticking on contact is a way of sticking: it needs stick (and a landing radius)".into());
         }
         if self.iterations == 0 || self.iterations > 1000 {
             return Err(format!("press iterations {}; expected 1 to 1000", self.iterations));
@@ -271,6 +280,9 @@ impl ContactPress<'_> {
                 None => tracked.or_else(|| {
                     if !self.settings.stick {
                         return matching(&xs, &ns, r, self.settings.land_m, LAND_NORMAL_COST_M);
+                    }
+                    if self.settings.stick_on_contact && !self.is_active(r, object_points) {
+                        return None;
                     }
                     let measured_match = at_measured(r);
                     let m = measured_match.or_else(|| matching_facing(&xs, &ns, r, self.settings.land_m));
@@ -487,6 +499,32 @@ mod tests {
         let q3 = press.press_from(&at(j), &[], Some(&q), q.clone());
         assert!((landed(&q3, j) - xs[j]).norm() < 1e-3);
         assert!((landed(&q3, i) - xs[i]).norm() < 1e-3, "a fresh match leaves point {i} where it was");
+    }
+
+    #[test]
+    fn sticking_on_contact_waits_until_the_request_is_near_the_object() {
+        let (body, template) = wuji();
+        let m = &body.model;
+        let (q, xs, ns, i) = neutral_points(&body, &template);
+        // A request 8 mm off point i along its normal: landing would move the body.
+        let request = [ContactRequest { position: xs[i] + ns[i] * 0.008, normal: ns[i], point: None }];
+        let settings = PressSettings { depth_m: 0.0, land_m: 0.02, stick: true, stick_on_contact: true, ..PressSettings::default() };
+        assert!(settings.check().is_ok());
+        let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
+        // No object point within the activity radius: the decoder's command passes unchanged.
+        let far = [[xs[i].x + 0.1, xs[i].y, xs[i].z]];
+        assert_eq!(press.press_from(&request, &far, Some(&q), q.clone()), q);
+        // The object is observed at the request: it is matched, stuck and landed.
+        let near = [[request[0].position.x, request[0].position.y, request[0].position.z]];
+        let landed = press.press_from(&request, &near, Some(&q), q.clone());
+        let poses = m.fk_plan::<f64>().poses(&landed);
+        let (xl, _) = template.world_all(m, &landed, &poses);
+        let best = xl.iter().map(|x| (x - request[0].position).norm()).fold(f64::INFINITY, f64::min);
+        assert!(best < 1e-3, "after contact a body point is {:.2} mm from the request", 1e3 * best);
+        // Stuck: the object moving away does not release it.
+        assert_ne!(press.press_from(&request, &far, Some(&q), q.clone()), q);
+        // Without stick it is refused.
+        assert!(PressSettings { stick: false, ..settings }.check().is_err());
     }
 
     #[test]
