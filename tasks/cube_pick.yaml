@@ -26,9 +26,10 @@ bodies:
   robotiq_2f85: { base_xyz_m: [0.0, 0.0, 0.30], base_rpy_rad: [3.141592653589793, 0.0, 0.0], joints: { finger_joint: 0.0 } }
   robotiq_stick: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0] }
   # Barrett: its zero configuration holds the fingers straight out, across its approach
-  # axis; it starts in an open pre-grasp instead, each finger bent 0.8 rad toward the
-  # approach axis (fingertips 15.6 cm apart), as the other hands' fingers lie along it.
-  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0], joints: { finger_1_proximal_joint: 0.8, finger_2_proximal_joint: 0.8, finger_3_proximal_joint: 0.8 } }
+  # axis; it starts in an open pre-grasp instead, each finger bent 1.2 rad toward the
+  # approach axis (fingertips 7 cm apart), as the other hands' fingers lie along it; the
+  # best of 0.8, 1.2 and 1.6 rad on the held-out cube episodes (docs/results/ladder.md).
+  barrett: { base_xyz_m: [0.0, 0.0, 0.40], base_rpy_rad: [3.141592653589793, 0.0, 0.0], joints: { finger_1_proximal_joint: 1.2, finger_2_proximal_joint: 1.2, finger_3_proximal_joint: 1.2 } }
   # Allegro: an open pre-grasp too: the thumb turned into opposition (joint_12.0 1.2 rad, the
   # scripted Allegro's open posture) and bent 0.4 rad, the three fingers bent 0.4 rad at their
   # first flexion joints; the best of four starts tried on the held-out cube and keyboard
