@@ -5,13 +5,15 @@
 #
 # Sizing (measured on this 2-core machine, shared with other builds): 4.5
 # training steps/s in a release build (`kite bench policy`, target_dim 96), so
-# the 1500 steps take ~5.5 minutes; `kite retarget-policy` on 100 keyboard
-# demonstrations (8800 frames) took 561 s while other jobs shared the CPU.
+# the 6000 steps take ~23 minutes (`kite retarget-policy` on 800 cube
+# demonstrations: 1372 s beside other jobs). 1500 steps (~5.5 minutes) left pi
+# undertrained: Full keyboard Wuji -> Barrett / Allegro / Robotiq+Stick 76 / 84 /
+# 86% at 1500 steps, 98 / 96 / 100% at 6000 (docs/results/ladder.md).
 # Already at hidden 64, down_dims [64, 128, 256] and
 # batch 64 (5.1 M parameters, still well below iDP3's widths) it ran at ~0.7
 # steps/s, i.e. ~400 steps in 10 minutes, too few to learn. The PointNet
 # over 2 x 256 points per example dominates the cost, so hidden 32 and batch 32;
-# lr 5e-4 with 100 warm-up steps (iDP3: 1e-4 / 500) for the 1500-step schedule
+# lr 5e-4 with 100 warm-up steps (iDP3: 1e-4 / 500) for the short schedule
 # (iDP3: 301 epochs, ~47k steps at 10^4 windows). `kite bench policy` measures it.
 name: default
 device: flex
@@ -39,14 +41,14 @@ diffusion:
   clip_sample: true
 train:
   batch_size: 32      # iDP3: 64
-  steps: 1500         # ~5.5 min release, ~9 min test profile
+  steps: 6000         # ~23 min release
   lr: 5.0e-4
   betas: [0.95, 0.999]
   eps: 1.0e-8
   weight_decay: 1.0e-6
   warmup_steps: 100
   ema: {power: 0.75, max_value: 0.9999}
-  checkpoint_every: 250
+  checkpoint_every: 500
   log_every: 10
 augment:   # appendix C.4 noise, off in simulation (real robot: 0.003 / 0.01 / 0.1)
   point_noise_std_m: 0.0
