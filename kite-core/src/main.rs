@@ -318,6 +318,10 @@ enum Cmd {
         /// Output checkpoint directory (default out/policy/<task>/<target>).
         #[arg(short, long)]
         out: Option<PathBuf>,
+        /// Continue an interrupted training in the output directory from its last
+        /// periodic checkpoint (the same recipe and demonstrations; refused otherwise).
+        #[arg(long)]
+        resume: bool,
     },
     /// Scripted source success over many episodes (no recording), for every (task, source) pair or one.
     DemoRates {
@@ -689,7 +693,7 @@ fn run(cmd: Cmd) -> Result<()> {
             let press = press.settings()?;
             cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
         }
-        Cmd::RetargetPolicy { task, demos, latent, recipe, target, out } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out),
+        Cmd::RetargetPolicy { task, demos, latent, recipe, target, out, resume } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out, resume),
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 if task.as_deref().is_some_and(|x| x != *t) {
@@ -1215,13 +1219,13 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
     Ok(())
 }
 
-fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::path::Path, recipe: Option<&std::path::Path>, target: &str, out: Option<PathBuf>) -> Result<()> {
+fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::path::Path, recipe: Option<&std::path::Path>, target: &str, out: Option<PathBuf>, resume: bool) -> Result<()> {
     use kite_core::policy::retarget::{retarget_policy, RetargetOptions};
     let recipe = kite_core::policy::PolicyRecipe::load_or_default(recipe)?;
     let name = kite_core::sim::Task::load(task)?.name().to_string();
     let out = out.unwrap_or_else(|| PathBuf::from("out/policy").join(&name).join(target));
     let pb = progress_bar(0, "labelling");
-    let opts = RetargetOptions { task_path: task, demos, latent, recipe: &recipe, out_dir: &out, target_kind: target };
+    let opts = RetargetOptions { task_path: task, demos, latent, recipe: &recipe, out_dir: &out, target_kind: target, resume };
     let (report, info) = retarget_policy(&opts, &mut |stage, done, total, loss| {
         pb.set_length(total as u64);
         pb.set_position(done as u64);
@@ -1229,7 +1233,8 @@ fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::p
     })?;
     pb.finish_and_clear();
     println!("{name}: pi ({target}) trained on {} demonstrations of {} ({} frames, {} discarded without contact), latent {} ({})", info.episodes, info.source, info.frames, info.discarded, latent.display(), kite_core::plugin::runtime::short(&info.latent_id));
-    println!("  {} steps in {:.1} s ({:.2} steps/s), final loss {:.4} -> {}", report.total_steps, report.seconds, report.steps_per_s, report.final_loss, out.display());
+    let resumed = report.resumed_from.map(|s| format!(", resumed at step {s}")).unwrap_or_default();
+    println!("  {} steps ({} run) in {:.1} s ({:.2} steps/s{resumed}), final loss {:.4} -> {}", report.total_steps, report.steps_run, report.seconds, report.steps_per_s, report.final_loss, out.display());
     Ok(())
 }
 

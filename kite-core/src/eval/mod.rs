@@ -433,6 +433,7 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             let q_after = b.q();
             diag.steps += 1;
             let requested = job.contacts.map(|c| &c[(r.step + 1).min(c.len() - 1)]);
+            let mut step_labelled_mm = None;
             if let Some(contacts) = requested {
                 let commanded = body.model.fk_plan::<f64>().poses(&r.q_command);
                 diag.decoder_mm += contact_distance_mm(&probe, &commanded, contacts);
@@ -443,6 +444,7 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
                 diag.unfaced += contacts.len() - faced;
                 diag.requested += contacts.len();
                 diag.labelled_mm += own.unwrap_or(0.0);
+                step_labelled_mm = own;
             }
             if base {
                 diag.base_mm += 1000.0 * (0..3).map(|i| (q_after[i] - r.q_command[i]).powi(2)).sum::<f64>().sqrt();
@@ -452,7 +454,7 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             let done = detector.update(&state);
             diag.peak_lift_mm = diag.peak_lift_mm.max(1000.0 * (state.pos_m[2] - initial.pos_m[2]));
             diag.peak_depress_mm = state.joints_m.iter().fold(diag.peak_depress_mm, |m, (_, v)| m.max(-1000.0 * v));
-            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m, joints {:?} m", r.step, q_after.get(..3), state.pos_m, state.joints_m);
+            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m, joints {:?} m, commanded contacts {:?} mm from the labelled points", r.step, q_after.get(..3), state.pos_m, state.joints_m, step_labelled_mm);
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
                 if let Some(contacts) = requested {

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::train::resume;
 use super::{train, PolicyEpisode, PolicyError, PolicyMeta, PolicyRecipe, TrainReport};
 use crate::contact::labels::{checkpoint_id, label_demos_with, ContactSource};
 use crate::io::write_atomic;
@@ -80,6 +81,9 @@ pub struct RetargetOptions<'a> {
     pub out_dir: &'a Path,
     /// `latent` (KITE) or `contact-slots` (w/o Latent).
     pub target_kind: &'a str,
+    /// Continue the interrupted training in `out_dir` from its last periodic
+    /// checkpoint (same recipe, demonstrations and labels) instead of starting afresh.
+    pub resume: bool,
 }
 
 /// Progress: (stage, done, total, loss).
@@ -118,7 +122,11 @@ pub fn retarget_policy(o: &RetargetOptions<'_>, progress: RetargetProgress<'_>) 
     }
     let latent_id = checkpoint_id(o.latent).map_err(|e| data(e.to_string()))?;
     let meta = PolicyMeta { target_kind: o.target_kind.to_string(), target_dim, latent_checkpoint: latent_id.clone(), task: task_name.clone() };
-    let report = train(&episodes, o.recipe, meta, o.out_dir, &mut |s, t, l| progress("training", s, t, l))?;
+    let report = if o.resume {
+        resume(&episodes, o.recipe, meta, o.out_dir, &mut |s, t, l| progress("training", s, t, l))?.1
+    } else {
+        train(&episodes, o.recipe, meta, o.out_dir, &mut |s, t, l| progress("training", s, t, l))?
+    };
     let info = RetargetInfo {
         format: RETARGET_FORMAT,
         task: task_name,
