@@ -13,7 +13,8 @@ pub const MUJOCO_SONAME: &str = "libmujoco.so.3.17.0";
 /// holds the MuJoCo 3.17.0 library; the error says what is missing and the fix.
 #[allow(dead_code)]
 pub fn check_mujoco_dir(dir: Option<&std::path::Path>) -> Result<std::path::PathBuf, String> {
-    const FIX: &str = "run `bash scripts/mujoco-lib.sh` from the project root (it puts libmujoco.so.3.17.0 from the PyPI wheel mujoco==3.17.0 into .deps/mujoco/)";
+    const FIX: &str =
+        "run `bash scripts/mujoco-lib.sh` from the project root (it puts libmujoco.so.3.17.0 from the PyPI wheel mujoco==3.17.0 into .deps/mujoco/)";
     let dir = dir.ok_or_else(|| {
         format!("MUJOCO_DYNAMIC_LINK_DIR is not set (the project's .cargo/config.toml sets it to .deps/mujoco); build from the project directory, and {FIX}")
     })?;

@@ -77,11 +77,7 @@ pub fn fk(opts: &FkBenchOptions) -> anyhow::Result<FkBenchReport> {
             Some(run_pinocchio(py, &opts.reference_script, urdf, opts.n.min(100_000))?)
         }
     };
-    let ratio = pinocchio
-        .as_ref()
-        .and_then(|p| p.get("fk_plus_frames_per_s"))
-        .and_then(|v| v.as_f64())
-        .map(|r| f64_1 / r);
+    let ratio = pinocchio.as_ref().and_then(|p| p.get("fk_plus_frames_per_s")).and_then(|v| v.as_f64()).map(|r| f64_1 / r);
     Ok(FkBenchReport {
         body: model.name.clone(),
         links: l,
@@ -105,11 +101,7 @@ fn run_pinocchio(python: &Path, script: &Path, urdf: &Path, n: usize) -> anyhow:
         .output()
         .map_err(|e| anyhow::anyhow!("cannot run {} {}: {e}", python.display(), script.display()))?;
     if !out.status.success() {
-        anyhow::bail!(
-            "the pinocchio reference failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
+        anyhow::bail!("the pinocchio reference failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
@@ -333,7 +325,7 @@ pub struct TorchTraining {
 pub fn latent(recipe: &crate::latent::recipe::Recipe, family: &[PathBuf], steps: u64, torch: Option<(&Path, &Path)>) -> anyhow::Result<LatentBenchReport> {
     use crate::geometry::{default_cache_dir, Template};
     use crate::latent::data::BodyData;
-        use crate::latent::train::{self, Start};
+    use crate::latent::train::{self, Start};
     let bodies: Vec<Embodiment> = family.iter().map(Embodiment::load).collect::<Result<_, _>>()?;
     let templates: Vec<Template> = bodies.iter().map(|b| Template::load_or_build(b, &default_cache_dir()).map(|t| t.0)).collect::<Result<_, _>>()?;
     let data: Vec<BodyData> = bodies.iter().zip(&templates).map(|(b, t)| BodyData::new(b, t, &recipe.model, recipe.seed)).collect();
@@ -487,7 +479,15 @@ fn torch_training(
     let loss_of = |m: &crate::latent::model::LatentModel| {
         let mut total: Option<burn::tensor::Tensor<1>> = None;
         for (e, (c, p, inputs, g)) in uploads.iter().enumerate() {
-            let inputs = crate::latent::model::DecoderTensors { tokens: inputs.tokens.clone(), normals: inputs.normals.clone(), tokens_body: inputs.tokens_body.clone(), base_rotation: inputs.base_rotation.clone(), q_norm: inputs.q_norm.clone(), jacobian: inputs.jacobian.clone(), attention_tokens: inputs.attention_tokens };
+            let inputs = crate::latent::model::DecoderTensors {
+                tokens: inputs.tokens.clone(),
+                normals: inputs.normals.clone(),
+                tokens_body: inputs.tokens_body.clone(),
+                base_rotation: inputs.base_rotation.clone(),
+                q_norm: inputs.q_norm.clone(),
+                jacobian: inputs.jacobian.clone(),
+                attention_tokens: inputs.attention_tokens,
+            };
             let l = (m.decode(e, m.encode(c.clone(), p.clone()), inputs) - g.clone()).powi_scalar(2).mean();
             total = Some(match total {
                 None => l,
@@ -512,7 +512,13 @@ fn torch_training(
 
     let (v, version) = run_torch_reference(python, script, dir.path(), &["--train", &steps.to_string()])?;
     let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).ok_or_else(|| anyhow::anyhow!("the PyTorch reference's output lacks `{k}`: {v}"));
-    Ok(TorchTraining { version, kite_steps_per_s, torch_steps_per_s: num("steps_per_s")?, kite_initial_loss: initial_loss, torch_initial_loss: num("initial_loss")? })
+    Ok(TorchTraining {
+        version,
+        kite_steps_per_s,
+        torch_steps_per_s: num("steps_per_s")?,
+        kite_initial_loss: initial_loss,
+        torch_initial_loss: num("initial_loss")?,
+    })
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -608,7 +614,17 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
         Some((python, script)) => Some(torch_reference(python, script, &payload_model(payload)?, &local, &cases, &inputs)?),
         None => None,
     };
-    Ok(PluginBenchReport { body: b.model.name.clone(), dof: b.model.dof(), calls: cases.len(), plugin_us, in_process_us, burn_us, max_abs_diff, network_us, torch })
+    Ok(PluginBenchReport {
+        body: b.model.name.clone(),
+        dof: b.model.dof(),
+        calls: cases.len(),
+        plugin_us,
+        in_process_us,
+        burn_us,
+        max_abs_diff,
+        network_us,
+        torch,
+    })
 }
 
 /// The decoder weights (safetensors bytes) of a plugin payload.
@@ -656,7 +672,11 @@ fn run_torch_reference(python: &Path, script: &Path, dir: &Path, extra: &[&str])
         .map_err(|e| anyhow::anyhow!("cannot run {} {}: {e}", python.display(), script.display()))?;
     if !o.status.success() {
         let err = String::from_utf8_lossy(&o.stderr);
-        let hint = if err.contains("ModuleNotFoundError") { "\n(`bash scripts/python-env.sh torch` installs PyTorch into .venv-torch; pass --python .venv-torch/bin/python)" } else { "" };
+        let hint = if err.contains("ModuleNotFoundError") {
+            "\n(`bash scripts/python-env.sh torch` installs PyTorch into .venv-torch; pass --python .venv-torch/bin/python)"
+        } else {
+            ""
+        };
         anyhow::bail!("the PyTorch reference failed ({}): {}{hint}", o.status, err.trim());
     }
     let text = String::from_utf8_lossy(&o.stdout);
@@ -691,7 +711,8 @@ fn decoder_input_tensors(prefix: &str, inputs: &[&crate::latent::data::DecoderIn
 /// Writes (name, little-endian f32 bytes, shape) tensors as one safetensors file.
 fn write_f32_tensors(path: &Path, tensors: &[(String, Vec<u8>, Vec<usize>)]) -> anyhow::Result<()> {
     use safetensors::tensor::{Dtype, TensorView};
-    let views: Vec<(&str, TensorView<'_>)> = tensors.iter().map(|(k, b, sh)| Ok((k.as_str(), TensorView::new(Dtype::F32, sh.clone(), b)?))).collect::<anyhow::Result<_>>()?;
+    let views: Vec<(&str, TensorView<'_>)> =
+        tensors.iter().map(|(k, b, sh)| Ok((k.as_str(), TensorView::new(Dtype::F32, sh.clone(), b)?))).collect::<anyhow::Result<_>>()?;
     safetensors::serialize_to_file(views, None, path)?;
     Ok(())
 }
@@ -783,7 +804,11 @@ pub fn policy(recipe: &crate::policy::PolicyRecipe, target_dim: usize, train_ste
                     let start = Instant::now();
                     std::hint::black_box(policy.act(&ep.clouds[t], &ep.targets[t.max(1) - 1])?);
                     let ms = start.elapsed().as_secs_f64() * 1e3;
-                    if fresh { resample.push(ms) } else { pop.push(ms) }
+                    if fresh {
+                        resample.push(ms)
+                    } else {
+                        pop.push(ms)
+                    }
                     done += 1;
                     if done >= decisions {
                         break 'outer;

@@ -170,10 +170,8 @@ pub fn point_jacobian(model: &KinematicModel, template: &Template, q: &[f64], in
     if q.len() != model.dof() {
         return DMatrix::zeros(0, 0);
     }
-    let pairs: Vec<Pair> = indices
-        .iter()
-        .map(|&p| Pair { point: if usable(model, template, p) { p } else { usize::MAX }, target: Point3::origin(), normal: None })
-        .collect();
+    let pairs: Vec<Pair> =
+        indices.iter().map(|&p| Pair { point: if usable(model, template, p) { p } else { usize::MAX }, target: Point3::origin(), normal: None }).collect();
     let solver = Solver::new(model, template, pairs, &IkOptions::default());
     let q = sanitize(model, q);
     let mut ws = solver.workspace();
@@ -230,14 +228,8 @@ struct Solver<'a> {
 impl<'a> Solver<'a> {
     fn new(model: &'a KinematicModel, template: &'a Template, pairs: Vec<Pair>, opts: &IkOptions) -> Self {
         let valid = |p: &Pair| usable(model, template, p.point);
-        let chains = pairs
-            .iter()
-            .map(|p| if valid(p) { model.path_joints(template.points[p.point].link) } else { Vec::new() })
-            .collect();
-        let skinned = pairs
-            .iter()
-            .map(|p| valid(p) && model.skin.is_some() && template.points[p.point].skin.is_some())
-            .collect();
+        let chains = pairs.iter().map(|p| if valid(p) { model.path_joints(template.points[p.point].link) } else { Vec::new() }).collect();
+        let skinned = pairs.iter().map(|p| valid(p) && model.skin.is_some() && template.points[p.point].skin.is_some()).collect();
         let floating = model.layout.base == BaseKind::Floating;
         let normal_weight = if opts.normal_weight_m.is_finite() && opts.normal_weight_m > 0.0 { opts.normal_weight_m } else { 0.0 };
         let normal_rows = opts.use_normals && normal_weight > 0.0 && pairs.iter().any(|p| p.normal.is_some());

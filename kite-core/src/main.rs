@@ -598,11 +598,35 @@ fn run(cmd: Cmd) -> Result<()> {
                 pb.set_message(format!("{ok} ok"));
             })?;
             pb.finish_and_clear();
-            println!("{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}", task.display(), st.episodes, st.successes, 100.0 * st.successes as f64 / st.episodes.max(1) as f64, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, out.display());
+            println!(
+                "{}: {} episodes of {source}, {} successful ({:.1}%), {} frames, {:.1} s ({:.1} demos/min) -> {}",
+                task.display(),
+                st.episodes,
+                st.successes,
+                100.0 * st.successes as f64 / st.episodes.max(1) as f64,
+                st.frames,
+                st.wall_s,
+                60.0 * st.episodes as f64 / st.wall_s,
+                out.display()
+            );
             Ok(())
         }
         Cmd::Label { demos, latent, task, out, contact_source, slot_rule } => cli_label(&demos, &latent, task.as_deref(), out, contact_source, slot_rule),
-        Cmd::Eval { task: Some(task), source: Some(source), target: Some(target), episodes, latent, tasks, out, decoder_iterations, picture: Some(n), picture_step, press, slot_rule, .. } => {
+        Cmd::Eval {
+            task: Some(task),
+            source: Some(source),
+            target: Some(target),
+            episodes,
+            latent,
+            tasks,
+            out,
+            decoder_iterations,
+            picture: Some(n),
+            picture_step,
+            press,
+            slot_rule,
+            ..
+        } => {
             let press = press.settings()?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |_, _, _| {})?;
@@ -611,12 +635,42 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("episode {n} at step {step} -> {}", png.display());
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, reuse, decoder_iterations, sufficiency: true, n_demo, finetune_steps, demo_fraction, press, .. } => {
+        Cmd::Eval {
+            mode,
+            task,
+            source,
+            target,
+            episodes,
+            latent,
+            tasks,
+            out,
+            reuse,
+            decoder_iterations,
+            sufficiency: true,
+            n_demo,
+            finetune_steps,
+            demo_fraction,
+            press,
+            ..
+        } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
             let press = press.settings()?;
             let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
-            let opts = SufficiencyOptions { task_path: &task_path, source: &source, target: &target, n_demo: &n_demo, episodes, latent: &latent, steps: finetune_steps, demo_fraction, decoder_iterations, press, out: &out, reuse };
+            let opts = SufficiencyOptions {
+                task_path: &task_path,
+                source: &source,
+                target: &target,
+                n_demo: &n_demo,
+                episodes,
+                latent: &latent,
+                steps: finetune_steps,
+                demo_fraction,
+                decoder_iterations,
+                press,
+                out: &out,
+                reuse,
+            };
             let pb = progress_bar(1, "sufficiency");
             let start = std::time::Instant::now();
             let (points, stem) = sufficiency::run(&opts, &mut |s| match s {
@@ -635,7 +689,17 @@ fn run(cmd: Cmd) -> Result<()> {
                     pb.set_position(done as u64);
                     pb.set_message(format!("N_demo {n_demo}: rollouts, {successes} ok"));
                 }
-                Stage::Done(p) => pb.suspend(|| println!("N_demo {}: {} pairs, {:.0}% ({}/{}), fine-tuned in {:.0} s", p.n_demo, p.pairs, p.result.success_pct(), p.result.successes(), p.result.episodes.len(), p.finetune_s)),
+                Stage::Done(p) => pb.suspend(|| {
+                    println!(
+                        "N_demo {}: {} pairs, {:.0}% ({}/{}), fine-tuned in {:.0} s",
+                        p.n_demo,
+                        p.pairs,
+                        p.result.success_pct(),
+                        p.result.successes(),
+                        p.result.episodes.len(),
+                        p.finetune_s
+                    )
+                }),
             })?;
             pb.finish_and_clear();
             print!("{}", sufficiency::markdown(&points));
@@ -655,17 +719,45 @@ fn run(cmd: Cmd) -> Result<()> {
             })?;
             let start = std::time::Instant::now();
             let rows = kite_core::eval::robustness::PAPER_INIT_ROWS;
-            let (results, stem) = kite_core::eval::init_robustness(&task_path, &target, &labels, &latent, decoder_iterations, press, &rows, &out, &mut |i, n, what, done, total, ok| {
-                pb.set_length(total as u64);
-                pb.set_position(done as u64);
-                pb.set_message(format!("[{}/{n}] {what}: {ok} ok", i + 1));
-            })?;
+            let (results, stem) = kite_core::eval::init_robustness(
+                &task_path,
+                &target,
+                &labels,
+                &latent,
+                decoder_iterations,
+                press,
+                &rows,
+                &out,
+                &mut |i, n, what, done, total, ok| {
+                    pb.set_length(total as u64);
+                    pb.set_position(done as u64);
+                    pb.set_message(format!("[{}/{n}] {what}: {ok} ok", i + 1));
+                },
+            )?;
             pb.finish_and_clear();
             print!("{}", kite_core::eval::robustness::markdown(&results));
             println!("{} rows in {:.1} s -> {}.md, .csv, .png, .json", results.len(), start.elapsed().as_secs_f64(), stem.display());
             Ok(())
         }
-        Cmd::Eval { task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, ladder: true, press, slot_rule, .. } => {
+        Cmd::Eval {
+            task,
+            source,
+            target,
+            table,
+            self_cells,
+            episodes,
+            latent,
+            tasks,
+            out,
+            record,
+            reuse,
+            decoder_iterations,
+            policy_root,
+            ladder: true,
+            press,
+            slot_rule,
+            ..
+        } => {
             use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
             let press = press.settings()?;
             let mut cells: Vec<Cell> = match (task, source, target) {
@@ -679,7 +771,21 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             let mut all = Vec::new();
             for c in &cells {
-                all.push(cli_eval_ladder(&c.task, &c.source, &c.target, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)?);
+                all.push(cli_eval_ladder(
+                    &c.task,
+                    &c.source,
+                    &c.target,
+                    episodes,
+                    &latent,
+                    &tasks,
+                    &out,
+                    record,
+                    reuse,
+                    decoder_iterations,
+                    press,
+                    slot_rule,
+                    &policy_root,
+                )?);
             }
             if all.len() > 1 {
                 let dir = out.join("ladder");
@@ -689,11 +795,48 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Eval { mode, task, source, target, table, self_cells, episodes, latent, tasks, out, record, reuse, decoder_iterations, policy_root, press, slot_rule, .. } => {
+        Cmd::Eval {
+            mode,
+            task,
+            source,
+            target,
+            table,
+            self_cells,
+            episodes,
+            latent,
+            tasks,
+            out,
+            record,
+            reuse,
+            decoder_iterations,
+            policy_root,
+            press,
+            slot_rule,
+            ..
+        } => {
             let press = press.settings()?;
-            cli_eval_transfer(&mode, task, source, target, table, self_cells, episodes, &latent, &tasks, &out, record, reuse, decoder_iterations, press, slot_rule, &policy_root)
+            cli_eval_transfer(
+                &mode,
+                task,
+                source,
+                target,
+                table,
+                self_cells,
+                episodes,
+                &latent,
+                &tasks,
+                &out,
+                record,
+                reuse,
+                decoder_iterations,
+                press,
+                slot_rule,
+                &policy_root,
+            )
         }
-        Cmd::RetargetPolicy { task, demos, latent, recipe, target, out, resume } => cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out, resume),
+        Cmd::RetargetPolicy { task, demos, latent, recipe, target, out, resume } => {
+            cli_retarget(&task, &demos, &latent, recipe.as_deref(), &target, out, resume)
+        }
         Cmd::DemoRates { episodes, seed, task } => {
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 if task.as_deref().is_some_and(|x| x != *t) {
@@ -703,7 +846,11 @@ fn run(cmd: Cmd) -> Result<()> {
                 let start = std::time::Instant::now();
                 let ok = kite_core::sim::demos::evaluate_scripted(&tk, s, episodes, seed)?;
                 let n = ok.iter().filter(|v| **v).count();
-                println!("{t:<15} {s:<13} {n}/{episodes} = {:.2}% ({:.1} s; target at least 95%)", 100.0 * n as f64 / episodes.max(1) as f64, start.elapsed().as_secs_f64());
+                println!(
+                    "{t:<15} {s:<13} {n}/{episodes} = {:.2}% ({:.1} s; target at least 95%)",
+                    100.0 * n as f64 / episodes.max(1) as f64,
+                    start.elapsed().as_secs_f64()
+                );
             }
             Ok(())
         }
@@ -717,17 +864,56 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             for (t, s) in kite_core::sim::scripted::SCRIPTED_SOURCES {
                 let dir = tempfile::tempdir()?;
-                let st = kite_core::sim::demos::record(std::path::Path::new(&format!("tasks/{t}.yaml")), s, demos, 0, Default::default(), &dir.path().join("d.mcap"), None, &mut |_, _, _| {})?;
-                println!("{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful", st.episodes, st.frames, st.wall_s, 60.0 * st.episodes as f64 / st.wall_s, st.successes, st.episodes);
+                let st = kite_core::sim::demos::record(
+                    std::path::Path::new(&format!("tasks/{t}.yaml")),
+                    s,
+                    demos,
+                    0,
+                    Default::default(),
+                    &dir.path().join("d.mcap"),
+                    None,
+                    &mut |_, _, _| {},
+                )?;
+                println!(
+                    "{t} / {s}: {} demos ({} frames) in {:.1} s = {:.1} demos/min, {}/{} successful",
+                    st.episodes,
+                    st.frames,
+                    st.wall_s,
+                    60.0 * st.episodes as f64 / st.wall_s,
+                    st.successes,
+                    st.episodes
+                );
             }
             Ok(())
         }
         Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
-        Cmd::Run { backend, plugin, task, episodes, seed, max_steps, record, policy, latent, intents, dev_zero_intent, decoder_iterations, fake, serial, body, calibration, cloud, press } => {
+        Cmd::Run {
+            backend,
+            plugin,
+            task,
+            episodes,
+            seed,
+            max_steps,
+            record,
+            policy,
+            latent,
+            intents,
+            dev_zero_intent,
+            decoder_iterations,
+            fake,
+            serial,
+            body,
+            calibration,
+            cloud,
+            press,
+        } => {
             let press = press.settings()?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
-                (Some(p), _, _) => IntentSpec::Policy { policy: p, latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))? },
+                (Some(p), _, _) => IntentSpec::Policy {
+                    policy: p,
+                    latent: latent.ok_or_else(|| anyhow::anyhow!("--policy needs --latent (the latent checkpoint it was trained on)"))?,
+                },
                 (None, Some(l), _) => IntentSpec::Intents(l),
                 (None, None, true) => IntentSpec::DevZero,
                 (None, None, false) => bail!("kite run needs an intent source: --policy CHECKPOINT or --intents LABELS"),
@@ -736,7 +922,23 @@ fn run(cmd: Cmd) -> Result<()> {
                 RunBackend::Mujoco => BackendKind::Mujoco,
                 RunBackend::Wuji => BackendKind::Wuji,
             };
-            let args = RunArgs { backend, plugin, task, episodes, seed, max_steps, record: record.clone(), intents, fake, serial, body: Some(body), calibration, cloud, decoder_iterations, press };
+            let args = RunArgs {
+                backend,
+                plugin,
+                task,
+                episodes,
+                seed,
+                max_steps,
+                record: record.clone(),
+                intents,
+                fake,
+                serial,
+                body: Some(body),
+                calibration,
+                cloud,
+                decoder_iterations,
+                press,
+            };
             let report = kite_core::runtime::run::run_command(&args, &mut |e| {
                 let ok = match e.success {
                     Some(true) => "success",
@@ -788,7 +990,12 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("  through the plugin (C ABI): {:>8.1} us per call (target: under 500 us)", r.plugin_us);
                 println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
                 println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
-                println!("  reference, burn's forward:  {:>8.1} us per call (ratio in-process / burn {:.2}; largest |dq| {:.1e})", r.burn_us, r.in_process_us / r.burn_us, r.max_abs_diff);
+                println!(
+                    "  reference, burn's forward:  {:>8.1} us per call (ratio in-process / burn {:.2}; largest |dq| {:.1e})",
+                    r.burn_us,
+                    r.in_process_us / r.burn_us,
+                    r.max_abs_diff
+                );
                 println!("  the network alone (inputs computed beforehand):");
                 println!("    single-example decoder:   {:>8.1} us per call", r.network_us);
                 match &r.torch {
@@ -813,8 +1020,18 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("synthesis benchmark: {} pairs of {} ({} DOF), {} threads", r.n, r.body, r.dof, r.threads);
             let runs = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", ");
             let (lo, hi) = r.kite_generate_runs_s.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
-            println!("  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s; median of {} runs, {lo:.3}-{hi:.3} s)", r.kite_generate_s, r.n as f64 / r.kite_generate_s, r.kite_generate_runs_s.len());
-            println!("  KITE, generate + write shards {:>8.3} s  ({:.0} pairs/s, {:.0} MB)", r.kite_write_s, r.n as f64 / r.kite_write_s, r.bytes_written as f64 / 1e6);
+            println!(
+                "  KITE, generate in memory      {:>8.3} s  ({:.0} pairs/s; median of {} runs, {lo:.3}-{hi:.3} s)",
+                r.kite_generate_s,
+                r.n as f64 / r.kite_generate_s,
+                r.kite_generate_runs_s.len()
+            );
+            println!(
+                "  KITE, generate + write shards {:>8.3} s  ({:.0} pairs/s, {:.0} MB)",
+                r.kite_write_s,
+                r.n as f64 / r.kite_write_s,
+                r.bytes_written as f64 / 1e6
+            );
             match (&r.numpy, r.ratio_generate, r.ratio_write) {
                 (Some(p), Some(g), w) => {
                     let v = |k: &str| p.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
@@ -852,9 +1069,18 @@ fn run(cmd: Cmd) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep)?);
             } else {
-                println!("latent benchmark, recipe {} ({} bodies, batch {} per body, {} threads)", rep.recipe, rep.bodies.len(), rep.batch_per_body, rayon::current_num_threads());
+                println!(
+                    "latent benchmark, recipe {} ({} bodies, batch {} per body, {} threads)",
+                    rep.recipe,
+                    rep.bodies.len(),
+                    rep.batch_per_body,
+                    rayon::current_num_threads()
+                );
                 println!("  training: {:.2} steps/s ({:.0} pairs/s, data synthesis included)", rep.train_steps_per_s, rep.train_pairs_per_s);
-                println!("  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us), of which {:.0} us FK, body tokens and Jacobian", rep.decode_one_body, rep.decode_one_us, rep.decode_inputs_us);
+                println!(
+                    "  decoder latency, one (z, q) on one thread, {}: {:.0} us (target: under 500 us), of which {:.0} us FK, body tokens and Jacobian",
+                    rep.decode_one_body, rep.decode_one_us, rep.decode_inputs_us
+                );
                 println!(
                     "  reference, burn's forward for a batch of one: {:.0} us; ratio runtime / burn {:.2}; largest difference {:.1e} (residual coordinates)",
                     rep.decode_burn_us,
@@ -1078,7 +1304,14 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
     Ok(())
 }
 
-fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&std::path::Path>, out: Option<PathBuf>, source: kite_core::contact::labels::ContactSource, rule: kite_core::contact::SlotRule) -> Result<()> {
+fn cli_label(
+    demos: &std::path::Path,
+    latent: &std::path::Path,
+    task: Option<&std::path::Path>,
+    out: Option<PathBuf>,
+    source: kite_core::contact::labels::ContactSource,
+    rule: kite_core::contact::SlotRule,
+) -> Result<()> {
     use kite_core::contact::labels::{default_labels_path, label_demos_with};
     let start = std::time::Instant::now();
     let pb = progress_bar(0, "episodes");
@@ -1097,16 +1330,38 @@ fn cli_label(demos: &std::path::Path, latent: &std::path::Path, task: Option<&st
     }
     let fallback = m.episodes.iter().filter(|e| e.fallback).count();
     let mean_comp = m.episodes.iter().map(|e| e.mean_components).sum::<f64>() / m.episodes.len().max(1) as f64;
-    println!("{}: {} of {} ({}), {} episodes labelled, {} discarded (no contact), {frames} frames, dim Z {}", demos.display(), m.task, m.source, kite_core::plugin::runtime::short(&m.source_hash), m.episodes.len(), m.discarded.len(), m.z_dim);
+    println!(
+        "{}: {} of {} ({}), {} episodes labelled, {} discarded (no contact), {frames} frames, dim Z {}",
+        demos.display(),
+        m.task,
+        m.source,
+        kite_core::plugin::runtime::short(&m.source_hash),
+        m.episodes.len(),
+        m.discarded.len(),
+        m.z_dim
+    );
     let ks: Vec<String> = (2..=kite_core::contact::K_TRAJ_MAX).filter(|&k| per_k[k] > 0).map(|k| format!("K={k}: {}", per_k[k])).collect();
     println!("  contact slots per trajectory: {}; mean components per contact frame {mean_comp:.2}; two-from-one-cluster fallback {fallback}", ks.join(", "));
-    println!("  latent {} ({}) -> {} in {:.1} s", latent.display(), kite_core::plugin::runtime::short(&m.latent_id), out.display(), start.elapsed().as_secs_f64());
+    println!(
+        "  latent {} ({}) -> {} in {:.1} s",
+        latent.display(),
+        kite_core::plugin::runtime::short(&m.latent_id),
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
 /// The cell of an Oracle study (`flag`): --task/--source/--target, or all three
 /// left out for `default` (task, source, target); refused in another mode.
-fn oracle_study_cell(flag: &str, mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, default: [&str; 3]) -> Result<(String, String, String)> {
+fn oracle_study_cell(
+    flag: &str,
+    mode: &str,
+    task: Option<String>,
+    source: Option<String>,
+    target: Option<String>,
+    default: [&str; 3],
+) -> Result<(String, String, String)> {
     if mode != "oracle" {
         bail!("{flag} replays Oracle intents; use --mode oracle (got `{mode}`)");
     }
@@ -1150,7 +1405,14 @@ struct PressArgs {
 
 impl PressArgs {
     fn settings(&self) -> Result<kite_core::runtime::press::PressSettings> {
-        let p = kite_core::runtime::press::PressSettings { depth_m: self.press_mm / 1000.0, activity_m: self.press_activity_mm / 1000.0, land_m: self.land_mm / 1000.0, stick: self.stick, stick_on_contact: self.stick_on_contact, ..Default::default() };
+        let p = kite_core::runtime::press::PressSettings {
+            depth_m: self.press_mm / 1000.0,
+            activity_m: self.press_activity_mm / 1000.0,
+            land_m: self.land_mm / 1000.0,
+            stick: self.stick,
+            stick_on_contact: self.stick_on_contact,
+            ..Default::default()
+        };
         p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm / --stick: {e}"))?;
         Ok(p)
     }
@@ -1158,7 +1420,21 @@ impl PressArgs {
 
 /// `kite eval --ladder`: every rung of one cell, then the ladder table.
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<Vec<kite_core::eval::CellResult>> {
+fn cli_eval_ladder(
+    task: &str,
+    source: &str,
+    target: &str,
+    episodes: usize,
+    latent: &std::path::Path,
+    tasks: &std::path::Path,
+    out: &std::path::Path,
+    record: bool,
+    reuse: bool,
+    decoder_iterations: usize,
+    press: kite_core::runtime::press::PressSettings,
+    slot_rule: kite_core::contact::SlotRule,
+    policy_root: &std::path::Path,
+) -> Result<Vec<kite_core::eval::CellResult>> {
     use kite_core::eval::{ladder, table::Cell};
     let stem = format!("{task}_{source}_{target}");
     let pb = progress_bar(episodes as u64, "episodes");
@@ -1172,8 +1448,26 @@ fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, late
             continue;
         }
         // The replays are the source's own commands and measurements: no press on top.
-        let press = if matches!(ladder::Rung::from_mode(mode), Some(ladder::Rung::ReplayCommanded | ladder::Rung::ReplayMeasured)) { kite_core::runtime::press::PressSettings::off() } else { press };
-        let plan = kite_core::eval::EvalPlan { mode, cells: vec![Cell::new(task, source, target)], episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, press, slot_rule, policy_root, reuse };
+        let press = if matches!(ladder::Rung::from_mode(mode), Some(ladder::Rung::ReplayCommanded | ladder::Rung::ReplayMeasured)) {
+            kite_core::runtime::press::PressSettings::off()
+        } else {
+            press
+        };
+        let plan = kite_core::eval::EvalPlan {
+            mode,
+            cells: vec![Cell::new(task, source, target)],
+            episodes,
+            latent,
+            tasks_dir: tasks,
+            out_dir: out,
+            record,
+            table_stem: &stem,
+            decoder_iterations,
+            press,
+            slot_rule,
+            policy_root,
+            reuse,
+        };
         let mut r = kite_core::eval::run_plan(&plan, &mut |_, _, what, done, total, ok| {
             pb.set_length(total as u64);
             pb.set_position(done as u64);
@@ -1192,7 +1486,24 @@ fn cli_eval_ladder(task: &str, source: &str, target: &str, episodes: usize, late
 }
 
 #[allow(clippy::too_many_arguments)]
-fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, target: Option<String>, table: bool, self_cells: bool, episodes: usize, latent: &std::path::Path, tasks: &std::path::Path, out: &std::path::Path, record: bool, reuse: bool, decoder_iterations: usize, press: kite_core::runtime::press::PressSettings, slot_rule: kite_core::contact::SlotRule, policy_root: &std::path::Path) -> Result<()> {
+fn cli_eval_transfer(
+    mode: &str,
+    task: Option<String>,
+    source: Option<String>,
+    target: Option<String>,
+    table: bool,
+    self_cells: bool,
+    episodes: usize,
+    latent: &std::path::Path,
+    tasks: &std::path::Path,
+    out: &std::path::Path,
+    record: bool,
+    reuse: bool,
+    decoder_iterations: usize,
+    press: kite_core::runtime::press::PressSettings,
+    slot_rule: kite_core::contact::SlotRule,
+    policy_root: &std::path::Path,
+) -> Result<()> {
     use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
     let mut cells: Vec<Cell> = match (task, source, target) {
         (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
@@ -1204,7 +1515,21 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
         cells.extend(cell_list(&SELF_CELLS));
     }
     let stem = if cells.len() == 1 { format!("{}_{}_{}", cells[0].task, cells[0].source, cells[0].target) } else { "table".to_string() };
-    let plan = kite_core::eval::EvalPlan { mode, cells, episodes, latent, tasks_dir: tasks, out_dir: out, record, table_stem: &stem, decoder_iterations, press, slot_rule, policy_root, reuse };
+    let plan = kite_core::eval::EvalPlan {
+        mode,
+        cells,
+        episodes,
+        latent,
+        tasks_dir: tasks,
+        out_dir: out,
+        record,
+        table_stem: &stem,
+        decoder_iterations,
+        press,
+        slot_rule,
+        policy_root,
+        reuse,
+    };
     let pb = progress_bar(episodes as u64, "episodes");
     let start = std::time::Instant::now();
     let results = kite_core::eval::run_plan(&plan, &mut |i, n, what, done, total, ok| {
@@ -1215,11 +1540,25 @@ fn cli_eval_transfer(mode: &str, task: Option<String>, source: Option<String>, t
     pb.finish_and_clear();
     print!("{}", kite_core::eval::table::markdown(mode, &results));
     let dir = out.join(mode);
-    println!("{} cells, {} episodes in {:.1} s -> {}/{stem}.md, .csv, .png", results.len(), results.iter().map(|r| r.episodes.len()).sum::<usize>(), start.elapsed().as_secs_f64(), dir.display());
+    println!(
+        "{} cells, {} episodes in {:.1} s -> {}/{stem}.md, .csv, .png",
+        results.len(),
+        results.iter().map(|r| r.episodes.len()).sum::<usize>(),
+        start.elapsed().as_secs_f64(),
+        dir.display()
+    );
     Ok(())
 }
 
-fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::path::Path, recipe: Option<&std::path::Path>, target: &str, out: Option<PathBuf>, resume: bool) -> Result<()> {
+fn cli_retarget(
+    task: &std::path::Path,
+    demos: &std::path::Path,
+    latent: &std::path::Path,
+    recipe: Option<&std::path::Path>,
+    target: &str,
+    out: Option<PathBuf>,
+    resume: bool,
+) -> Result<()> {
     use kite_core::policy::retarget::{retarget_policy, RetargetOptions};
     let recipe = kite_core::policy::PolicyRecipe::load_or_default(recipe)?;
     let name = kite_core::sim::Task::load(task)?.name().to_string();
@@ -1232,9 +1571,25 @@ fn cli_retarget(task: &std::path::Path, demos: &std::path::Path, latent: &std::p
         pb.set_message(if loss.is_finite() { format!("{stage} (loss {loss:.4})") } else { stage.to_string() });
     })?;
     pb.finish_and_clear();
-    println!("{name}: pi ({target}) trained on {} demonstrations of {} ({} frames, {} discarded without contact), latent {} ({})", info.episodes, info.source, info.frames, info.discarded, latent.display(), kite_core::plugin::runtime::short(&info.latent_id));
+    println!(
+        "{name}: pi ({target}) trained on {} demonstrations of {} ({} frames, {} discarded without contact), latent {} ({})",
+        info.episodes,
+        info.source,
+        info.frames,
+        info.discarded,
+        latent.display(),
+        kite_core::plugin::runtime::short(&info.latent_id)
+    );
     let resumed = report.resumed_from.map(|s| format!(", resumed at step {s}")).unwrap_or_default();
-    println!("  {} steps ({} run) in {:.1} s ({:.2} steps/s{resumed}), final loss {:.4} -> {}", report.total_steps, report.steps_run, report.seconds, report.steps_per_s, report.final_loss, out.display());
+    println!(
+        "  {} steps ({} run) in {:.1} s ({:.2} steps/s{resumed}), final loss {:.4} -> {}",
+        report.total_steps,
+        report.steps_run,
+        report.seconds,
+        report.steps_per_s,
+        report.final_loss,
+        out.display()
+    );
     Ok(())
 }
 
@@ -1273,15 +1628,24 @@ fn cli_template(yaml: &PathBuf, out: Option<PathBuf>, points: Option<usize>, see
     let pictures = kite_core::geometry::pictures::template_pictures(&body, &template, &tokens, &dir)?;
     let comps = graph.components(&(0..template.len()).collect::<Vec<_>>()).len();
     if json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({
-            "body": body.model.name, "cached": cached, "stats": stats,
-            "graph": { "edges": graph.edge_count(), "radius_m": graph.radius_m, "components": comps },
-            "tokens": tokens.indices, "files": pictures.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "body": body.model.name, "cached": cached, "stats": stats,
+                "graph": { "edges": graph.edge_count(), "radius_m": graph.radius_m, "components": comps },
+                "tokens": tokens.indices, "files": pictures.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            }))?
+        );
         return Ok(());
     }
     println!("{}: {} template points ({}, {:.2} s)", body.model.name, stats.points, if cached { "from cache" } else { "built" }, t0.elapsed().as_secs_f64());
-    println!("  nearest-neighbour spacing: mean {:.2} mm, CV {:.3}, min {:.2} mm, max {:.2} mm", 1e3 * stats.nn_mean_m, stats.nn_cv, 1e3 * stats.nn_min_m, 1e3 * stats.nn_max_m);
+    println!(
+        "  nearest-neighbour spacing: mean {:.2} mm, CV {:.3}, min {:.2} mm, max {:.2} mm",
+        1e3 * stats.nn_mean_m,
+        stats.nn_cv,
+        1e3 * stats.nn_min_m,
+        1e3 * stats.nn_max_m
+    );
     println!("  surface graph: {} edges (radius {:.2} mm), {} connected component(s)", graph.edge_count(), 1e3 * graph.radius_m, comps);
     println!("  body tokens: {} (template indices {:?}...)", tokens.len(), &tokens.indices[..tokens.len().min(8)]);
     println!("  points per link:");
@@ -1322,12 +1686,33 @@ fn cli_synth(yaml: &PathBuf, n: u64, seed: u64, out: &PathBuf, shard_size: usize
 
 fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
     let iterations = evals.first().map(|e| e.iterations).unwrap_or(1);
-    println!("\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked;");
-    println!("facing: to the nearest body point facing the contact (outward normal within {} degrees), the decoder's and q_init's", kite_core::geometry::FACING_NORMAL_DEG);
+    println!(
+        "\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked;"
+    );
+    println!(
+        "facing: to the nearest body point facing the contact (outward normal within {} degrees), the decoder's and q_init's",
+        kite_core::geometry::FACING_NORMAL_DEG
+    );
     println!("decoder: one application q = g(z, q_init), the paper's form; x{iterations}: q <- g(z, q) applied {iterations} times, what the runtime commands");
     println!(
         "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>7} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
-        "body", "decoder", "q_init", "IK", "ratio", format!("x{iterations}"), "ratio", "point", "q_init", "ratio", "facing", "q_init", "normal", "unmasked", "dec us", format!("x{iterations} us"), "IK us"
+        "body",
+        "decoder",
+        "q_init",
+        "IK",
+        "ratio",
+        format!("x{iterations}"),
+        "ratio",
+        "point",
+        "q_init",
+        "ratio",
+        "facing",
+        "q_init",
+        "normal",
+        "unmasked",
+        "dec us",
+        format!("x{iterations} us"),
+        "IK us"
     );
     println!(
         "{:<16} {:>8} {:>8} {:>7} {:>6} | {:>8} {:>6} | {:>8} {:>8} {:>6} | {:>7} {:>7} | {:>7} {:>8} | {:>8} {:>8} {:>7}",
@@ -1374,7 +1759,15 @@ fn load_family(paths: &[PathBuf]) -> Result<Family> {
     Ok(Family { bodies, templates })
 }
 
-fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend: Option<PathBuf>, add: Vec<PathBuf>, steps: Option<u64>, no_eval: bool) -> Result<()> {
+fn cli_train(
+    recipe: Option<PathBuf>,
+    out: Option<PathBuf>,
+    resume: bool,
+    extend: Option<PathBuf>,
+    add: Vec<PathBuf>,
+    steps: Option<u64>,
+    no_eval: bool,
+) -> Result<()> {
     use kite_core::latent::{data::BodyData, recipe::Recipe, train};
     let (mut r, dir) = Recipe::load_or_default(recipe.as_deref())?;
     if let Some(s) = steps {
@@ -1385,10 +1778,18 @@ fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend
         (Some(ck), _) => {
             let info = train::Checkpoint::read_info(ck)?;
             // The checkpoint's bodies first and in order, then the new ones.
-            paths = info.family.iter().map(|m| {
-                paths.iter().chain(add.iter()).find(|p| Embodiment::load(p).map(|b| b.model.name == m.name).unwrap_or(false)).cloned()
-                    .ok_or_else(|| anyhow::anyhow!("the checkpoint's body `{}` is not in the recipe's family; name its YAML with --add", m.name))
-            }).collect::<Result<_>>()?;
+            paths = info
+                .family
+                .iter()
+                .map(|m| {
+                    paths
+                        .iter()
+                        .chain(add.iter())
+                        .find(|p| Embodiment::load(p).map(|b| b.model.name == m.name).unwrap_or(false))
+                        .cloned()
+                        .ok_or_else(|| anyhow::anyhow!("the checkpoint's body `{}` is not in the recipe's family; name its YAML with --add", m.name))
+                })
+                .collect::<Result<_>>()?;
             for a in &add {
                 let name = Embodiment::load(a)?.model.name;
                 if info.family.iter().any(|m| m.name == name) {
@@ -1425,15 +1826,33 @@ fn cli_train(recipe: Option<PathBuf>, out: Option<PathBuf>, resume: bool, extend
         }
     })?;
     pb.finish_and_clear();
-    println!("trained {} steps in {:.1} s{}; final loss per body: {}", summary.steps, summary.seconds,
+    println!(
+        "trained {} steps in {:.1} s{}; final loss per body: {}",
+        summary.steps,
+        summary.seconds,
         summary.resumed_from.map(|s| format!(" (resumed at step {s})")).unwrap_or_default(),
-        data.iter().zip(&summary.final_loss).map(|(d, l)| format!("{} {l:.4}", d.body.model.name)).collect::<Vec<_>>().join(", "));
+        data.iter().zip(&summary.final_loss).map(|(d, l)| format!("{} {l:.4}", d.body.model.name)).collect::<Vec<_>>().join(", ")
+    );
     let curves = kite_core::latent::curves::write_curves(&out, &data)?;
     println!("wrote {}", curves.display());
     println!("checkpoint: {}", train::Checkpoint::dir(&out).display());
     if !no_eval {
         let dev = train::device(r.device)?;
-        let evals: Vec<_> = data.iter().enumerate().map(|(i, d)| kite_core::latent::eval::evaluate(&model, i, d, r.eval.examples_per_body, 200.min(r.eval.examples_per_body), kite_core::latent::eval::DEFAULT_DECODER_ITERATIONS, &dev)).collect();
+        let evals: Vec<_> = data
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                kite_core::latent::eval::evaluate(
+                    &model,
+                    i,
+                    d,
+                    r.eval.examples_per_body,
+                    200.min(r.eval.examples_per_body),
+                    kite_core::latent::eval::DEFAULT_DECODER_ITERATIONS,
+                    &dev,
+                )
+            })
+            .collect();
         print_eval(&evals);
         kite_core::io::write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&evals)?.as_bytes())?;
         let _ = dev;
@@ -1507,7 +1926,11 @@ fn cli_plugin_info(file: &PathBuf, body: Option<PathBuf>, json: bool) -> Result<
     println!("  body `{}`, content hash {}", p.string(KEY_BODY_NAME)?, p.string(KEY_CONTENT_HASH)?);
     println!("  latent space: dim(Z) = {}, recipe `{}`, family {} (step {})", p.info.z_dim, p.string(KEY_RECIPE)?, m.family.join(", "), m.latent_step);
     println!("  psi: up to {} contacts of {} values (world position m, unit normal)", p.info.max_contacts, p.info.contact_features);
-    println!("  configuration: {} slots{}", p.info.dof, if p.info.floating_base == 1 { " (floating base: translation m, 6D rotation, then joints)" } else { "" });
+    println!(
+        "  configuration: {} slots{}",
+        p.info.dof,
+        if p.info.floating_base == 1 { " (floating base: translation m, 6D rotation, then joints)" } else { "" }
+    );
     for s in 0..p.info.dof as usize {
         let (lo, hi) = p.slot_limits(s)?;
         println!("    {s:>3} {:<28} [{lo:>9.4}, {hi:>9.4}]", p.slot_name(s)?);
@@ -1555,7 +1978,12 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("\nonboarded `{}` in {:.1} s ({})", report.body, report.total_s, report.stages.iter().map(|s| format!("{} {:.0}%", s.stage, 100.0 * s.seconds / report.total_s)).collect::<Vec<_>>().join(", "));
+    println!(
+        "\nonboarded `{}` in {:.1} s ({})",
+        report.body,
+        report.total_s,
+        report.stages.iter().map(|s| format!("{} {:.0}%", s.stage, 100.0 * s.seconds / report.total_s)).collect::<Vec<_>>().join(", ")
+    );
     print_eval(std::slice::from_ref(&report.eval));
     println!("\nplugin: {}\nreport: {}", report.plugin.display(), opts.out.join("report.md").display());
     Ok(())

@@ -129,7 +129,9 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
     drop(probe_data);
     let heldout = opts.out.join("heldout");
     progress(Event::StageStart { stage: "synthesis", total: n_eval });
-    let reuse = Dataset::open(&heldout).map(|d| d.manifest.body_hash == body.content_hash && d.manifest.seed == eval_seed && d.manifest.n == n_eval && d.verify().is_ok()).unwrap_or(false);
+    let reuse = Dataset::open(&heldout)
+        .map(|d| d.manifest.body_hash == body.content_hash && d.manifest.seed == eval_seed && d.manifest.n == n_eval && d.verify().is_ok())
+        .unwrap_or(false);
     if !reuse {
         if heldout.exists() {
             std::fs::remove_dir_all(&heldout).with_context(|| format!("{}: cannot replace the old held-out set", heldout.display()))?;
@@ -275,10 +277,20 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
     let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
     let model = Checkpoint::load_model(&ck, info.model.init(&shapes, &dev), false)?;
     let eval = evaluate_examples(&model, index, &data[index], examples.clone(), 200.min(examples.len()), crate::latent::eval::DEFAULT_DECODER_ITERATIONS, &dev);
-    stage("evaluation", t, format!(
+    stage(
+        "evaluation",
+        t,
+        format!(
             "contact error {:.2} mm (q_init {:.2} mm), ratio {:.2}; iterated x{} {:.2} mm, ratio {:.2}",
-            eval.decoder.contact_error_mm, eval.q_init.contact_error_mm, eval.ratio_to_q_init, eval.iterations, eval.iterated.contact_error_mm, eval.iterated_ratio_to_q_init
-        ), &mut stages);
+            eval.decoder.contact_error_mm,
+            eval.q_init.contact_error_mm,
+            eval.ratio_to_q_init,
+            eval.iterations,
+            eval.iterated.contact_error_mm,
+            eval.iterated_ratio_to_q_init
+        ),
+        &mut stages,
+    );
     let family_names: Vec<String> = data.iter().map(|d| d.body.model.name.clone()).collect();
     drop(model);
     drop(data);

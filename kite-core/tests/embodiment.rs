@@ -50,7 +50,10 @@ fn check_mask(b: &Embodiment, seed: u64, slot: usize, frac: f64) -> Result<(), T
             prop_assert!(
                 pose_distance(&a[l], &c[l]) > 1e-9,
                 "{}: slot {} ({}) is in the mask of link {} but moving it did not move the link",
-                model.name, slot, s.name, model.links[l].name
+                model.name,
+                slot,
+                s.name,
+                model.links[l].name
             );
         } else {
             prop_assert_eq!(pose_bits(&a[l]), pose_bits(&c[l]), "{}: slot {} moved link {} outside its mask", model.name, s.name, model.links[l].name);
@@ -270,11 +273,7 @@ fn meshes_load_in_every_format_with_scale_and_extensions_are_skipped_with_warnin
   <xacro:property name="unused" value="1"/>
 </robot>"#,
     );
-    let yaml = write(
-        dir.path(),
-        "meshy.yaml",
-        "name: meshy\nkind: urdf\nbase: fixed\nurdf:\n  path: robot.urdf\n  packages:\n    my_robot: pkgs/my_robot\n",
-    );
+    let yaml = write(dir.path(), "meshy.yaml", "name: meshy\nkind: urdf\nbase: fixed\nurdf:\n  path: robot.urdf\n  packages:\n    my_robot: pkgs/my_robot\n");
     let b = Embodiment::load(&yaml).unwrap_or_else(|e| panic!("{e}"));
     let m = &b.model;
     assert_eq!(m.dof(), 3, "revolute + prismatic + continuous");

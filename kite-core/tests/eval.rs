@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use kite_core::contact::labels::{checkpoint_id, label_demos, Labels};
+use kite_core::contact::SlotRule;
 use kite_core::embodiment::Embodiment;
 use kite_core::eval::table::{csv, markdown, write_table};
 use kite_core::eval::{eval_oracle, held_out_labels, HELD_OUT_DEMO_SEED};
@@ -14,9 +15,8 @@ use kite_core::latent::data::BodyData;
 use kite_core::latent::recipe::Recipe;
 use kite_core::latent::train::{self, Checkpoint, Start};
 use kite_core::plugin::runtime::PsiEncoder;
-use kite_core::runtime::{IntentSource, LabelIntents};
-use kite_core::contact::SlotRule;
 use kite_core::runtime::press::PressSettings;
+use kite_core::runtime::{IntentSource, LabelIntents};
 use kite_core::sim::Observation;
 
 fn root() -> PathBuf {
@@ -82,7 +82,10 @@ fn labels_round_trip_and_drive_an_oracle_rollout() {
     assert_eq!(cell.episodes.len(), 2);
     for e in &cell.episodes {
         assert!(e.steps >= 1 && e.steps <= 120, "{e:?}");
-        assert!(e.decoder_contact_mm.is_some_and(f64::is_finite) && e.measured_contact_mm.is_some_and(f64::is_finite) && e.tracking_base_mm.is_finite(), "{e:?}");
+        assert!(
+            e.decoder_contact_mm.is_some_and(f64::is_finite) && e.measured_contact_mm.is_some_and(f64::is_finite) && e.tracking_base_mm.is_finite(),
+            "{e:?}"
+        );
         assert!(e.error.is_none(), "{e:?}");
     }
     assert_eq!(cell.successes(), cell.episodes.iter().filter(|e| e.success).count());
@@ -190,7 +193,10 @@ fn sufficiency_pairs_come_from_the_target_demonstrations_and_bad_input_is_refuse
             let x = poses[t.link] * nalgebra::Point3::from(t.local_position);
             let n = poses[t.link].rotation * t.local_normal;
             let c = p.contacts[j];
-            assert!((x - nalgebra::Point3::new(c[0], c[1], c[2])).norm() < 1e-9 && (n - nalgebra::Vector3::new(c[3], c[4], c[5])).norm() < 1e-9, "pair {i} contact {j}");
+            assert!(
+                (x - nalgebra::Point3::new(c[0], c[1], c[2])).norm() < 1e-9 && (n - nalgebra::Vector3::new(c[3], c[4], c[5])).norm() < 1e-9,
+                "pair {i} contact {j}"
+            );
         }
     }
 

@@ -31,8 +31,7 @@ fn compare(yaml: &Path, reference: &str) -> Errors {
     let body = Embodiment::load(yaml).unwrap_or_else(|e| panic!("{e}"));
     let model = &body.model;
     let dir = root().join("tests/data/fk_reference");
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{reference}.json"))).unwrap()).unwrap();
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{reference}.json"))).unwrap()).unwrap();
     let mut z = Npz::open(&dir.join(format!("{reference}.npz"))).unwrap();
     let jv = z.require("joint_values", &[None, None]).unwrap();
     let bt = z.require("base_translation", &[None, Some(3)]).unwrap();
@@ -120,11 +119,7 @@ fn fk_matches_pinocchio_wuji() {
 fn fk_matches_pinocchio_vendor_allegro_with_meshes() {
     let yaml = root().join("tests/data/vendor_allegro.yaml");
     let urdf = root().join(".deps/vendor/example-robot-data/robots/allegro_hand_description/urdf/allegro_right_hand.urdf");
-    assert!(
-        urdf.exists(),
-        "the vendor Allegro URDF is missing at {}: run scripts/vendor-assets.sh (the README's test command does)",
-        urdf.display()
-    );
+    assert!(urdf.exists(), "the vendor Allegro URDF is missing at {}: run scripts/vendor-assets.sh (the README's test command does)", urdf.display());
     compare(&yaml, "vendor_allegro_right");
     // The vendor's file as published: package:// URIs resolved, every visual STL mesh loaded.
     let body = Embodiment::load(&yaml).unwrap();

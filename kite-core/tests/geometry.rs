@@ -141,7 +141,12 @@ fn mano_template_rides_on_the_skin() {
     }
     assert!(inward.is_empty(), "MANO normals point inward at {inward:?}");
     let s = t.stats(&b.model);
-    println!("human (MANO skin): max distance {max_d:.2e} m, min normal cosine {min_cos:.4}; NN spacing mean {:.2} mm, CV {:.3}; {} links carry points", 1e3 * s.nn_mean_m, s.nn_cv, s.points_per_link.len());
+    println!(
+        "human (MANO skin): max distance {max_d:.2e} m, min normal cosine {min_cos:.4}; NN spacing mean {:.2} mm, CV {:.3}; {} links carry points",
+        1e3 * s.nn_mean_m,
+        s.nn_cv,
+        s.points_per_link.len()
+    );
     assert!(max_d < 1e-5 && min_cos > 0.99, "max distance {max_d}, min cosine {min_cos}");
     assert_eq!(s.points_per_link.len(), 16, "every MANO joint's region carries points");
     // Points ride with the skinning: posing a finger moves its points, not the others'.
@@ -211,7 +216,11 @@ fn buried_geometry_gets_no_points() {
 #[test]
 fn no_contact_geometry_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("r.urdf"), r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="continuous"><parent link="a"/><child link="b"/></joint></robot>"#).unwrap();
+    std::fs::write(
+        dir.path().join("r.urdf"),
+        r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="continuous"><parent link="a"/><child link="b"/></joint></robot>"#,
+    )
+    .unwrap();
     std::fs::write(dir.path().join("r.yaml"), "name: bare\nkind: urdf\nurdf:\n  path: r.urdf\n").unwrap();
     let b = Embodiment::load(dir.path().join("r.yaml")).unwrap();
     let e = Template::build(&b, 64, 0).unwrap_err().to_string();

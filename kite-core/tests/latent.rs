@@ -38,11 +38,8 @@ fn data<'a>(f: &'a Fam, r: &Recipe) -> Vec<BodyData<'a>> {
 fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
     let bytes = std::fs::read(dir.join("checkpoint/model.safetensors")).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let mut v: Vec<(String, Vec<f32>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(n, t)| (n, t.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()))
-        .collect();
+    let mut v: Vec<(String, Vec<f32>)> =
+        st.tensors().into_iter().map(|(n, t)| (n, t.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())).collect();
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
 }
@@ -58,7 +55,14 @@ fn psi_is_permutation_invariant() {
     let batch = d[1].batch(1, 0, 64);
     let sets: Vec<Vec<[f64; 6]>> = batch.examples.iter().map(|e| e.contacts[..e.k].to_vec()).collect();
     let shuffled: Vec<Vec<[f64; 6]>> = sets.iter().map(|s| s.iter().rev().cloned().collect()).collect();
-    let rotated: Vec<Vec<[f64; 6]>> = sets.iter().map(|s| { let mut v = s.clone(); v.rotate_left(1); v }).collect();
+    let rotated: Vec<Vec<[f64; 6]>> = sets
+        .iter()
+        .map(|s| {
+            let mut v = s.clone();
+            v.rotate_left(1);
+            v
+        })
+        .collect();
     let z = encode_sets(&model, &sets, &dev);
     for other in [encode_sets(&model, &shuffled, &dev), encode_sets(&model, &rotated, &dev)] {
         let max = z.iter().flatten().zip(other.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -151,7 +155,10 @@ fn extension_adds_a_body_and_bad_checkpoints_are_refused() {
         assert!(max < 1e-5, "{name} was not warm-started ({max})");
     }
     // Another family: resume in the base directory with a different family is refused.
-    let e = match train::train(&d3, &r, base.path(), Start::Resume, &|_| {}) { Err(e) => e.to_string(), Ok(_) => panic!("resumed with another family") };
+    let e = match train::train(&d3, &r, base.path(), Start::Resume, &|_| {}) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("resumed with another family"),
+    };
     assert!(e.contains("another family"), "{e}");
     // A body whose DOF disagrees with the checkpoint.
     let mut info = Checkpoint::read_info(&ck).unwrap();
@@ -414,7 +421,11 @@ fn bad_refinement_settings_are_refused_with_the_field_named() {
     let path = root().join("recipes/tiny.yaml");
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains("\nmodel:\n"), "tiny.yaml's model section moved");
-    for (line, field) in [("refine_press_m: -0.001", "model.refine_press_m"), ("refine_radius_m: 0", "model.refine_radius_m"), ("refine_normal_weight_m: .nan", "model.refine_normal_weight_m")] {
+    for (line, field) in [
+        ("refine_press_m: -0.001", "model.refine_press_m"),
+        ("refine_radius_m: 0", "model.refine_radius_m"),
+        ("refine_normal_weight_m: .nan", "model.refine_normal_weight_m"),
+    ] {
         let bad = text.replacen("\nmodel:\n", &format!("\nmodel:\n  refine_iterations: 2\n  {line}\n"), 1);
         let e = Recipe::from_yaml(&path, &bad).err().unwrap_or_else(|| panic!("`{line}` accepted")).to_string();
         assert!(e.contains("tiny.yaml") && e.contains(field), "{e}");

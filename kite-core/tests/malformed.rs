@@ -34,11 +34,13 @@ fn urdf_case(name: &'static str, urdf: &str, expect: &'static [&'static str]) ->
 }
 
 fn cases() -> Vec<Case> {
-    let with_joint = |joint: &str| GOOD_URDF.replace(
-        r#"<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+    let with_joint = |joint: &str| {
+        GOOD_URDF.replace(
+            r#"<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>"#,
-        joint,
-    );
+            joint,
+        )
+    };
     let mut v = vec![
         case("yaml: wrong type", "name: r\nkind: urdf\ntemplate:\n  points: many\nurdf:\n  path: r.urdf\n", Some(GOOD_URDF), "body.yaml:4:", &["template.points", "invalid type"]),
         case("yaml: unknown key", "name: r\nkind: urdf\nnmae: typo\nurdf:\n  path: r.urdf\n", Some(GOOD_URDF), "body.yaml:3:", &["unknown field `nmae`"]),
@@ -86,7 +88,13 @@ fn cases() -> Vec<Case> {
         case("composite: tool on a missing link", "name: c\nkind: composite\ncomposite:\n  body: inner.yaml\n  tools:\n    - name: stick\n      link: nowhere\n      geometry:\n        - shape: { sphere: { radius: 0.01 } }\n", Some(GOOD_URDF), "body.yaml", &["composite.tools.stick.link", "`nowhere`"]),
         case("composite: shape naming two kinds", "name: c\nkind: composite\ncomposite:\n  body: inner.yaml\n  tools:\n    - name: stick\n      link: a\n      geometry:\n        - shape: { sphere: { radius: 0.01 }, box: { size: [1, 1, 1] } }\n", Some(GOOD_URDF), "body.yaml:", &["exactly one of box"]),
     ];
-    let mut corrupt = case("urdf: corrupt mesh file", GOOD_YAML, Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="bad.obj"/>"#)), "r.urdf", &["r.urdf:2:", "bad.obj"]);
+    let mut corrupt = case(
+        "urdf: corrupt mesh file",
+        GOOD_YAML,
+        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="bad.obj"/>"#)),
+        "r.urdf",
+        &["r.urdf:2:", "bad.obj"],
+    );
     corrupt.extra.push(("bad.obj", b"v 1 2\nf 1 2 9\nthis is not an obj file\n".to_vec()));
     v.push(corrupt);
     let mut npz = case("mano: not an npz", "name: h\nkind: mano\nmano:\n  model: m.npz\n", None, "m.npz", &["not a readable .npz"]);

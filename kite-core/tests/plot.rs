@@ -37,10 +37,7 @@ fn count_colour(pm: &Pixmap, rgb: [u8; 3], tol: u8) -> usize {
         .iter()
         .filter(|p| {
             let c = p.demultiply();
-            c.alpha() == 255
-                && c.red().abs_diff(rgb[0]) <= tol
-                && c.green().abs_diff(rgb[1]) <= tol
-                && c.blue().abs_diff(rgb[2]) <= tol
+            c.alpha() == 255 && c.red().abs_diff(rgb[0]) <= tol && c.green().abs_diff(rgb[1]) <= tol && c.blue().abs_diff(rgb[2]) <= tol
         })
         .count()
 }
@@ -60,20 +57,12 @@ fn renders_three_log_series_with_their_colours() {
     for s in &chart.series {
         let n = count_colour(&pm, s.colour, 10);
         // Each curve is ~750 px long and 2 px wide; the legend swatch alone is < 60 px.
-        assert!(
-            n >= 400,
-            "series {:?}: only {n} pixels of {:?}",
-            s.name,
-            s.colour
-        );
+        assert!(n >= 400, "series {:?}: only {n} pixels of {:?}", s.name, s.colour);
     }
     // The background and the white plot area are both present, and nothing
     // but the PNG is left in the directory (no temp files).
     assert!(count_colour(&pm, [255, 255, 255], 0) > 800 * 500 / 3);
-    let names: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(names, ["loss.png"]);
 }
 
@@ -118,17 +107,7 @@ fn linear_chart_single_point_and_bad_points() {
     // Points with y <= 0 are dropped on a log axis; the rest still draw.
     let log = Chart {
         log_y: true,
-        series: vec![Series::new(
-            "mixed",
-            palette(1),
-            vec![
-                (0.0, -1.0),
-                (1.0, 0.0),
-                (2.0, 1.0),
-                (3.0, 10.0),
-                (4.0, 100.0),
-            ],
-        )],
+        series: vec![Series::new("mixed", palette(1), vec![(0.0, -1.0), (1.0, 0.0), (2.0, 1.0), (3.0, 10.0), (4.0, 100.0)])],
         ..Chart::default()
     };
     line_chart(&log, 300, 200, &path).unwrap();
@@ -139,10 +118,7 @@ fn linear_chart_single_point_and_bad_points() {
 fn errors_name_the_path() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.png");
-    let empty = Chart {
-        title: "nothing".into(),
-        ..Chart::default()
-    };
+    let empty = Chart { title: "nothing".into(), ..Chart::default() };
     let e = line_chart(&empty, 800, 500, &path).unwrap_err();
     assert!(matches!(e, VizError::Invalid { .. }), "{e:?}");
     assert_eq!(e.path(), path.as_path());
@@ -181,10 +157,6 @@ fn renders_without_a_font_and_at_the_minimum_size() {
     assert_eq!((pm.width(), pm.height()), (MIN_WIDTH, MIN_HEIGHT));
     line_chart(&loss_chart(), MIN_WIDTH, MIN_HEIGHT, &path).unwrap();
     // No drawable point at all still gives a chart.
-    let none = Chart {
-        log_y: true,
-        series: vec![Series::new("neg", palette(0), vec![(0.0, -1.0)])],
-        ..Chart::default()
-    };
+    let none = Chart { log_y: true, series: vec![Series::new("neg", palette(0), vec![(0.0, -1.0)])], ..Chart::default() };
     line_chart(&none, 300, 200, &path).unwrap();
 }

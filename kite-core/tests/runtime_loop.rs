@@ -235,4 +235,3 @@ fn runtime_loop_holds_the_last_command_on_non_finite_output() {
     assert_eq!(rec.commands.len(), MAX_CONSECUTIVE_HOLDS - 1);
     assert!(rec.commands.iter().all(|c| max_err(c, &q0) < 1e-9));
 }
-

@@ -9,7 +9,7 @@ use kite_core::embodiment::{ConfigLayout, Embodiment};
 use kite_core::runtime::run::{intent_source_from_args, run_backend, IntentSpec, RunOptions};
 use kite_core::runtime::wuji::{FixedCloud, MountCalibration, PoseSpec, WujiBackend, WujiConfig};
 use kite_core::runtime::{Decoder, FixedIntent, RuntimeError, StopCause};
-use kite_core::sim::{Backend, MujocoBackend, Observation, ObjectState, SimError, Task};
+use kite_core::sim::{Backend, MujocoBackend, ObjectState, Observation, SimError, Task};
 
 const Z_DIM: usize = 2;
 
@@ -175,7 +175,10 @@ fn runtime_run_drives_the_fake_wuji_hand() {
 fn runtime_run_intent_sources_are_selected_and_missing_files_are_clear_errors() {
     let s = intent_source_from_args(&IntentSpec::DevZero, 7, 3).unwrap();
     assert_eq!(s.z_dim(), Some(7));
-    let e = intent_source_from_args(&IntentSpec::Policy { policy: "no-such-ckpt".into(), latent: "no-such-latent".into() }, 7, 3).err().expect("missing policy").to_string();
+    let e = intent_source_from_args(&IntentSpec::Policy { policy: "no-such-ckpt".into(), latent: "no-such-latent".into() }, 7, 3)
+        .err()
+        .expect("missing policy")
+        .to_string();
     assert!(e.contains("no-such-ckpt"), "{e}");
     let e = intent_source_from_args(&IntentSpec::Intents("no-such-labels.safetensors".into()), 7, 3).err().expect("missing labels").to_string();
     assert!(e.contains("no-such-labels.safetensors"), "{e}");

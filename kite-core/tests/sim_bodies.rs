@@ -29,10 +29,7 @@ const TRACK_BASE_ROT_TOL_RAD: f64 = 0.005;
 const TRACK_JOINT_TOL_RAD: f64 = 0.03;
 
 fn max_drift(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
-        .fold(0.0, f64::max)
+    a.iter().zip(b).map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()).fold(0.0, f64::max)
 }
 
 fn rot_err(q: &[f64], r: &[f64]) -> f64 {

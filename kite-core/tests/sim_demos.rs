@@ -122,7 +122,10 @@ fn human_presses_keys_kinematically_and_only_the_targets() {
 fn keys_follow_the_skin() {
     use kite_core::sim::kinematic::{keys_from_skin, KeyBox};
     use nalgebra::Point3;
-    let keys = vec![KeyBox { name: "a".into(), top_m: [0.0, 0.0, 0.03], half_xy_m: [0.01, 0.01] }, KeyBox { name: "b".into(), top_m: [0.05, 0.0, 0.03], half_xy_m: [0.01, 0.01] }];
+    let keys = vec![
+        KeyBox { name: "a".into(), top_m: [0.0, 0.0, 0.03], half_xy_m: [0.01, 0.01] },
+        KeyBox { name: "b".into(), top_m: [0.05, 0.0, 0.03], half_xy_m: [0.01, 0.01] },
+    ];
     // one vertex 2 mm into key a, one 10 mm below the top but outside both footprints
     let verts = vec![Point3::new(0.005, 0.0, 0.028), Point3::new(0.03, 0.0, 0.02)];
     let j = keys_from_skin(&keys, 0.004, &verts);

@@ -28,35 +28,19 @@ fn sphere_scene(n: usize) -> Scene {
             2
         };
         let p = Point3::from(dir * r);
-        points.push(ScenePoint {
-            p,
-            colour: palette(band),
-            radius_px: 3.0,
-        });
-        segments.push(Segment {
-            a: p,
-            b: Point3::from(dir * (r + 0.01)),
-            colour: [120, 120, 120],
-            width_px: 1.0,
-        });
+        points.push(ScenePoint { p, colour: palette(band), radius_px: 3.0 });
+        segments.push(Segment { a: p, b: Point3::from(dir * (r + 0.01)), colour: [120, 120, 120], width_px: 1.0 });
     }
     Scene {
         title: format!("Sphere test: {n} points, r = 5 cm"),
         points,
         segments,
-        legend: vec![
-            ("upper band".to_string(), palette(0)),
-            ("middle band".to_string(), palette(1)),
-            ("lower band".to_string(), palette(2)),
-        ],
+        legend: vec![("upper band".to_string(), palette(0)), ("middle band".to_string(), palette(1)), ("lower band".to_string(), palette(2))],
     }
 }
 
 fn dir_entries(dir: &Path) -> BTreeSet<String> {
-    std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect()
+    std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect()
 }
 
 #[test]
@@ -65,10 +49,7 @@ fn view_axes_are_orthonormal_and_not_mirrored() {
         let (r, u, t) = v.axes();
         assert!((r.norm() - 1.0).abs() < 1e-12 && (u.norm() - 1.0).abs() < 1e-12);
         assert!(r.dot(&u).abs() < 1e-12);
-        assert!(
-            (r.cross(&u) - t).norm() < 1e-12,
-            "{v:?}: right x up != toward viewer"
-        );
+        assert!((r.cross(&u) - t).norm() < 1e-12, "{v:?}: right x up != toward viewer");
     }
     // Documented conventions.
     let p = Point3::new(1.0, 2.0, 3.0);
@@ -90,11 +71,7 @@ fn render_sphere_png() {
     let scene = sphere_scene(300);
     let panel = 320;
     png::render(&scene, &View::ALL, panel, &path).unwrap();
-    assert_eq!(
-        dir_entries(dir.path()),
-        BTreeSet::from(["sphere.png".to_string()]),
-        "temp file left behind"
-    );
+    assert_eq!(dir_entries(dir.path()), BTreeSet::from(["sphere.png".to_string()]), "temp file left behind");
 
     let pm = tiny_skia::Pixmap::load_png(&path).unwrap();
     let (w, h) = png::image_size(&scene, View::ALL.len(), panel);
@@ -110,55 +87,25 @@ fn render_sphere_png() {
         colours.insert(c);
         *counts.entry(c).or_default() += 1;
     }
-    assert!(
-        colours.len() > 200,
-        "only {} distinct colours",
-        colours.len()
-    );
+    assert!(colours.len() > 200, "only {} distinct colours", colours.len());
     for band in 0..3 {
         let n = counts.get(&palette(band)).copied().unwrap_or(0);
-        assert!(
-            n > 50,
-            "point colour {:?} appears in only {n} pixels",
-            palette(band)
-        );
+        assert!(n > 50, "point colour {:?} appears in only {n} pixels", palette(band));
     }
 
     // Same scene, same bytes.
     let path2 = dir.path().join("sphere2.png");
     png::render(&scene, &View::ALL, panel, &path2).unwrap();
-    assert_eq!(
-        std::fs::read(&path).unwrap(),
-        std::fs::read(&path2).unwrap()
-    );
+    assert_eq!(std::fs::read(&path).unwrap(), std::fs::read(&path2).unwrap());
 }
 
 #[test]
 fn render_edge_cases() {
     let dir = tempfile::tempdir().unwrap();
     // Empty scene, single point, one view: all fine.
-    png::render(
-        &Scene::default(),
-        &[View::Top],
-        100,
-        &dir.path().join("empty.png"),
-    )
-    .unwrap();
-    let one = Scene {
-        points: vec![ScenePoint {
-            p: Point3::new(0.3, 0.2, 0.1),
-            colour: [200, 0, 0],
-            radius_px: 5.0,
-        }],
-        ..Scene::default()
-    };
-    png::render(
-        &one,
-        &[View::Iso, View::Front],
-        128,
-        &dir.path().join("one.png"),
-    )
-    .unwrap();
+    png::render(&Scene::default(), &[View::Top], 100, &dir.path().join("empty.png")).unwrap();
+    let one = Scene { points: vec![ScenePoint { p: Point3::new(0.3, 0.2, 0.1), colour: [200, 0, 0], radius_px: 5.0 }], ..Scene::default() };
+    png::render(&one, &[View::Iso, View::Front], 128, &dir.path().join("one.png")).unwrap();
     // Invalid arguments name the path.
     let bad = dir.path().join("bad.png");
     let e = png::render(&one, &[], 128, &bad).unwrap_err();
@@ -172,10 +119,7 @@ fn png_into_missing_directory_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("no_such_dir").join("out.png");
     let e = png::render(&sphere_scene(20), &[View::Front], 128, &path).unwrap_err();
-    assert!(
-        e.to_string().contains(&*path.to_string_lossy()),
-        "error does not name the path: {e}"
-    );
+    assert!(e.to_string().contains(&*path.to_string_lossy()), "error does not name the path: {e}");
     assert_eq!(e.path(), path.as_path());
     assert!(dir_entries(dir.path()).is_empty());
 }
@@ -183,11 +127,7 @@ fn png_into_missing_directory_fails_cleanly() {
 const STAGE_SCHEMA: &str = r#"{"title":"kite.StageInfo","type":"object","properties":{"stage":{"type":"string"},"n":{"type":"integer"}}}"#;
 
 fn sphere_points(n: usize) -> Vec<[f32; 3]> {
-    sphere_scene(n)
-        .points
-        .iter()
-        .map(|p| [p.p.x as f32, p.p.y as f32, p.p.z as f32])
-        .collect()
+    sphere_scene(n).points.iter().map(|p| [p.p.x as f32, p.p.y as f32, p.p.z as f32]).collect()
 }
 
 fn write_demo_mcap(path: &Path, n: usize) {
@@ -198,43 +138,13 @@ fn write_demo_mcap(path: &Path, n: usize) {
             [c[0], c[1], c[2], 255]
         })
         .collect();
-    let segs: Vec<([f32; 3], [f32; 3])> = pts
-        .iter()
-        .map(|p| (*p, [p[0] * 1.2, p[1] * 1.2, p[2] * 1.2]))
-        .collect();
+    let segs: Vec<([f32; 3], [f32; 3])> = pts.iter().map(|p| (*p, [p[0] * 1.2, p[1] * 1.2, p[2] * 1.2])).collect();
     let mut w = McapWriter::create(path).unwrap();
-    w.point_cloud("/cloud", 1_000_000_000, "world", &pts, None)
-        .unwrap();
-    w.point_cloud("/cloud_rgb", 1_500_000_000, "world", &pts, Some(&cols))
-        .unwrap();
-    w.lines(
-        "/normals",
-        2_000_000_000,
-        "world",
-        "normals",
-        &segs,
-        [0.2, 0.4, 0.9, 1.0],
-        0.001,
-    )
-    .unwrap();
-    w.lines(
-        "/normals",
-        2_250_000_001,
-        "world",
-        "normals",
-        &segs[..5],
-        [0.9, 0.4, 0.2, 1.0],
-        0.001,
-    )
-    .unwrap();
-    w.json(
-        "/stage",
-        "kite.StageInfo",
-        STAGE_SCHEMA,
-        3_000_000_000,
-        &serde_json::json!({"stage": "viz", "n": n}),
-    )
-    .unwrap();
+    w.point_cloud("/cloud", 1_000_000_000, "world", &pts, None).unwrap();
+    w.point_cloud("/cloud_rgb", 1_500_000_000, "world", &pts, Some(&cols)).unwrap();
+    w.lines("/normals", 2_000_000_000, "world", "normals", &segs, [0.2, 0.4, 0.9, 1.0], 0.001).unwrap();
+    w.lines("/normals", 2_250_000_001, "world", "normals", &segs[..5], [0.9, 0.4, 0.2, 1.0], 0.001).unwrap();
+    w.json("/stage", "kite.StageInfo", STAGE_SCHEMA, 3_000_000_000, &serde_json::json!({"stage": "viz", "n": n})).unwrap();
     w.finish().unwrap();
 }
 
@@ -246,16 +156,9 @@ fn mcap_round_trip_and_determinism() {
     let b = dir.path().join("b.mcap");
     write_demo_mcap(&a, n);
     write_demo_mcap(&b, n);
-    assert_eq!(
-        dir_entries(dir.path()),
-        BTreeSet::from(["a.mcap".to_string(), "b.mcap".to_string()])
-    );
+    assert_eq!(dir_entries(dir.path()), BTreeSet::from(["a.mcap".to_string(), "b.mcap".to_string()]));
     let bytes = std::fs::read(&a).unwrap();
-    assert_eq!(
-        bytes,
-        std::fs::read(&b).unwrap(),
-        "MCAP output is not deterministic"
-    );
+    assert_eq!(bytes, std::fs::read(&b).unwrap(), "MCAP output is not deterministic");
 
     let mut counts: BTreeMap<String, usize> = BTreeMap::new();
     let mut schemas: BTreeMap<String, String> = BTreeMap::new();
@@ -264,11 +167,7 @@ fn mcap_round_trip_and_determinism() {
         let msg = msg.unwrap();
         let topic = msg.channel.topic.clone();
         assert_eq!(msg.channel.message_encoding, "json");
-        let schema = msg
-            .channel
-            .schema
-            .as_ref()
-            .expect("every channel has a schema");
+        let schema = msg.channel.schema.as_ref().expect("every channel has a schema");
         assert_eq!(schema.encoding, "jsonschema");
         let schema_doc: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         assert!(schema_doc.is_object());
@@ -297,9 +196,7 @@ fn mcap_round_trip_and_determinism() {
                     assert_eq!(fields[6]["offset"], 15);
                     assert_eq!(fields[6]["type"], 1); // UINT8
                 }
-                let data = base64::engine::general_purpose::STANDARD
-                    .decode(v["data"].as_str().unwrap())
-                    .unwrap();
+                let data = base64::engine::general_purpose::STANDARD.decode(v["data"].as_str().unwrap()).unwrap();
                 assert_eq!(data.len(), stride * n);
                 // First point decodes back.
                 let x0 = f32::from_le_bytes(data[0..4].try_into().unwrap());
@@ -311,16 +208,7 @@ fn mcap_round_trip_and_determinism() {
                 assert_eq!(ents.len(), 1);
                 let e = &ents[0];
                 assert_eq!(e["id"], "normals");
-                for key in [
-                    "arrows",
-                    "cubes",
-                    "spheres",
-                    "cylinders",
-                    "triangles",
-                    "texts",
-                    "models",
-                    "metadata",
-                ] {
+                for key in ["arrows", "cubes", "spheres", "cylinders", "triangles", "texts", "models", "metadata"] {
                     assert_eq!(e[key], serde_json::json!([]), "{key}");
                 }
                 let lines = e["lines"].as_array().unwrap();
@@ -335,14 +223,7 @@ fn mcap_round_trip_and_determinism() {
             other => panic!("unexpected topic {other}"),
         }
     }
-    let expect_counts: BTreeMap<String, usize> = [
-        ("/cloud", 1),
-        ("/cloud_rgb", 1),
-        ("/normals", 2),
-        ("/stage", 1),
-    ]
-    .map(|(t, c)| (t.to_string(), c))
-    .into();
+    let expect_counts: BTreeMap<String, usize> = [("/cloud", 1), ("/cloud_rgb", 1), ("/normals", 2), ("/stage", 1)].map(|(t, c)| (t.to_string(), c)).into();
     assert_eq!(counts, expect_counts);
     assert_eq!(schemas["/cloud"], POINT_CLOUD_SCHEMA);
     assert_eq!(schemas["/cloud_rgb"], "foxglove.PointCloud");
@@ -371,39 +252,18 @@ fn mcap_errors() {
     let path = dir.path().join("x.mcap");
     let mut w = McapWriter::create(&path).unwrap();
     // Colour count mismatch.
-    let e = w
-        .point_cloud("/c", 0, "world", &[[0.0; 3]; 3], Some(&[[0; 4]; 2]))
-        .unwrap_err();
+    let e = w.point_cloud("/c", 0, "world", &[[0.0; 3]; 3], Some(&[[0; 4]; 2])).unwrap_err();
     assert!(e.to_string().contains(&*path.to_string_lossy()), "{e}");
     // Topic reused with another schema.
-    w.point_cloud("/c", 0, "world", &[[0.0; 3]; 3], None)
-        .unwrap();
-    assert!(w
-        .json("/c", "other", "{}", 1, &serde_json::json!({}))
-        .is_err());
+    w.point_cloud("/c", 0, "world", &[[0.0; 3]; 3], None).unwrap();
+    assert!(w.json("/c", "other", "{}", 1, &serde_json::json!({})).is_err());
     // Bad schema JSON.
-    assert!(w
-        .json("/j", "kite.X", "not json", 1, &serde_json::json!({}))
-        .is_err());
+    assert!(w.json("/j", "kite.X", "not json", 1, &serde_json::json!({})).is_err());
     // Non-finite line data.
-    assert!(w
-        .lines(
-            "/l",
-            0,
-            "world",
-            "a",
-            &[([f32::NAN, 0.0, 0.0], [0.0; 3])],
-            [1.0; 4],
-            0.01
-        )
-        .is_err());
+    assert!(w.lines("/l", 0, "world", "a", &[([f32::NAN, 0.0, 0.0], [0.0; 3])], [1.0; 4], 0.01).is_err());
     // Dropped without finish: neither the file nor a temp file remains.
     drop(w);
-    assert!(
-        dir_entries(dir.path()).is_empty(),
-        "{:?}",
-        dir_entries(dir.path())
-    );
+    assert!(dir_entries(dir.path()).is_empty(), "{:?}", dir_entries(dir.path()));
 }
 
 /// Without a font (`KITE_VIZ_FONT=none`) rendering still works. The font is cached
@@ -420,10 +280,6 @@ fn render_without_font() {
     let scene = sphere_scene(50);
     assert_eq!(pm.width(), 2 * 200);
     assert!(pm.height() > 200);
-    let n = pm
-        .pixels()
-        .iter()
-        .filter(|p| [p.red(), p.green(), p.blue()] == scene.points[0].colour)
-        .count();
+    let n = pm.pixels().iter().filter(|p| [p.red(), p.green(), p.blue()] == scene.points[0].colour).count();
     assert!(n > 20);
 }

@@ -20,11 +20,7 @@ pub fn kite_bin() -> PathBuf {
     // target/<profile>/deps/<test> -> target/<profile>/kite
     let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
     let bin = dir.join(format!("kite{}", std::env::consts::EXE_SUFFIX));
-    assert!(
-        bin.exists(),
-        "{} does not exist: build it with `cargo build --bin kite` (scripts/test does), or set KITE_BIN",
-        bin.display()
-    );
+    assert!(bin.exists(), "{} does not exist: build it with `cargo build --bin kite` (scripts/test does), or set KITE_BIN", bin.display());
     bin
 }
 

@@ -39,8 +39,15 @@ fn inspect_text_shows_layout_mimics_and_geometry() {
 #[test]
 fn fk_matches_the_library() {
     let o = kite(&[
-        "fk", "embodiments/wuji.yaml", "--joint", "right_finger2_joint1=0.7", "--joint", "right_finger1_joint3=-0.2",
-        "--base", "0.1,-0.2,0.3,0.4,-0.5,0.6", "--json",
+        "fk",
+        "embodiments/wuji.yaml",
+        "--joint",
+        "right_finger2_joint1=0.7",
+        "--joint",
+        "right_finger1_joint3=-0.2",
+        "--base",
+        "0.1,-0.2,0.3,0.4,-0.5,0.6",
+        "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();

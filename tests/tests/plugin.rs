@@ -77,8 +77,10 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     assert!(s.contains("ABI version 1") && s.contains("robotiq_2f85") && s.contains("finger_joint") && s.contains("dim(Z) = 32"), "{s}");
 
     // The plugin in a separate process decodes exactly like the in-process decoder from the checkpoint.
-    let via_plugin = pairs(&run(d, &["plugin", "decode", ob.plugin.to_str().unwrap(), "--body", "embodiments/robotiq_2f85.yaml", "--examples", "12", "--seed", "5"]));
-    let in_process = pairs(&run(d, &["decode", "--latent", ob.checkpoint.to_str().unwrap(), "--body", "embodiments/robotiq_2f85.yaml", "--examples", "12", "--seed", "5"]));
+    let via_plugin =
+        pairs(&run(d, &["plugin", "decode", ob.plugin.to_str().unwrap(), "--body", "embodiments/robotiq_2f85.yaml", "--examples", "12", "--seed", "5"]));
+    let in_process =
+        pairs(&run(d, &["decode", "--latent", ob.checkpoint.to_str().unwrap(), "--body", "embodiments/robotiq_2f85.yaml", "--examples", "12", "--seed", "5"]));
     assert_eq!(via_plugin.len(), 12);
     let mut max_dq: f64 = 0.0;
     let mut moved: f64 = 0.0;
@@ -126,7 +128,10 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     other_abi[at + 8..at + 12].copy_from_slice(&99u32.to_le_bytes());
     refused(d, &bad("abi99.so", &seal(&other_abi, payload)), None, "plugin ABI version 99");
     // 5. A real shared library without the entry symbol (the C maths library), sealed like a plugin.
-    let libm = ["/lib/x86_64-linux-gnu/libm.so.6", "/usr/lib/x86_64-linux-gnu/libm.so.6", "/lib64/libm.so.6"].into_iter().find(|p| Path::new(p).exists()).expect("libm");
+    let libm = ["/lib/x86_64-linux-gnu/libm.so.6", "/usr/lib/x86_64-linux-gnu/libm.so.6", "/lib64/libm.so.6"]
+        .into_iter()
+        .find(|p| Path::new(p).exists())
+        .expect("libm");
     refused(d, &bad("libm.so", &seal(&std::fs::read(libm).unwrap(), payload)), None, "missing symbol `kite_plugin_entry`");
     // 6. A plugin for another body than the one being driven.
     refused(d, &ob.plugin, Some("embodiments/barrett.yaml"), "decodes for body `robotiq_2f85`, but the runtime drives `barrett`");

@@ -17,13 +17,34 @@ fn kite_run_drives_mujoco_from_an_onboarded_plugin() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let (out, latent) = (d.join("onboard"), d.join("latent"));
-    let o = run(d, &["onboard", "embodiments/robotiq_2f85.yaml", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--latent-root", latent.to_str().unwrap()]);
+    let o = run(
+        d,
+        &["onboard", "embodiments/robotiq_2f85.yaml", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--latent-root", latent.to_str().unwrap()],
+    );
     assert!(o.status.success(), "onboard failed: {}\n{}", stdout(&o), stderr(&o));
     let plugin = out.join("kite_decoder_robotiq_2f85.so");
     let p = plugin.to_str().unwrap();
     let mcap = d.join("run.mcap");
 
-    let o = run(d, &["run", "--backend", "mujoco", "--plugin", p, "--task", "tasks/cube_pick.yaml", "--dev-zero-intent", "--episodes", "2", "--max-steps", "8", "--record", mcap.to_str().unwrap()]);
+    let o = run(
+        d,
+        &[
+            "run",
+            "--backend",
+            "mujoco",
+            "--plugin",
+            p,
+            "--task",
+            "tasks/cube_pick.yaml",
+            "--dev-zero-intent",
+            "--episodes",
+            "2",
+            "--max-steps",
+            "8",
+            "--record",
+            mcap.to_str().unwrap(),
+        ],
+    );
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("episode 0 (seed") && s.contains("episode 1 (seed") && s.contains("8 steps"), "{s}");
@@ -58,7 +79,22 @@ fn kite_run_refuses_incomplete_arguments() {
     assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
     let o = run(d, &["run", "--help"]);
     let h = stdout(&o);
-    for opt in ["--backend", "--plugin", "--task", "--episodes", "--seed", "--record", "--fake", "--serial", "--policy", "--latent", "--intents", "--decoder-iterations", "--calibration", "--cloud"] {
+    for opt in [
+        "--backend",
+        "--plugin",
+        "--task",
+        "--episodes",
+        "--seed",
+        "--record",
+        "--fake",
+        "--serial",
+        "--policy",
+        "--latent",
+        "--intents",
+        "--decoder-iterations",
+        "--calibration",
+        "--cloud",
+    ] {
         assert!(h.contains(opt), "{opt} missing from `kite run --help`");
     }
     assert!(!h.contains("dev-zero-intent"), "the development source stays hidden");

@@ -42,7 +42,10 @@ fn template_writes_stats_pictures_and_uses_the_cache() {
 fn synth_writes_a_dataset_and_a_preview() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");
-    let o = kite_env(&["synth", "embodiments/wuji.yaml", "-n", "3000", "--seed", "1", "-o", out.to_str().unwrap(), "--shard-size", "1000", "--preview", "4"], dir.path());
+    let o = kite_env(
+        &["synth", "embodiments/wuji.yaml", "-n", "3000", "--seed", "1", "-o", out.to_str().unwrap(), "--shard-size", "1000", "--preview", "4"],
+        dir.path(),
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("3000 pairs in 3 shard(s)"), "{}", stdout(&o));
     let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
@@ -66,7 +69,8 @@ fn synth_on_small_fs(mount_opts: &str, args: &str) -> (i32, String, String) {
         m = mnt.display(),
         kite = kite_bin().display()
     );
-    let o = Command::new("unshare").args(["-m", "sh", "-c", &script]).envs(cache_env(dir.path())).current_dir(root()).output().expect("unshare (util-linux) runs");
+    let o =
+        Command::new("unshare").args(["-m", "sh", "-c", &script]).envs(cache_env(dir.path())).current_dir(root()).output().expect("unshare (util-linux) runs");
     let code = o.status.code().unwrap_or(-1);
     assert_ne!(code, 90, "could not mount a tmpfs in a private mount namespace: {}", stderr(&o));
     (code, stdout(&o), stderr(&o))

@@ -170,7 +170,15 @@ pub fn default_labels_path(demos: &Path) -> PathBuf {
 
 /// Extraction of one episode (scores against `objects`, one per frame, then
 /// [`super::extract_with`]); `None` when it has no contact.
-pub fn extract_episode(template: &Template, body: &Embodiment, graph: &SurfaceGraph, ep: &DemoEpisode, objects: &[ObjectObservation], slots: Option<usize>, rule: SlotRule) -> Option<Extraction> {
+pub fn extract_episode(
+    template: &Template,
+    body: &Embodiment,
+    graph: &SurfaceGraph,
+    ep: &DemoEpisode,
+    objects: &[ObjectObservation],
+    slots: Option<usize>,
+    rule: SlotRule,
+) -> Option<Extraction> {
     let qs: Vec<Vec<f64>> = ep.frames.iter().map(|f| f.q.clone()).collect();
     let scores = trajectory_scores(template, &body.model, &qs, objects);
     extract_by(template, graph, &scores, slots, rule)
@@ -187,7 +195,15 @@ pub fn label_demos(demos_path: &Path, latent: &Path, task_path: Option<&Path>, p
 /// (the w/o-Latent ablation, appendix B.2; `None`: K_traj formed by `rule`) and the
 /// contact scores measured against `source`.
 #[allow(clippy::too_many_arguments)]
-pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Path>, slots: Option<usize>, source: ContactSource, rule: SlotRule, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+pub fn label_demos_with(
+    demos_path: &Path,
+    latent: &Path,
+    task_path: Option<&Path>,
+    slots: Option<usize>,
+    source: ContactSource,
+    rule: SlotRule,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Labels, LabelError> {
     let demos = read_demos(demos_path).map_err(input)?;
     let default_task = PathBuf::from("tasks").join(format!("{}.yaml", demos.task));
     let task_path = task_path.unwrap_or(&default_task);
@@ -203,7 +219,17 @@ pub fn label_demos_with(demos_path: &Path, latent: &Path, task_path: Option<&Pat
 /// [`label_demos_with`] on demonstrations of `task` already read (the source body
 /// is the task's body of that name).
 #[allow(clippy::too_many_arguments)]
-pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, latent: &Path, slots: Option<usize>, source: ContactSource, rule: SlotRule, progress: &mut dyn FnMut(usize, usize)) -> Result<Labels, LabelError> {
+pub fn label(
+    demos: &Demos,
+    demos_path: &Path,
+    demos_sha256: &str,
+    task: &Task,
+    latent: &Path,
+    slots: Option<usize>,
+    source: ContactSource,
+    rule: SlotRule,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Labels, LabelError> {
     if slots.is_some_and(|k| !(2..=K_TRAJ_MAX).contains(&k)) {
         return Err(input(format!("{slots:?} contact slots; expected 2 to {K_TRAJ_MAX}")));
     }
@@ -230,7 +256,15 @@ pub fn label(demos: &Demos, demos_path: &Path, demos_sha256: &str, task: &Task, 
     for (k, ep) in demos.episodes.iter().enumerate() {
         for f in &ep.frames {
             if f.q.len() != body.model.layout.dim() || f.q_target.as_ref().is_some_and(|t| t.len() != f.q.len()) {
-                return Err(input(format!("{}: episode {} step {}: q (or q_target) has {} values, {} has {}", demos_path.display(), ep.episode, f.step, f.q.len(), body_path.display(), body.model.layout.dim())));
+                return Err(input(format!(
+                    "{}: episode {} step {}: q (or q_target) has {} values, {} has {}",
+                    demos_path.display(),
+                    ep.episode,
+                    f.step,
+                    f.q.len(),
+                    body_path.display(),
+                    body.model.layout.dim()
+                )));
             }
         }
         let objects = episode_observations(ep, source, scene.as_mut()).map_err(|e| input(format!("{}: {e}", demos_path.display())))?;

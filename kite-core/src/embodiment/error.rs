@@ -23,11 +23,7 @@ impl EmbodimentError {
         Self { file: file.as_ref().to_path_buf(), location: None, message: message.into() }
     }
     pub fn at(file: impl AsRef<Path>, line: usize, column: usize, message: impl Into<String>) -> Self {
-        Self {
-            file: file.as_ref().to_path_buf(),
-            location: Some(Location { line, column }),
-            message: message.into(),
-        }
+        Self { file: file.as_ref().to_path_buf(), location: Some(Location { line, column }), message: message.into() }
     }
     pub fn io(file: impl AsRef<Path>, what: &str, err: &std::io::Error) -> Self {
         let hint = match err.kind() {

@@ -7,7 +7,7 @@
 //! `forward_batch` runs on the calling thread; `forward_batch_par` splits the
 //! batch over rayon's thread pool. Results do not depend on the thread count.
 
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, RealField, Translation3, Unit, Vector3};
+use nalgebra::{IsometryMatrix3, Matrix3, RealField, Rotation3, Translation3, Unit, Vector3};
 use rayon::prelude::*;
 
 use super::model::{BaseKind, JointDrive, JointKind, KinematicModel, FLOATING_BASE_DOF};
@@ -39,9 +39,19 @@ enum Motion<T: Real> {
     ///
     /// `aligned`: the axis is `sign * e_axis` (as in most URDFs), which the
     /// lane FK turns into a rotation of two columns of `parent * origin`.
-    Revolute { b: Matrix3<T>, c: Matrix3<T>, src: Source<T>, aligned: Option<(usize, T)> },
-    Prismatic { axis: Vector3<T>, src: Source<T> },
-    Ball { offset: usize },
+    Revolute {
+        b: Matrix3<T>,
+        c: Matrix3<T>,
+        src: Source<T>,
+        aligned: Option<(usize, T)>,
+    },
+    Prismatic {
+        axis: Vector3<T>,
+        src: Source<T>,
+    },
+    Ball {
+        offset: usize,
+    },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -119,11 +129,9 @@ impl KinematicModel {
         let source = |drive: &JointDrive| -> Source<T> {
             match *drive {
                 JointDrive::Config { offset } => Source::Config(offset),
-                JointDrive::Mimic { leader_offset, multiplier, offset, .. } => Source::Mimic {
-                    slot: leader_offset,
-                    multiplier: T::of(multiplier),
-                    offset: T::of(offset),
-                },
+                JointDrive::Mimic { leader_offset, multiplier, offset, .. } => {
+                    Source::Mimic { slot: leader_offset, multiplier: T::of(multiplier), offset: T::of(offset) }
+                }
                 JointDrive::Locked { value } => Source::Const(T::of(value)),
                 JointDrive::None => Source::Const(T::zero()),
             }
@@ -184,10 +192,9 @@ impl<T: Real> FkPlan<T> {
         assert_eq!(out.len(), self.n_links(), "output length");
         out[0] = match self.base {
             BaseKind::Fixed => Pose::identity(),
-            BaseKind::Floating => IsometryMatrix3::from_parts(
-                Translation3::new(q[0], q[1], q[2]),
-                Rotation3::from_matrix_unchecked(rotation_from_6d(&q[3..FLOATING_BASE_DOF])),
-            ),
+            BaseKind::Floating => {
+                IsometryMatrix3::from_parts(Translation3::new(q[0], q[1], q[2]), Rotation3::from_matrix_unchecked(rotation_from_6d(&q[3..FLOATING_BASE_DOF])))
+            }
         };
         for (i, step) in self.steps.iter().enumerate() {
             out[i + 1] = out[step.parent] * self.local(step, q);
@@ -237,9 +244,7 @@ impl<T: Real> FkPlan<T> {
             out.iter_mut().for_each(|p| *p = Pose::identity());
             return;
         }
-        qs.par_chunks(self.dof * CHUNK)
-            .zip(out.par_chunks_mut(l * CHUNK))
-            .for_each(|(q, o)| self.forward_batch(q, o));
+        qs.par_chunks(self.dof * CHUNK).zip(out.par_chunks_mut(l * CHUNK)).for_each(|(q, o)| self.forward_batch(q, o));
     }
 
     fn check_batch(&self, qs: &[T], out: &[Pose<T>]) -> usize {

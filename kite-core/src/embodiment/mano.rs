@@ -22,8 +22,8 @@ use crate::npz::Npz;
 
 /// MANO joint order: 0 wrist, 1-3 index, 4-6 middle, 7-9 pinky, 10-12 ring, 13-15 thumb.
 pub const MANO_JOINT_NAMES: [&str; 16] = [
-    "wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "pinky1", "pinky2", "pinky3", "ring1",
-    "ring2", "ring3", "thumb1", "thumb2", "thumb3",
+    "wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "pinky1", "pinky2", "pinky3", "ring1", "ring2", "ring3", "thumb1", "thumb2",
+    "thumb3",
 ];
 pub const MANO_JOINTS: usize = 16;
 /// Pose-blend features: 15 non-root joints x 9 entries of (R - I).
@@ -193,9 +193,7 @@ impl ManoModel {
     pub fn forward(&self, pose: &[f64; 48], betas: &[f64], transl: [f64; 3]) -> ManoOutput {
         let shaped = self.shaped_vertices(betas);
         let j = self.regress_joints(&shaped);
-        let rot: Vec<Matrix3<f64>> = (0..MANO_JOINTS)
-            .map(|k| *Rotation3::new(Vector3::new(pose[3 * k], pose[3 * k + 1], pose[3 * k + 2])).matrix())
-            .collect();
+        let rot: Vec<Matrix3<f64>> = (0..MANO_JOINTS).map(|k| *Rotation3::new(Vector3::new(pose[3 * k], pose[3 * k + 1], pose[3 * k + 2])).matrix()).collect();
         let t = Vector3::from(transl);
         let mut world: Vec<Pose64> = Vec::with_capacity(MANO_JOINTS);
         for k in 0..MANO_JOINTS {
@@ -213,21 +211,14 @@ impl ManoModel {
             w.translation.vector += t;
         }
         let vertices = lbs(&shaped, &j, &rot, &world, &self.posedirs, &self.weights);
-        ManoOutput {
-            vertices,
-            joints: world.iter().map(|w| Point3::from(w.translation.vector)).collect(),
-            transforms: world,
-        }
+        ManoOutput { vertices, joints: world.iter().map(|w| Point3::from(w.translation.vector)).collect(), transforms: world }
     }
 
     /// The kinematic tree of this hand with shape `betas`: 16 links named after
     /// the MANO joints, ball joints with `lower`/`upper` limits per joint (k = 1..15).
     pub(crate) fn tree(&self, path: &Path, betas: &[f64], lower: &[[f64; 3]; 15], upper: &[[f64; 3]; 15]) -> RawTree {
         let j = self.regress_joints(&self.shaped_vertices(betas));
-        let links = MANO_JOINT_NAMES
-            .iter()
-            .map(|n| RawLink { name: n.to_string(), geometry: Vec::new(), visual: Vec::new() })
-            .collect();
+        let links = MANO_JOINT_NAMES.iter().map(|n| RawLink { name: n.to_string(), geometry: Vec::new(), visual: Vec::new() }).collect();
         let joints = (1..MANO_JOINTS)
             .map(|k| {
                 let p = self.parents[k].expect("non-root joint has a parent");
@@ -252,14 +243,7 @@ impl ManoModel {
 
 /// Pose blend then linear blend skinning. `world[k]` is `world_T_joint_k`
 /// and `joints[k]` the rest joint position, so `A_k = world[k] * [I | -J_k]`.
-fn lbs(
-    shaped: &[Vector3<f64>],
-    joints: &[Vector3<f64>],
-    local_rot: &[Matrix3<f64>],
-    world: &[Pose64],
-    posedirs: &[f64],
-    weights: &[f64],
-) -> Vec<Point3<f64>> {
+fn lbs(shaped: &[Vector3<f64>], joints: &[Vector3<f64>], local_rot: &[Matrix3<f64>], world: &[Pose64], posedirs: &[f64], weights: &[f64]) -> Vec<Point3<f64>> {
     let mut feat = [0.0; MANO_POSE_FEATURES];
     for k in 1..MANO_JOINTS {
         let d = local_rot[k] - Matrix3::identity();

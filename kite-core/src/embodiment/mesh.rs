@@ -34,10 +34,7 @@ pub const SUPPORTED: [&str; 3] = ["stl", "obj", "dae"];
 pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriMesh, String> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
     if !SUPPORTED.contains(&ext.as_str()) {
-        return Err(format!(
-            "{}: unsupported mesh format `.{ext}`; expected .stl, .obj or .dae",
-            path.display()
-        ));
+        return Err(format!("{}: unsupported mesh format `.{ext}`; expected .stl, .obj or .dae", path.display()));
     }
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     if bytes.is_empty() {

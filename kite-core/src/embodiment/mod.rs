@@ -76,9 +76,7 @@ impl Embodiment {
                 skin.link_of_joint[k] = model.link_index(name).expect("MANO links are named after joints");
                 if k > 0 {
                     let j = model.joint_index(name).expect("MANO joints are named after their child link");
-                    let JointDrive::Config { offset } = model.joints[j].drive else {
-                        unreachable!("MANO ball joints are independent")
-                    };
+                    let JointDrive::Config { offset } = model.joints[j].drive else { unreachable!("MANO ball joints are independent") };
                     skin.slot_of_joint[k] = offset;
                 }
             }
@@ -159,7 +157,10 @@ fn load_tree(path: &Path, meshes: &mut MeshCache, depth: usize) -> Result<Loaded
             }
             for (name, l) in &m.joint_limits {
                 let k = MANO_JOINT_NAMES.iter().position(|n| n == name).filter(|&k| k > 0).ok_or_else(|| {
-                    EmbodimentError::new(path, format!("field `mano.joint_limits`: `{name}` is not a MANO finger joint; expected one of {}", MANO_JOINT_NAMES[1..].join(", ")))
+                    EmbodimentError::new(
+                        path,
+                        format!("field `mano.joint_limits`: `{name}` is not a MANO finger joint; expected one of {}", MANO_JOINT_NAMES[1..].join(", ")),
+                    )
                 })?;
                 lower[k - 1] = l.lower;
                 upper[k - 1] = l.upper;
@@ -183,14 +184,25 @@ fn load_tree(path: &Path, meshes: &mut MeshCache, depth: usize) -> Result<Loaded
             tree.file = path.to_path_buf();
             tree.positions.clear();
             for (name, value) in &c.lock {
-                let j = tree.joints.iter_mut().find(|j| &j.name == name).ok_or_else(|| {
-                    EmbodimentError::new(path, format!("field `composite.lock`: joint `{name}` is not in {}", base_path.display()))
-                })?;
+                let j = tree
+                    .joints
+                    .iter_mut()
+                    .find(|j| &j.name == name)
+                    .ok_or_else(|| EmbodimentError::new(path, format!("field `composite.lock`: joint `{name}` is not in {}", base_path.display())))?;
                 if j.kind.dof() != 1 || j.mimic.is_some() {
-                    return Err(EmbodimentError::new(path, format!("field `composite.lock`: joint `{name}` is {}; only independent one-DOF joints can be locked", if j.mimic.is_some() { "a mimic joint" } else { j.kind.name() })));
+                    return Err(EmbodimentError::new(
+                        path,
+                        format!(
+                            "field `composite.lock`: joint `{name}` is {}; only independent one-DOF joints can be locked",
+                            if j.mimic.is_some() { "a mimic joint" } else { j.kind.name() }
+                        ),
+                    ));
                 }
                 if *value < j.lower[0] || *value > j.upper[0] {
-                    return Err(EmbodimentError::new(path, format!("field `composite.lock`: {value} for joint `{name}` is outside its limits [{}, {}]", j.lower[0], j.upper[0])));
+                    return Err(EmbodimentError::new(
+                        path,
+                        format!("field `composite.lock`: {value} for joint `{name}` is outside its limits [{}, {}]", j.lower[0], j.upper[0]),
+                    ));
                 }
                 j.locked = Some(*value);
             }
@@ -199,7 +211,10 @@ fn load_tree(path: &Path, meshes: &mut MeshCache, depth: usize) -> Result<Loaded
                     return Err(EmbodimentError::new(path, format!("field `composite.tools`: tool name `{}` is already a link of the body", t.name)));
                 }
                 if !tree.links.iter().any(|l| l.name == t.link) {
-                    return Err(EmbodimentError::new(path, format!("field `composite.tools.{}.link`: `{}` is not a link of {}", t.name, t.link, base_path.display())));
+                    return Err(EmbodimentError::new(
+                        path,
+                        format!("field `composite.tools.{}.link`: `{}` is not a link of {}", t.name, t.link, base_path.display()),
+                    ));
                 }
                 let mut geometry = Vec::new();
                 for g in &t.geometry {

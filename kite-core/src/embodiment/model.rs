@@ -81,12 +81,7 @@ pub enum JointDrive {
     Config { offset: usize },
     /// `value = multiplier * q[leader_offset] + offset`, already resolved through
     /// chains of mimics down to an independent joint.
-    Mimic {
-        leader: usize,
-        leader_offset: usize,
-        multiplier: f64,
-        offset: f64,
-    },
+    Mimic { leader: usize, leader_offset: usize, multiplier: f64, offset: f64 },
     /// A constant value (a joint locked by a composite body).
     Locked { value: f64 },
 }
@@ -137,12 +132,22 @@ impl TriMesh {
 #[derive(Debug, Clone)]
 pub enum Shape {
     /// Full side lengths along x, y, z.
-    Box { size: Vector3<f64> },
+    Box {
+        size: Vector3<f64>,
+    },
     /// Axis along z, centred on the origin.
-    Cylinder { radius: f64, length: f64 },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
     /// Axis along z; `length` is the distance between the two hemisphere centres.
-    Capsule { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
     Mesh(Arc<TriMesh>),
 }
 
@@ -309,21 +314,13 @@ impl KinematicModel {
 
     /// The joint mask of appendix A.1.1: `m[s] = 1` iff slot `s` affects a link in `links`.
     pub fn joint_mask(&self, links: &[usize]) -> Vec<bool> {
-        self.slot_affects
-            .iter()
-            .map(|row| links.iter().any(|&l| row[l]))
-            .collect()
+        self.slot_affects.iter().map(|row| links.iter().any(|&l| row[l])).collect()
     }
 
     /// A neutral configuration: base at the origin with identity rotation, every
     /// joint at 0 clamped into its limits.
     pub fn neutral_configuration(&self) -> Vec<f64> {
-        let mut q: Vec<f64> = self
-            .layout
-            .slots
-            .iter()
-            .map(|s| 0.0f64.clamp(s.lower, s.upper))
-            .collect();
+        let mut q: Vec<f64> = self.layout.slots.iter().map(|s| 0.0f64.clamp(s.lower, s.upper)).collect();
         if self.layout.base == BaseKind::Floating {
             q[..FLOATING_BASE_DOF].copy_from_slice(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
         }

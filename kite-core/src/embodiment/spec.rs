@@ -213,9 +213,7 @@ impl<'de> Deserialize<'de> for ShapeSpec {
         }
         match shapes.len() {
             1 => Ok(shapes.pop().unwrap()),
-            n => Err(serde::de::Error::custom(format!(
-                "a shape names exactly one of box, cylinder, capsule, sphere, mesh; this one names {n}"
-            ))),
+            n => Err(serde::de::Error::custom(format!("a shape names exactly one of box, cylinder, capsule, sphere, mesh; this one names {n}"))),
         }
     }
 }
@@ -342,9 +340,7 @@ impl EmbodimentSpec {
 
     fn validate(&self, file: &Path) -> Result<()> {
         let err = |field: &str, msg: String| EmbodimentError::new(file, format!("field `{field}`: {msg}"));
-        if self.name.is_empty()
-            || !self.name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
-        {
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
             return Err(err("name", format!("{:?} is not a valid body name; expected [a-z0-9_]+", self.name)));
         }
         let (need, others): (&str, [(&str, bool); 2]) = match self.kind {
@@ -370,10 +366,7 @@ impl EmbodimentSpec {
             return Err(err("template.points", format!("{} template points; expected at least {}", self.template.points, crate::synth::K_MAX)));
         }
         if self.tokens.count == 0 || self.tokens.count > self.template.points {
-            return Err(err(
-                "tokens.count",
-                format!("{} body tokens; expected between 1 and template.points ({})", self.tokens.count, self.template.points),
-            ));
+            return Err(err("tokens.count", format!("{} body tokens; expected between 1 and template.points ({})", self.tokens.count, self.template.points)));
         }
         if let Some(u) = &self.urdf {
             for (j, [lo, hi]) in &u.joint_limits {
@@ -387,8 +380,7 @@ impl EmbodimentSpec {
             check_limits("mano.pose_limits", m.pose_limits[0], m.pose_limits[1]).map_err(|m| err("mano.pose_limits", m))?;
             for (j, l) in &m.joint_limits {
                 for k in 0..3 {
-                    check_limits(&format!("mano.joint_limits.{j}"), l.lower[k], l.upper[k])
-                        .map_err(|m| err("mano.joint_limits", m))?;
+                    check_limits(&format!("mano.joint_limits.{j}"), l.lower[k], l.upper[k]).map_err(|m| err("mano.joint_limits", m))?;
                 }
             }
         }

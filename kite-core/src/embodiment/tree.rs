@@ -9,10 +9,7 @@ use std::sync::Arc;
 
 use super::error::{EmbodimentError, Result};
 use super::mano::ManoSkin;
-use super::model::{
-    BaseKind, BodyKind, ConfigLayout, ConfigSlot, Geometry, Joint, JointDrive, JointKind, KinematicModel, Link,
-    Pose64,
-};
+use super::model::{BaseKind, BodyKind, ConfigLayout, ConfigSlot, Geometry, Joint, JointDrive, JointKind, KinematicModel, Link, Pose64};
 
 #[derive(Debug, Clone)]
 pub struct RawLink {
@@ -67,7 +64,10 @@ impl RawTree {
     /// Validates the tree and compiles it into a kinematic model.
     pub fn build(&self, kind: BodyKind, base: BaseKind, skin: Option<Arc<ManoSkin>>) -> Result<KinematicModel> {
         if self.joints.is_empty() && base == BaseKind::Fixed {
-            return Err(EmbodimentError::new(&self.file, "the body has no joints and a fixed base: it cannot move; expected at least one joint or `base: floating`"));
+            return Err(EmbodimentError::new(
+                &self.file,
+                "the body has no joints and a fixed base: it cannot move; expected at least one joint or `base: floating`",
+            ));
         }
         if self.links.is_empty() {
             return Err(EmbodimentError::new(&self.file, "the model has no links"));
@@ -89,22 +89,19 @@ impl RawTree {
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); self.links.len()];
         for (ji, j) in self.joints.iter().enumerate() {
             let key = format!("joint:{}", j.name);
-            let p = *link_ix.get(j.parent.as_str()).ok_or_else(|| {
-                self.err(&key, format!("joint `{}` names parent link `{}`, which does not exist", j.name, j.parent))
-            })?;
-            let c = *link_ix.get(j.child.as_str()).ok_or_else(|| {
-                self.err(&key, format!("joint `{}` names child link `{}`, which does not exist", j.name, j.child))
-            })?;
+            let p = *link_ix
+                .get(j.parent.as_str())
+                .ok_or_else(|| self.err(&key, format!("joint `{}` names parent link `{}`, which does not exist", j.name, j.parent)))?;
+            let c = *link_ix
+                .get(j.child.as_str())
+                .ok_or_else(|| self.err(&key, format!("joint `{}` names child link `{}`, which does not exist", j.name, j.child)))?;
             if p == c {
                 return Err(self.err(&key, format!("joint `{}` joins link `{}` to itself", j.name, j.parent)));
             }
             if let Some(other) = parent_joint[c] {
                 return Err(self.err(
                     &key,
-                    format!(
-                        "link `{}` is the child of two joints (`{}` and `{}`); a URDF must be a tree",
-                        j.child, self.joints[other].name, j.name
-                    ),
+                    format!("link `{}` is the child of two joints (`{}` and `{}`); a URDF must be a tree", j.child, self.joints[other].name, j.name),
                 ));
             }
             parent_joint[c] = Some(ji);
@@ -132,14 +129,8 @@ impl RawTree {
             }
         }
         if order.len() != self.links.len() {
-            let cyc: Vec<String> = (0..self.links.len())
-                .filter(|l| !order.contains(l))
-                .map(|l| format!("`{}`", self.links[l].name))
-                .collect();
-            return Err(EmbodimentError::new(
-                &self.file,
-                format!("the joints form a cycle through links {}; expected a tree", cyc.join(", ")),
-            ));
+            let cyc: Vec<String> = (0..self.links.len()).filter(|l| !order.contains(l)).map(|l| format!("`{}`", self.links[l].name)).collect();
+            return Err(EmbodimentError::new(&self.file, format!("the joints form a cycle through links {}; expected a tree", cyc.join(", "))));
         }
         let mut new_link = vec![0usize; self.links.len()];
         for (ni, &oi) in order.iter().enumerate() {
@@ -208,23 +199,10 @@ impl RawTree {
             .iter()
             .map(|&oi| {
                 let l = &self.links[oi];
-                Link {
-                    name: l.name.clone(),
-                    parent_joint: parent_joint[oi].map(|j| new_joint[j]),
-                    geometry: l.geometry.clone(),
-                    visual: l.visual.clone(),
-                }
+                Link { name: l.name.clone(), parent_joint: parent_joint[oi].map(|j| new_joint[j]), geometry: l.geometry.clone(), visual: l.visual.clone() }
             })
             .collect();
-        let mut model = KinematicModel {
-            name: self.name.clone(),
-            kind,
-            links,
-            joints,
-            layout: ConfigLayout { base, slots },
-            slot_affects: Vec::new(),
-            skin,
-        };
+        let mut model = KinematicModel { name: self.name.clone(), kind, links, joints, layout: ConfigLayout { base, slots }, slot_affects: Vec::new(), skin };
         if model.dof() == 0 {
             return Err(EmbodimentError::new(&self.file, "the body has no movable joint and a fixed base: expected at least one configuration value"));
         }
@@ -232,13 +210,7 @@ impl RawTree {
         Ok(model)
     }
 
-    fn resolve_mimic(
-        &self,
-        start: usize,
-        joint_ix: &HashMap<&str, usize>,
-        offsets: &[Option<usize>],
-        new_joint: &[usize],
-    ) -> Result<JointDrive> {
+    fn resolve_mimic(&self, start: usize, joint_ix: &HashMap<&str, usize>, offsets: &[Option<usize>], new_joint: &[usize]) -> Result<JointDrive> {
         let key = format!("joint:{}", self.joints[start].name);
         let (mut mult, mut off) = (1.0, 0.0);
         let mut seen: BTreeMap<usize, ()> = BTreeMap::new();
@@ -249,13 +221,18 @@ impl RawTree {
             if seen.insert(cur, ()).is_some() {
                 return Err(self.err(&key, format!("mimic joints form a cycle starting at `{}`", self.joints[start].name)));
             }
-            let leader = *joint_ix.get(m.leader.as_str()).ok_or_else(|| {
-                self.err(&format!("joint:{}", j.name), format!("joint `{}` mimics joint `{}`, which does not exist", j.name, m.leader))
-            })?;
+            let leader = *joint_ix
+                .get(m.leader.as_str())
+                .ok_or_else(|| self.err(&format!("joint:{}", j.name), format!("joint `{}` mimics joint `{}`, which does not exist", j.name, m.leader)))?;
             if self.joints[leader].kind.dof() != 1 {
                 return Err(self.err(
                     &format!("joint:{}", j.name),
-                    format!("joint `{}` mimics `{}`, a {} joint; expected a revolute, continuous or prismatic leader", j.name, m.leader, self.joints[leader].kind.name()),
+                    format!(
+                        "joint `{}` mimics `{}`, a {} joint; expected a revolute, continuous or prismatic leader",
+                        j.name,
+                        m.leader,
+                        self.joints[leader].kind.name()
+                    ),
                 ));
             }
             // value(cur) = m * value(leader) + o, with value(leader) = mult' * q + off' ...
@@ -266,11 +243,6 @@ impl RawTree {
         if let Some(v) = self.joints[cur].locked {
             return Ok(JointDrive::Locked { value: mult * v + off });
         }
-        Ok(JointDrive::Mimic {
-            leader: new_joint[cur],
-            leader_offset: offsets[cur].expect("an independent leader has a slot"),
-            multiplier: mult,
-            offset: off,
-        })
+        Ok(JointDrive::Mimic { leader: new_joint[cur], leader_offset: offsets[cur].expect("an independent leader has a slot"), multiplier: mult, offset: off })
     }
 }

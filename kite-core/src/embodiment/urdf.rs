@@ -76,12 +76,8 @@ impl<'a> Checker<'a> {
     fn numbers(&self, node: roxmltree::Node, attr: &str, n: usize) -> Result<Option<Vec<f64>>> {
         let Some(text) = node.attribute(attr) else { return Ok(None) };
         let vals: Vec<&str> = text.split_whitespace().collect();
-        let bad = || {
-            self.err(
-                node,
-                format!("<{}> attribute {attr}=\"{text}\": expected {n} finite number{}", node.tag_name().name(), if n == 1 { "" } else { "s" }),
-            )
-        };
+        let bad =
+            || self.err(node, format!("<{}> attribute {attr}=\"{text}\": expected {n} finite number{}", node.tag_name().name(), if n == 1 { "" } else { "s" }));
         if vals.len() != n {
             return Err(bad());
         }
@@ -106,8 +102,7 @@ impl<'a> Checker<'a> {
         }
     }
     fn required_attr<'n>(&self, node: roxmltree::Node<'n, 'n>, attr: &str) -> Result<&'n str> {
-        node.attribute(attr)
-            .ok_or_else(|| self.err(node, format!("<{}> needs the attribute `{attr}`", node.tag_name().name())))
+        node.attribute(attr).ok_or_else(|| self.err(node, format!("<{}> needs the attribute `{attr}`", node.tag_name().name())))
     }
     fn origin(&self, parent: roxmltree::Node) -> Result<Pose64> {
         match child(parent, "origin") {
@@ -124,11 +119,7 @@ impl<'a> Checker<'a> {
         for c in node.children().filter(|c| c.is_element()) {
             let tag = c.tag_name();
             if tag.namespace().is_some() || !known.contains(&tag.name()) {
-                let msg = format!(
-                    "skipped <{}> inside <{}>: not an element URDF defines here",
-                    qualified(c),
-                    node.tag_name().name()
-                );
+                let msg = format!("skipped <{}> inside <{}>: not an element URDF defines here", qualified(c), node.tag_name().name());
                 self.warn(c, msg);
             }
         }
@@ -256,8 +247,15 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                     let known_shapes: Vec<_> = shapes.iter().filter(|s| SHAPES.iter().any(|k| urdf_elem(s, k))).collect();
                     if known_shapes.is_empty() {
                         match shapes.first() {
-                            Some(s) => return Err(ck.err(*s, format!("unknown geometry <{}> in link `{name}`; expected one of box, cylinder, sphere, capsule, mesh", qualified(*s)))),
-                            None => return Err(ck.err(geom, format!("<geometry> in link `{name}` is empty; expected one of box, cylinder, sphere, capsule, mesh"))),
+                            Some(s) => {
+                                return Err(ck.err(
+                                    *s,
+                                    format!("unknown geometry <{}> in link `{name}`; expected one of box, cylinder, sphere, capsule, mesh", qualified(*s)),
+                                ))
+                            }
+                            None => {
+                                return Err(ck.err(geom, format!("<geometry> in link `{name}` is empty; expected one of box, cylinder, sphere, capsule, mesh")))
+                            }
                         }
                     }
                     if known_shapes.len() > 1 {
@@ -282,7 +280,13 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                             let f = ck.required_attr(s, "filename")?;
                             let ext = Path::new(f).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
                             if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
-                                return Err(ck.err(s, format!("link `{name}`: unsupported mesh format `.{ext}` in {f:?}; expected {}", super::mesh::SUPPORTED.map(|e| format!(".{e}")).join(", "))));
+                                return Err(ck.err(
+                                    s,
+                                    format!(
+                                        "link `{name}`: unsupported mesh format `.{ext}` in {f:?}; expected {}",
+                                        super::mesh::SUPPORTED.map(|e| format!(".{e}")).join(", ")
+                                    ),
+                                ));
                             }
                             if let Some(sc) = ck.numbers(s, "scale", 3)? {
                                 if sc.iter().any(|v| *v == 0.0) {
@@ -371,8 +375,7 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
     };
     let mut clean = String::with_capacity(text.len());
     write_clean(root, &mut clean, &known);
-    let robot = urdf_rs::read_from_string(&clean)
-        .map_err(|e| EmbodimentError::new(path, format!("invalid URDF: {e}")))?;
+    let robot = urdf_rs::read_from_string(&clean).map_err(|e| EmbodimentError::new(path, format!("invalid URDF: {e}")))?;
 
     let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
     let mut files = vec![path.to_path_buf()];
@@ -446,11 +449,7 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
             upper,
             velocity_limit: positive(j.limit.velocity),
             effort_limit: positive(j.limit.effort),
-            mimic: j.mimic.as_ref().map(|m| RawMimic {
-                leader: m.joint.clone(),
-                multiplier: m.multiplier.unwrap_or(1.0),
-                offset: m.offset.unwrap_or(0.0),
-            }),
+            mimic: j.mimic.as_ref().map(|m| RawMimic { leader: m.joint.clone(), multiplier: m.multiplier.unwrap_or(1.0), offset: m.offset.unwrap_or(0.0) }),
             locked: None,
         });
     }
@@ -509,11 +508,7 @@ pub fn resolve_uri(uri: &str, base_dir: &Path, packages: &BTreeMap<String, PathB
 }
 
 /// Shared for tools: a shape from the YAML spec.
-pub(crate) fn shape_from_spec(
-    spec: &super::spec::ShapeSpec,
-    base_dir: &Path,
-    meshes: &mut MeshCache,
-) -> std::result::Result<(Shape, Option<PathBuf>), String> {
+pub(crate) fn shape_from_spec(spec: &super::spec::ShapeSpec, base_dir: &Path, meshes: &mut MeshCache) -> std::result::Result<(Shape, Option<PathBuf>), String> {
     use super::spec::ShapeSpec as S;
     Ok(match spec {
         S::Box { size } => (Shape::Box { size: Vector3::from(*size) }, None),

@@ -87,7 +87,11 @@ pub fn frame_episodes(labels: &Labels, demos: &Path) -> Result<Vec<FrameEpisode>
         .episodes
         .iter()
         .map(|l| {
-            let ep = d.episodes.iter().find(|e| e.seed == l.meta.seed).ok_or_else(|| input(format!("{}: no episode with seed {} (the labels' episode {})", demos.display(), l.meta.seed, l.meta.episode)))?;
+            let ep = d
+                .episodes
+                .iter()
+                .find(|e| e.seed == l.meta.seed)
+                .ok_or_else(|| input(format!("{}: no episode with seed {} (the labels' episode {})", demos.display(), l.meta.seed, l.meta.episode)))?;
             if ep.frames.len() != l.contacts.len() {
                 return Err(input(format!("{}: episode {} has {} frames, its labels {}", demos.display(), ep.episode, ep.frames.len(), l.contacts.len())));
             }
@@ -117,7 +121,12 @@ impl<'a> FrameIntents<'a> {
 
 impl IntentSource for FrameIntents<'_> {
     fn reset(&mut self, episode_seed: u64) -> Result<(), RuntimeError> {
-        self.current = Some(self.episodes.iter().position(|e| e.seed == episode_seed).ok_or_else(|| RuntimeError::Config(format!("no held-out source episode with seed {episode_seed}")))?);
+        self.current = Some(
+            self.episodes
+                .iter()
+                .position(|e| e.seed == episode_seed)
+                .ok_or_else(|| RuntimeError::Config(format!("no held-out source episode with seed {episode_seed}")))?,
+        );
         Ok(())
     }
     fn next(&mut self, _obs: &Observation, step: usize) -> Result<Option<Vec<f32>>, RuntimeError> {

@@ -180,7 +180,15 @@ pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, usize);
 /// `latent`, in `work_dir/demos/`: recorded and labelled when missing; reused when
 /// the files exist, hold `episodes` episodes and were labelled by the same checkpoint
 /// from the default contact source.
-pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: &Path, rule: SlotRule, work_dir: &Path, progress: Progress<'_>) -> Result<(Labels, PathBuf), EvalError> {
+pub fn held_out_labels(
+    task_path: &Path,
+    source: &str,
+    episodes: usize,
+    latent: &Path,
+    rule: SlotRule,
+    work_dir: &Path,
+    progress: Progress<'_>,
+) -> Result<(Labels, PathBuf), EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let dir = work_dir.join("demos");
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
@@ -194,7 +202,11 @@ pub fn held_out_labels(task_path: &Path, source: &str, episodes: usize, latent: 
     let latent_id = checkpoint_id(latent).map_err(input)?;
     if labels_path.exists() && demos.exists() {
         if let Ok(l) = Labels::load(&labels_path) {
-            if l.meta.latent_id == latent_id && l.meta.contact_source == ContactSource::default() && l.meta.slot_rule == rule && l.meta.episodes.len() + l.meta.discarded.len() == episodes {
+            if l.meta.latent_id == latent_id
+                && l.meta.contact_source == ContactSource::default()
+                && l.meta.slot_rule == rule
+                && l.meta.episodes.len() + l.meta.discarded.len() == episodes
+            {
                 return Ok((l, demos));
             }
         }
@@ -233,7 +245,14 @@ fn contact_distance_mm(probe: &SurfaceProbe, poses: &[crate::embodiment::model::
 /// Over `contacts`: (the sum of distances in mm to the nearest template point whose
 /// normal is within [`crate::geometry::FACING_NORMAL_DEG`] of the contact's, how many contacts had
 /// such a point, the mean distance in mm to the template point `labelled[i]` when given).
-fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], poses: &[crate::embodiment::model::Pose64], contacts: &[[f64; 6]], labelled: Option<&[usize]>) -> (f64, usize, Option<f64>) {
+fn correspondence_mm(
+    body: &Embodiment,
+    template: &Template,
+    q: &[f64],
+    poses: &[crate::embodiment::model::Pose64],
+    contacts: &[[f64; 6]],
+    labelled: Option<&[usize]>,
+) -> (f64, usize, Option<f64>) {
     let (xs, ns) = template.world_all(&body.model, q, poses);
     let (mut opposed, mut faced, mut own) = (0.0, 0, 0.0);
     for (i, c) in contacts.iter().enumerate() {
@@ -253,20 +272,42 @@ fn correspondence_mm(body: &Embodiment, template: &Template, q: &[f64], poses: &
 
 /// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
 /// (decoder from the latent checkpoint `latent`), recording to `record` when given.
-pub fn eval_oracle(task_path: &Path, target: &str, labels: &Labels, latent: &Path, decoder_iterations: usize, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+pub fn eval_oracle(
+    task_path: &Path,
+    target: &str,
+    labels: &Labels,
+    latent: &Path,
+    decoder_iterations: usize,
+    press: PressSettings,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, None, record, progress)
 }
 
 /// The labels' episodes as rollout jobs (with the labels' own points on a self cell).
 fn label_jobs<'a>(labels: &'a Labels, target: &str) -> Vec<Job<'a>> {
     let own = labels.meta.source == target;
-    labels.episodes.iter().map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts), indices: own.then_some(&e.meta.indices[..]) }).collect()
+    labels
+        .episodes
+        .iter()
+        .map(|e| Job { episode: e.meta.episode, seed: e.meta.seed, contacts: Some(&e.contacts), indices: own.then_some(&e.meta.indices[..]) })
+        .collect()
 }
 
 /// A rung of the ceiling ladder below the learnt decoder ([`ladder`]) on a self
 /// cell: the source's held-out demonstrations `demos` and their `labels` drive
 /// the source body itself, then `press` after the rung's command.
-pub fn eval_rung(task_path: &Path, rung: ladder::Rung, labels: &Labels, demos: &Path, latent: &Path, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+pub fn eval_rung(
+    task_path: &Path,
+    rung: ladder::Rung,
+    labels: &Labels,
+    demos: &Path,
+    latent: &Path,
+    press: PressSettings,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     if labels.meta.task != task.name() {
         return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
@@ -331,7 +372,18 @@ fn anchor_press<'a>(decoder: &'a RuntimeDecoder, press: PressSettings, latent: &
 
 /// The learnt decoder of `cell.target` (applied `decoder_iterations` times, then `press`) over `jobs`.
 #[allow(clippy::too_many_arguments)]
-fn decoder_rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, latent_id: &str, decoder_iterations: usize, press: PressSettings, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+fn decoder_rollouts(
+    task: &Task,
+    cell: &Cell<'_>,
+    latent: &Path,
+    latent_id: &str,
+    decoder_iterations: usize,
+    press: PressSettings,
+    jobs: &[Job<'_>],
+    source: &mut dyn crate::runtime::IntentSource,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     if decoder_iterations == 0 {
         return Err(input("decoder iterations must be at least 1"));
     }
@@ -348,7 +400,17 @@ fn decoder_rollouts(task: &Task, cell: &Cell<'_>, latent: &Path, latent_id: &str
 /// the scenes of the first `episodes` held-out source episodes (seeds from
 /// [`HELD_OUT_DEMO_SEED`]): mode `full` for a latent policy, `no-latent` for a contact-slots one.
 #[allow(clippy::too_many_arguments)]
-pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &Path, episodes: usize, decoder_iterations: usize, press: PressSettings, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+pub fn eval_policy(
+    task_path: &Path,
+    target: &str,
+    policy_dir: &Path,
+    latent: &Path,
+    episodes: usize,
+    decoder_iterations: usize,
+    press: PressSettings,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let mut source = PolicyIntents::load(policy_dir, latent)?;
     let info = source.info().clone();
@@ -356,7 +418,8 @@ pub fn eval_policy(task_path: &Path, target: &str, policy_dir: &Path, latent: &P
         return Err(input(format!("{}: a policy for task `{}`, not `{}`", policy_dir.display(), info.task, task.name())));
     }
     let mode = if info.target_kind == "latent" { "full" } else { "no-latent" };
-    let jobs: Vec<Job> = (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None, indices: None }).collect();
+    let jobs: Vec<Job> =
+        (0..episodes).map(|i| Job { episode: i, seed: crate::sim::demos::episode_seed(HELD_OUT_DEMO_SEED, i), contacts: None, indices: None }).collect();
     let cell = Cell { mode, source: &info.source, target, discarded: 0, init: None };
     let latent_id = checkpoint_id(latent).map_err(input)?;
     decoder_rollouts(&task, &cell, latent, &latent_id, decoder_iterations, press, &jobs, &mut source, record, progress)
@@ -399,7 +462,16 @@ struct Cell<'a> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, jobs: &[Job<'_>], source: &mut dyn crate::runtime::IntentSource, record: Option<&Path>, progress: Progress<'_>) -> Result<CellResult, EvalError> {
+fn rollouts(
+    task: &Task,
+    cell: &Cell<'_>,
+    latent_id: &str,
+    driver: &Driver<'_>,
+    jobs: &[Job<'_>],
+    source: &mut dyn crate::runtime::IntentSource,
+    record: Option<&Path>,
+    progress: Progress<'_>,
+) -> Result<CellResult, EvalError> {
     let target = cell.target;
     let target_yaml = task.body_path(target).map_err(input)?;
     let body = Embodiment::load(&target_yaml).map_err(input)?;
@@ -454,7 +526,14 @@ fn rollouts(task: &Task, cell: &Cell<'_>, latent_id: &str, driver: &Driver<'_>, 
             let done = detector.update(&state);
             diag.peak_lift_mm = diag.peak_lift_mm.max(1000.0 * (state.pos_m[2] - initial.pos_m[2]));
             diag.peak_depress_mm = state.joints_m.iter().fold(diag.peak_depress_mm, |m, (_, v)| m.max(-1000.0 * v));
-            tracing::debug!("episode {n} step {}: base {:?} m, object at {:?} m, joints {:?} m, commanded contacts {:?} mm from the labelled points", r.step, q_after.get(..3), state.pos_m, state.joints_m, step_labelled_mm);
+            tracing::debug!(
+                "episode {n} step {}: base {:?} m, object at {:?} m, joints {:?} m, commanded contacts {:?} mm from the labelled points",
+                r.step,
+                q_after.get(..3),
+                state.pos_m,
+                state.joints_m,
+                step_labelled_mm
+            );
             if let Some(w) = writer.as_mut() {
                 let t = (((n * stride + r.step) as f64) * task.spec.control_period_s * 1e9).round() as u64;
                 if let Some(contacts) = requested {
@@ -555,7 +634,12 @@ pub struct EvalPlan<'a> {
 /// A cell file that [`EvalPlan::reuse`] may keep, or None.
 fn reusable_cell(path: &Path, plan: &EvalPlan<'_>, latent_id: &str, policy_dir: Option<&Path>) -> Option<CellResult> {
     let r: CellResult = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
-    let same = r.mode == plan.mode && r.latent_id == latent_id && r.episodes.len() + r.discarded == plan.episodes && (r.decoder_iterations == plan.decoder_iterations || ladder::Rung::from_mode(&r.mode).is_some()) && r.press == plan.press && r.slot_rule == plan.slot_rule;
+    let same = r.mode == plan.mode
+        && r.latent_id == latent_id
+        && r.episodes.len() + r.discarded == plan.episodes
+        && (r.decoder_iterations == plan.decoder_iterations || ladder::Rung::from_mode(&r.mode).is_some())
+        && r.press == plan.press
+        && r.slot_rule == plan.slot_rule;
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let newer_than_policy = match policy_dir {
         None => true,
@@ -580,7 +664,13 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
     };
     if let Some(r) = rung {
         if let Some(c) = plan.cells.iter().find(|c| c.source != c.target) {
-            return Err(input(format!("mode `{}` replays the source's own demonstrations and labels, so it runs on self cells only (source = target); {} {} -> {} is not one", r.mode(), c.task, c.source, c.target)));
+            return Err(input(format!(
+                "mode `{}` replays the source's own demonstrations and labels, so it runs on self cells only (source = target); {} {} -> {} is not one",
+                r.mode(),
+                c.task,
+                c.source,
+                c.target
+            )));
         }
     }
     let dir = plan.out_dir.join(plan.mode);
@@ -606,10 +696,18 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
         let r = match policy_kind {
             None => {
                 let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
-                let (labels, demos) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.slot_rule, plan.out_dir, &mut |d, t, s| progress(i, n, &what, d, t, s))?;
+                let (labels, demos) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.slot_rule, plan.out_dir, &mut |d, t, s| {
+                    progress(i, n, &what, d, t, s)
+                })?;
                 match rung {
-                    Some(r) => eval_rung(&task_path, r, &labels, &demos, plan.latent, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?,
-                    None => eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?,
+                    Some(r) => {
+                        eval_rung(&task_path, r, &labels, &demos, plan.latent, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+                    }
+                    None => {
+                        eval_oracle(&task_path, &c.target, &labels, plan.latent, plan.decoder_iterations, plan.press, record.as_deref(), &mut |d, t, s| {
+                            progress(i, n, &what, d, t, s)
+                        })?
+                    }
                 }
             }
             Some(kind) => {
@@ -622,7 +720,17 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
                         task_path.display()
                     )));
                 }
-                eval_policy(&task_path, &c.target, &policy_dir, plan.latent, plan.episodes, plan.decoder_iterations, plan.press, record.as_deref(), &mut |d, t, s| progress(i, n, &what, d, t, s))?
+                eval_policy(
+                    &task_path,
+                    &c.target,
+                    &policy_dir,
+                    plan.latent,
+                    plan.episodes,
+                    plan.decoder_iterations,
+                    plan.press,
+                    record.as_deref(),
+                    &mut |d, t, s| progress(i, n, &what, d, t, s),
+                )?
             }
         };
         let json = serde_json::to_string_pretty(&r).map_err(input)?;
@@ -655,7 +763,9 @@ pub fn init_robustness(
     let mut done: Vec<(InitPerturbation, CellResult)> = Vec::new();
     for (i, p) in rows.iter().enumerate() {
         let what = format!("{}: rollouts", p.label);
-        let r = eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, Some(p), None, &mut |d, t, s| progress(i, rows.len(), &what, d, t, s))?;
+        let r = eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, Some(p), None, &mut |d, t, s| {
+            progress(i, rows.len(), &what, d, t, s)
+        })?;
         done.push((*p, r));
         #[derive(Serialize)]
         struct Row<'a> {
@@ -675,7 +785,17 @@ pub fn init_robustness(
 /// target body, the object's cloud and the requested contacts of that step.
 /// Returns the step drawn.
 #[allow(clippy::too_many_arguments)]
-pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: usize, latent: &Path, decoder_iterations: usize, press: PressSettings, at_step: Option<usize>, out_png: &Path) -> Result<usize, EvalError> {
+pub fn oracle_picture(
+    task_path: &Path,
+    target: &str,
+    labels: &Labels,
+    episode: usize,
+    latent: &Path,
+    decoder_iterations: usize,
+    press: PressSettings,
+    at_step: Option<usize>,
+    out_png: &Path,
+) -> Result<usize, EvalError> {
     let task = Task::load(task_path).map_err(input)?;
     let ep = labels.episodes.get(episode).ok_or_else(|| input(format!("episode {episode}: the labels keep {} episodes", labels.episodes.len())))?;
     let target_yaml = task.body_path(target).map_err(input)?;
@@ -701,7 +821,15 @@ pub fn oracle_picture(task_path: &Path, target: &str, labels: &Labels, episode: 
     }
     let frame = (last + 1).min(ep.contacts.len() - 1);
     let marks: Vec<[f64; 3]> = ep.contacts[frame].iter().map(|c| [c[0], c[1], c[2]]).collect();
-    let title = format!("{} {} -> {}, episode {} (seed {}), step {last}: {}", task.name(), labels.meta.source, target, ep.meta.episode, ep.meta.seed, if detector.succeeded() { "success" } else { "no success yet" });
+    let title = format!(
+        "{} {} -> {}, episode {} (seed {}), step {last}: {}",
+        task.name(),
+        labels.meta.source,
+        target,
+        ep.meta.episode,
+        ep.meta.seed,
+        if detector.succeeded() { "success" } else { "no success yet" }
+    );
     crate::sim::picture::state_picture(&mut env, &title, &marks, "requested contacts (oracle intent)", out_png).map_err(input)?;
     Ok(last)
 }
@@ -731,14 +859,28 @@ mod tests {
             holds: 0,
             error: None,
         };
-        let cell = CellResult { mode: "full".into(), task: "t".into(), source: "s".into(), target: "g".into(), episodes: (0..3).map(ep).collect(), discarded: 1, wall_s: 1.0, latent_id: "abc".into(), decoder_iterations: 4, press: PressSettings::off(), slot_rule: SlotRule::Mean };
+        let cell = CellResult {
+            mode: "full".into(),
+            task: "t".into(),
+            source: "s".into(),
+            target: "g".into(),
+            episodes: (0..3).map(ep).collect(),
+            discarded: 1,
+            wall_s: 1.0,
+            latent_id: "abc".into(),
+            decoder_iterations: 4,
+            press: PressSettings::off(),
+            slot_rule: SlotRule::Mean,
+        };
         let file = dir.path().join("cell.json");
         std::fs::write(&file, serde_json::to_string(&cell).unwrap()).unwrap();
         let policy = dir.path().join("policy");
         std::fs::create_dir_all(&policy).unwrap();
         let retarget = policy.join(crate::policy::retarget::RETARGET_FILE);
         std::fs::write(&retarget, "{}").unwrap();
-        let at = |p: &Path, secs: u64| std::fs::File::options().write(true).open(p).unwrap().set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs)).unwrap();
+        let at = |p: &Path, secs: u64| {
+            std::fs::File::options().write(true).open(p).unwrap().set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs)).unwrap()
+        };
         at(&retarget, 1_000);
         at(&file, 2_000);
         let plan = |mode, episodes, decoder_iterations| EvalPlan {

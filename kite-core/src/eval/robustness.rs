@@ -75,7 +75,8 @@ impl InitPerturbation {
             let poses = m.fk_plan::<f64>().poses(q0);
             let centroid = poses.iter().map(|p| p.translation.vector).sum::<Vector3<f64>>() / poses.len().max(1) as f64;
             let axis = centroid - Vector3::new(q0[0], q0[1], q0[2]);
-            let axis = Unit::try_new(axis, 1e-6).ok_or_else(|| input(format!("body `{}`: its links' centroid is at the base origin, so it has no long axis to flip about", m.name)))?;
+            let axis = Unit::try_new(axis, 1e-6)
+                .ok_or_else(|| input(format!("body `{}`: its links' centroid is at the base origin, so it has no long axis to flip about", m.name)))?;
             Rotation3::from_axis_angle(&axis, std::f64::consts::PI)
         } else if self.rotation_deg != 0.0 {
             let v = Vector3::new(rng.sample::<f64, _>(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal));

@@ -26,8 +26,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{eval_oracle, held_out_labels, input, CellResult, EvalError};
-use crate::contact::labels::checkpoint_id;
 use crate::contact::contacts_at;
+use crate::contact::labels::checkpoint_id;
 use crate::contact::labels::{episode_observations, extract_episode, ContactSource};
 use crate::contact::ObjectObservation;
 use crate::embodiment::Embodiment;
@@ -153,7 +153,12 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
     }
     let target_body = Embodiment::load(&target_yaml).map_err(input)?;
     let target_index = bodies.iter().position(|b| b.model.name == target_body.model.name).ok_or_else(|| {
-        input(format!("{}: the checkpoint's family ({}) has no `{}`", opts.latent.display(), base.family.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "), opts.target))
+        input(format!(
+            "{}: the checkpoint's family ({}) has no `{}`",
+            opts.latent.display(),
+            base.family.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "),
+            opts.target
+        ))
     })?;
     let mut templates = Vec::new();
     for b in &bodies {
@@ -230,17 +235,30 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let summary = {
             // the trainer's callback is Fn; `progress` is FnMut
             let report = std::cell::RefCell::new(&mut *progress);
-            train(&data, &recipe, &run_dir, Start::Extend(opts.latent.to_path_buf()), &|p| (report.borrow_mut())(Stage::Training { n_demo: n, step: p.step, steps: p.steps }))
-                .map_err(input)?
-                .1
+            train(&data, &recipe, &run_dir, Start::Extend(opts.latent.to_path_buf()), &|p| {
+                (report.borrow_mut())(Stage::Training { n_demo: n, step: p.step, steps: p.steps })
+            })
+            .map_err(input)?
+            .1
         };
         let checkpoint = Checkpoint::dir(&run_dir);
         // 4: the cell, labelled with the new psi (held-out source demonstrations under `dir`).
-        let (labels, _) = held_out_labels(opts.task_path, opts.source, opts.episodes, &checkpoint, crate::contact::SlotRule::default(), &dir, &mut |_, _, _| {})?;
-        let result = eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, opts.press, None, &mut |done, total, successes| {
-            progress(Stage::Rollouts { n_demo: n, done, total, successes })
-        })?;
-        points.push(SufficiencyPoint { n_demo: n, pairs, base_latent_id: base_id.clone(), demo_fraction: opts.demo_fraction, finetune_steps: opts.steps, finetune_s: summary.seconds, checkpoint, result });
+        let (labels, _) =
+            held_out_labels(opts.task_path, opts.source, opts.episodes, &checkpoint, crate::contact::SlotRule::default(), &dir, &mut |_, _, _| {})?;
+        let result =
+            eval_oracle(opts.task_path, opts.target, &labels, &checkpoint, opts.decoder_iterations, opts.press, None, &mut |done, total, successes| {
+                progress(Stage::Rollouts { n_demo: n, done, total, successes })
+            })?;
+        points.push(SufficiencyPoint {
+            n_demo: n,
+            pairs,
+            base_latent_id: base_id.clone(),
+            demo_fraction: opts.demo_fraction,
+            finetune_steps: opts.steps,
+            finetune_s: summary.seconds,
+            checkpoint,
+            result,
+        });
         progress(Stage::Done(points.last().expect("just pushed")));
         write_points(&dir, &stem, &points)?;
     }
@@ -275,7 +293,10 @@ pub fn markdown(points: &[SufficiencyPoint]) -> String {
 fn write_points(dir: &Path, stem: &str, points: &[SufficiencyPoint]) -> Result<(), EvalError> {
     let io = |e: std::io::Error| input(format!("{}: {e}", dir.display()));
     let cell = points.first().map(|p| format!("{} {} -> {}", p.result.task, p.result.source, p.result.target)).unwrap_or_default();
-    let md = format!("# Kinematics-only sufficiency, Oracle Intent, {cell}\n\nThe paper's curve is flat (target demonstrations do not materially help).\n\n{}", markdown(points));
+    let md = format!(
+        "# Kinematics-only sufficiency, Oracle Intent, {cell}\n\nThe paper's curve is flat (target demonstrations do not materially help).\n\n{}",
+        markdown(points)
+    );
     write_atomic(&dir.join(format!("{stem}.md")), md.as_bytes()).map_err(io)?;
     let mut csv = String::from("n_demo,pairs,episodes,successes,success_pct,decoder_contact_mm,measured_contact_mm,finetune_steps,finetune_s\n");
     for p in points {

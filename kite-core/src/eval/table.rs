@@ -37,11 +37,8 @@ pub const TABLE1: [(&str, &str, &str); 9] = [
 ];
 
 /// The sanity ceilings: each source as its own target.
-pub const SELF_CELLS: [(&str, &str, &str); 3] = [
-    ("cube_pick", "robotiq_2f85", "robotiq_2f85"),
-    ("keyboard_press", "wuji", "wuji"),
-    ("bottle_pump", "wuji", "wuji"),
-];
+pub const SELF_CELLS: [(&str, &str, &str); 3] =
+    [("cube_pick", "robotiq_2f85", "robotiq_2f85"), ("keyboard_press", "wuji", "wuji"), ("bottle_pump", "wuji", "wuji")];
 
 pub fn cells(list: &[(&str, &str, &str)]) -> Vec<Cell> {
     list.iter().map(|(t, s, g)| Cell::new(t, s, g)).collect()
@@ -276,9 +273,11 @@ pub fn ladder_table_markdown(ladders: &[Vec<CellResult>]) -> String {
     let _ = writeln!(s, "|---|---|{}---|", "---|".repeat(LADDER_MODES.len()));
     for rows in ladders {
         let Some(first) = rows.first() else { continue };
-        let rungs: Vec<String> = LADDER_MODES.iter().map(|m| rows.iter().find(|r| r.mode == *m).map(|r| format!("{:.0}%", r.success_pct())).unwrap_or_else(|| "-".into())).collect();
+        let rungs: Vec<String> =
+            LADDER_MODES.iter().map(|m| rows.iter().find(|r| r.mode == *m).map(|r| format!("{:.0}%", r.success_pct())).unwrap_or_else(|| "-".into())).collect();
         let paper = paper_for("oracle", first).map(|p| format!("{p:.0}%")).unwrap_or_else(|| "-".into());
-        let _ = writeln!(s, "| {} | {} -> {} | {} | {paper} |", short_task(&first.task), short_body(&first.source), short_body(&first.target), rungs.join(" | "));
+        let _ =
+            writeln!(s, "| {} | {} -> {} | {} | {paper} |", short_task(&first.task), short_body(&first.source), short_body(&first.target), rungs.join(" | "));
     }
     s
 }

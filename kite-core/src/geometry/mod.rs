@@ -21,7 +21,12 @@ pub const FACING_NORMAL_DEG: f64 = 30.0;
 /// The nearest of the points `xs` to `c` whose normal `ns` faces `cn` (within
 /// [`FACING_NORMAL_DEG`]; `ns` unit, `cn` any length): its index and distance;
 /// None when no point faces it.
-pub fn nearest_facing(xs: &[nalgebra::Point3<f64>], ns: &[nalgebra::Vector3<f64>], c: &nalgebra::Point3<f64>, cn: &nalgebra::Vector3<f64>) -> Option<(usize, f64)> {
+pub fn nearest_facing(
+    xs: &[nalgebra::Point3<f64>],
+    ns: &[nalgebra::Vector3<f64>],
+    c: &nalgebra::Point3<f64>,
+    cn: &nalgebra::Vector3<f64>,
+) -> Option<(usize, f64)> {
     let cos = FACING_NORMAL_DEG.to_radians().cos();
     let cn = cn / cn.norm().max(1e-12);
     xs.iter()

@@ -55,10 +55,14 @@ pub fn template_pictures(body: &Embodiment, template: &Template, tokens: &BodyTo
     let mcap_path = dir.join("template.mcap");
     let mut w = crate::viz::mcap::McapWriter::create(&mcap_path).map_err(viz_err)?;
     let pts: Vec<[f32; 3]> = template.canonical_positions.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
-    let cols: Vec<[u8; 4]> = template.points.iter().map(|p| {
-        let c = colours[p.link];
-        [c[0], c[1], c[2], 255]
-    }).collect();
+    let cols: Vec<[u8; 4]> = template
+        .points
+        .iter()
+        .map(|p| {
+            let c = colours[p.link];
+            [c[0], c[1], c[2], 255]
+        })
+        .collect();
     w.point_cloud("/template/points", 0, "world", &pts, Some(&cols)).map_err(viz_err)?;
     let segs: Vec<([f32; 3], [f32; 3])> = template
         .canonical_positions

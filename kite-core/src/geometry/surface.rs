@@ -42,11 +42,7 @@ pub fn sample<R: Rng + ?Sized>(shape: &Shape, rng: &mut R) -> (Point3<f64>, Unit
                 u -= 2.0 * a;
             }
             let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
-            let mut p = Vector3::new(
-                (2.0 * rng.random::<f64>() - 1.0) * h.x,
-                (2.0 * rng.random::<f64>() - 1.0) * h.y,
-                (2.0 * rng.random::<f64>() - 1.0) * h.z,
-            );
+            let mut p = Vector3::new((2.0 * rng.random::<f64>() - 1.0) * h.x, (2.0 * rng.random::<f64>() - 1.0) * h.y, (2.0 * rng.random::<f64>() - 1.0) * h.z);
             p[axis] = sign * h[axis];
             let mut n = Vector3::zeros();
             n[axis] = sign;
@@ -250,10 +246,7 @@ impl SurfaceProbe {
         if self.skinned {
             return skinned_points.iter().map(|x| (x - p).norm()).fold(f64::INFINITY, f64::min);
         }
-        self.shapes
-            .iter()
-            .map(|(l, origin, q)| q.distance_to_surface(&((poses[*l] * origin).inverse() * p)))
-            .fold(f64::INFINITY, f64::min)
+        self.shapes.iter().map(|(l, origin, q)| q.distance_to_surface(&((poses[*l] * origin).inverse() * p))).fold(f64::INFINITY, f64::min)
     }
 
     pub fn is_skinned(&self) -> bool {

@@ -121,13 +121,7 @@ impl Template {
                         let (world, normal) = skin_point(&mesh.vertices, &binding);
                         let link = dominant_link(model, &vs);
                         let inv = poses[link].inverse();
-                        Candidate {
-                            link,
-                            local_position: (inv * world).coords,
-                            local_normal: inv.rotation * normal,
-                            world,
-                            skin: Some(binding),
-                        }
+                        Candidate { link, local_position: (inv * world).coords, local_normal: inv.rotation * normal, world, skin: Some(binding) }
                     })
                     .collect::<Vec<_>>()
             }
@@ -351,11 +345,7 @@ impl Template {
     pub fn load_or_build(body: &Embodiment, cache_dir: &Path) -> Result<(Template, bool), GeometryError> {
         let n = body.spec.template.points;
         let seed = body.spec.template.seed;
-        let path = cache_dir.join("templates").join(format!(
-            "{}-{}-r{n}-s{seed}-v{TEMPLATE_FORMAT}.safetensors",
-            body.model.name,
-            &body.content_hash[..16]
-        ));
+        let path = cache_dir.join("templates").join(format!("{}-{}-r{n}-s{seed}-v{TEMPLATE_FORMAT}.safetensors", body.model.name, &body.content_hash[..16]));
         if path.exists() {
             if let Ok(t) = Template::load(&path, body) {
                 if t.len() == n {
@@ -438,14 +428,21 @@ fn rigid_candidates(body: &Embodiment, poses: &[Pose64], n: usize, rng: &mut Cha
             file: body.path.clone(),
             detail: format!(
                 "no contact-capable link has collision or visual geometry (contact links: {}); add geometry or set `contact.links`",
-                if body.contact_links.is_empty() { "none".to_string() } else { body.contact_links.iter().map(|&l| model.links[l].name.clone()).collect::<Vec<_>>().join(", ") }
+                if body.contact_links.is_empty() {
+                    "none".to_string()
+                } else {
+                    body.contact_links.iter().map(|&l| model.links[l].name.clone()).collect::<Vec<_>>().join(", ")
+                }
             ),
         });
     }
-    let cdf: Vec<f64> = sources.iter().scan(0.0, |acc, s| {
-        *acc += s.1;
-        Some(*acc)
-    }).collect();
+    let cdf: Vec<f64> = sources
+        .iter()
+        .scan(0.0, |acc, s| {
+            *acc += s.1;
+            Some(*acc)
+        })
+        .collect();
     let mut out = Vec::with_capacity(n);
     for _ in 0..n {
         let u = rand::Rng::random::<f64>(rng) * total;
@@ -457,9 +454,7 @@ fn rigid_candidates(body: &Embodiment, poses: &[Pose64], n: usize, rng: &mut Cha
         let local_normal = g.origin.rotation * nrm.into_inner();
         let world = poses[link] * Point3::from(local_position);
         let buried = solids.iter().enumerate().any(|(j, s)| {
-            j != si
-                && (world - s.centre).norm() <= s.radius + BURIED_MARGIN_M
-                && s.query.contains_deeper_than(&(s.world_to_geom * world), BURIED_MARGIN_M)
+            j != si && (world - s.centre).norm() <= s.radius + BURIED_MARGIN_M && s.query.contains_deeper_than(&(s.world_to_geom * world), BURIED_MARGIN_M)
         });
         if !buried {
             out.push(Candidate { link, local_position, local_normal, world, skin: None });
@@ -523,14 +518,6 @@ pub fn nearest_neighbour_distances(points: &[Point3<f64>]) -> Vec<f64> {
     points
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            points
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, q)| (q - p).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
-        })
+        .map(|(i, p)| points.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, q)| (q - p).norm_squared()).fold(f64::INFINITY, f64::min).sqrt())
         .collect()
 }

@@ -42,10 +42,7 @@ fn frame(normal: &Vector3<f64>, hint: &Vector3<f64>, fallback: &Vector3<f64>) ->
 impl BodyTokens {
     pub fn choose(template: &Template, count: usize) -> BodyTokens {
         let indices = farthest_point_sampling(&template.canonical_positions, count, &[0]);
-        let local_frames = indices
-            .iter()
-            .map(|&i| frame(&template.points[i].local_normal, &Vector3::x(), &Vector3::y()))
-            .collect();
+        let local_frames = indices.iter().map(|&i| frame(&template.points[i].local_normal, &Vector3::x(), &Vector3::y())).collect();
         BodyTokens { indices, local_frames }
     }
 

@@ -303,7 +303,11 @@ impl<'a> BodyData<'a> {
             for o in 0..od {
                 let col = Vector3::new(j[(3 * i, o)], j[(3 * i + 1, o)], j[(3 * i + 2, o)]);
                 // dt in the world frame = R0 dt_base, so that column becomes R0^T I R0 = I in the base frame.
-                let base = if self.coding.floating && o < 3 { Vector3::new(f64::from(u8::from(o == 0)), f64::from(u8::from(o == 1)), f64::from(u8::from(o == 2))) } else { rt * col };
+                let base = if self.coding.floating && o < 3 {
+                    Vector3::new(f64::from(u8::from(o == 0)), f64::from(u8::from(o == 1)), f64::from(u8::from(o == 2)))
+                } else {
+                    rt * col
+                };
                 for k in 0..3 {
                     out.jacobian[(3 * i + k) * od + o] = (base[k] * self.coding.unit[o] / SD_TRANSLATION_M) as f32;
                 }

@@ -102,7 +102,12 @@ pub fn decode_batch(model: &LatentModel, body: usize, data: &BodyData, batch: &B
     if r.iterations == 0 {
         return batch.examples.iter().enumerate().map(decoded).collect();
     }
-    batch.examples.par_iter().enumerate().map(|(i, e)| super::refine::refine(data, &super::refine::anchor_targets(&zv[i * zd..(i + 1) * zd], na), &decoded((i, e)), &r)).collect()
+    batch
+        .examples
+        .par_iter()
+        .enumerate()
+        .map(|(i, e)| super::refine::refine(data, &super::refine::anchor_targets(&zv[i * zd..(i + 1) * zd], na), &decoded((i, e)), &r))
+        .collect()
 }
 
 /// Encodes contact sets (world frame: position, normal) into z.
@@ -175,7 +180,15 @@ pub fn evaluate(model: &LatentModel, index: usize, data: &BodyData, n: usize, n_
 
 /// q <- g(z, q), `applications` times, from `starts` (one q per example; the
 /// examples' own q_init when None).
-pub fn decode_iterated(model: &LatentModel, index: usize, data: &BodyData, examples: &[Example], starts: Option<&[Vec<f64>]>, applications: usize, device: &Device) -> Vec<Vec<f64>> {
+pub fn decode_iterated(
+    model: &LatentModel,
+    index: usize,
+    data: &BodyData,
+    examples: &[Example],
+    starts: Option<&[Vec<f64>]>,
+    applications: usize,
+    device: &Device,
+) -> Vec<Vec<f64>> {
     const CHUNK: usize = 256;
     let mut qs: Option<Vec<Vec<f64>>> = starts.map(<[_]>::to_vec);
     for _ in 0..applications {
@@ -199,7 +212,15 @@ pub fn held_out_seed(data: &BodyData) -> u64 {
 
 /// Evaluates body `index` on given examples; IK on the first `n_ik`; the
 /// iterated decoder with `iterations` applications.
-pub fn evaluate_examples(model: &LatentModel, index: usize, data: &BodyData, examples: Vec<Example>, n_ik: usize, iterations: usize, device: &Device) -> BodyEval {
+pub fn evaluate_examples(
+    model: &LatentModel,
+    index: usize,
+    data: &BodyData,
+    examples: Vec<Example>,
+    n_ik: usize,
+    iterations: usize,
+    device: &Device,
+) -> BodyEval {
     let n = examples.len();
     let t = Instant::now();
     let qs = decode_iterated(model, index, data, &examples, None, 1, device);

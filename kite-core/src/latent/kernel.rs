@@ -432,7 +432,7 @@ impl DecoderKernel {
             row[na] = self.null_logit;
             softmax(row);
         }
-                // Per-anchor assignment over the tokens (kinematic step only).
+        // Per-anchor assignment over the tokens (kinematic step only).
         let assign = (self.assignment_weight > 0.0).then(|| {
             let mut v = vec![0.0f32; t * na];
             let mut column = vec![0.0f32; t];

@@ -35,8 +35,7 @@
 
 use burn::module::{Module, Param};
 use burn::nn::transformer::{
-    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder, TransformerEncoderConfig,
-    TransformerEncoderInput,
+    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
 };
 use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::softmax;
@@ -325,7 +324,11 @@ impl ModelConfig {
         if !(self.refine_radius_m > 0.0 && self.refine_radius_m.is_finite()) {
             return Err(format!("model.refine_radius_m must be a positive length in metres, got {}", self.refine_radius_m));
         }
-        for (field, v) in [("refine_normal_cost_m", self.refine_normal_cost_m), ("refine_normal_weight_m", self.refine_normal_weight_m), ("refine_press_m", self.refine_press_m)] {
+        for (field, v) in [
+            ("refine_normal_cost_m", self.refine_normal_cost_m),
+            ("refine_normal_weight_m", self.refine_normal_weight_m),
+            ("refine_press_m", self.refine_press_m),
+        ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("model.{field} must be a length in metres, 0 or more, got {v}"));
             }
@@ -338,7 +341,13 @@ impl ModelConfig {
 
     /// The contact refinement's settings.
     pub fn refinement(&self) -> super::refine::Refinement {
-        super::refine::Refinement { iterations: self.refine_iterations, radius_m: self.refine_radius_m, normal_cost_m: self.refine_normal_cost_m, normal_weight_m: self.refine_normal_weight_m, press_m: self.refine_press_m }
+        super::refine::Refinement {
+            iterations: self.refine_iterations,
+            radius_m: self.refine_radius_m,
+            normal_cost_m: self.refine_normal_cost_m,
+            normal_weight_m: self.refine_normal_weight_m,
+            press_m: self.refine_press_m,
+        }
     }
 
     /// Anchors carried by z: queries x anchors_per_query.
@@ -362,10 +371,7 @@ impl ModelConfig {
             pointer_norm: LayerNormConfig::new(d).init(device),
             pointer: LinearConfig::new(d, self.anchor_count()).init(device),
             readout: Param::from_tensor(Tensor::random([1, self.readout_tokens, d], burn::tensor::Distribution::Normal(0.0, 0.02), device)),
-            layers: TransformerEncoderConfig::new(d, self.d_ff, self.heads, self.encoder_layers)
-                .with_dropout(0.0)
-                .with_norm_first(true)
-                .init(device),
+            layers: TransformerEncoderConfig::new(d, self.d_ff, self.heads, self.encoder_layers).with_dropout(0.0).with_norm_first(true).init(device),
             norm: LayerNormConfig::new(d).init(device),
             out: LinearConfig::new(d, self.feature_dim() / self.readout_tokens).init(device),
         }
@@ -425,10 +431,7 @@ impl ModelConfig {
             // step; zero at start, so training begins from the plain geometric step.
             step_refine: LinearConfig::new(d, 4).with_initializer(burn::nn::Initializer::Zeros).init(device),
             token_embed: LinearConfig::new(TOKEN_FEATURES + 6 * self.fourier_octaves, d).init(device),
-            cross: TransformerDecoderConfig::new(d, self.d_ff, self.heads, self.decoder_layers)
-                .with_dropout(0.0)
-                .with_norm_first(true)
-                .init(device),
+            cross: TransformerDecoderConfig::new(d, self.d_ff, self.heads, self.decoder_layers).with_dropout(0.0).with_norm_first(true).init(device),
             mlp_in: LinearConfig::new((self.queries + 1) * d, self.d_ff).init(device),
             mlp_hidden: LinearConfig::new(self.d_ff, d).init(device),
             act: Gelu::new(),
@@ -443,9 +446,7 @@ impl ModelConfig {
         BodyHead {
             q_in: LinearConfig::new(shape.dof, self.d_model).init(device),
             // Start from "do nothing": the residual heads begin at zero.
-            q_out: LinearConfig::new(self.d_model, shape.out_dim)
-                .with_initializer(burn::nn::Initializer::Zeros)
-                .init(device),
+            q_out: LinearConfig::new(self.d_model, shape.out_dim).with_initializer(burn::nn::Initializer::Zeros).init(device),
         }
     }
 
@@ -600,8 +601,8 @@ impl SharedDecoder {
         let d = rhs_disp.reshape([b, t * 3, 1]);
         let lambda = self.log_damping.val().exp().reshape([1, 1]);
         let jt = jac.clone().swap_dims(1, 2); // [B, od, 3T]
-        // J^T M J once ([B, od, od]; od is at most the body's DOF), so that each
-        // iteration is one small matmul instead of two over the 3T token rows.
+                                              // J^T M J once ([B, od, od]; od is at most the body's DOF), so that each
+                                              // iteration is one small matmul instead of two over the 3T token rows.
         let normal = jt.clone().matmul(jac * m3.expand([b, t * 3, od]));
         let apply = |v: Tensor<2>| -> Tensor<2> {
             // (J^T M J + lambda) v for v [B, od]

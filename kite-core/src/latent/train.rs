@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Bool, Device, Tensor, TensorData};
 use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::data::{Batch, BodyData, DecoderInputs};
@@ -124,9 +124,7 @@ impl Checkpoint {
             return Err(LatentError::Checkpoint(format!("{}: corrupted (not a valid safetensors file)", p.display())));
         }
         let mut store = SafetensorsStore::from_bytes(Some(bytes)).allow_partial(allow_missing_heads);
-        let res = model
-            .load_from(&mut store)
-            .map_err(|e| LatentError::Checkpoint(format!("{}: cannot load the weights: {e}", p.display())))?;
+        let res = model.load_from(&mut store).map_err(|e| LatentError::Checkpoint(format!("{}: cannot load the weights: {e}", p.display())))?;
         if !res.errors.is_empty() {
             return Err(LatentError::Checkpoint(format!("{}: {} tensor(s) do not fit this model (first: {:?})", p.display(), res.errors.len(), res.errors[0])));
         }
@@ -192,16 +190,13 @@ pub fn family_members(data: &[BodyData]) -> Vec<FamilyMember> {
 /// `embodiments/<name>.yaml` (a body an extension added).
 pub fn checkpoint_family_paths(info: &CheckpointInfo, recipe_dir: &Path) -> Vec<PathBuf> {
     // Each recipe entry is loaded once, for its body's name.
-    let named: Vec<(String, PathBuf)> = info
-        .recipe
-        .family
-        .iter()
-        .map(|f| recipe_dir.join(f))
-        .filter_map(|p| crate::embodiment::Embodiment::load(&p).ok().map(|b| (b.model.name, p)))
-        .collect();
+    let named: Vec<(String, PathBuf)> =
+        info.recipe.family.iter().map(|f| recipe_dir.join(f)).filter_map(|p| crate::embodiment::Embodiment::load(&p).ok().map(|b| (b.model.name, p))).collect();
     info.family
         .iter()
-        .map(|m| named.iter().find(|(n, _)| *n == m.name).map(|(_, p)| p.clone()).unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name))))
+        .map(|m| {
+            named.iter().find(|(n, _)| *n == m.name).map(|(_, p)| p.clone()).unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)))
+        })
         .collect()
 }
 
@@ -236,7 +231,13 @@ pub fn check_family(dir: &Path, info: &CheckpointInfo, family: &[FamilyMember], 
                 )))
             }
             Some(f) if f.tokens != m.tokens => {
-                return Err(LatentError::Checkpoint(format!("{}: body `{}` has {} body tokens here, {} in the checkpoint", dir.display(), m.name, f.tokens, m.tokens)))
+                return Err(LatentError::Checkpoint(format!(
+                    "{}: body `{}` has {} body tokens here, {} in the checkpoint",
+                    dir.display(),
+                    m.name,
+                    f.tokens,
+                    m.tokens
+                )))
             }
             _ => {}
         }
@@ -248,20 +249,12 @@ pub fn check_family(dir: &Path, info: &CheckpointInfo, family: &[FamilyMember], 
 }
 
 /// Trains the family; writes checkpoints and `metrics.jsonl` into `out`.
-pub fn train(
-    data: &[BodyData],
-    recipe: &Recipe,
-    out: &Path,
-    start: Start,
-    progress: &dyn Fn(Progress),
-) -> Result<(LatentModel, TrainSummary), LatentError> {
+pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progress: &dyn Fn(Progress)) -> Result<(LatentModel, TrainSummary), LatentError> {
     let dev = device(recipe.device)?.autodiff();
     let family = family_members(data);
     let shapes: Vec<_> = data.iter().map(|d| d.head_shape()).collect();
     let mut model = recipe.model.init_seeded(&shapes, recipe.seed, &dev).with_stable_ids();
-    let mut optimizer = AdamConfig::new()
-        .with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(recipe.train.weight_decay as f32)))
-        .init();
+    let mut optimizer = AdamConfig::new().with_weight_decay(Some(burn::optim::decay::WeightDecayConfig::new(recipe.train.weight_decay as f32))).init();
     let mut first_step = 0u64;
     let mut resumed_from = None;
     std::fs::create_dir_all(out).map_err(|e| LatentError::Checkpoint(format!("{}: cannot create: {e}", out.display())))?;
@@ -389,9 +382,5 @@ pub(crate) fn truncate_metrics(path: &Path, step: u64) {
 
 /// Reads `metrics.jsonl`.
 pub fn read_metrics(path: &Path) -> Vec<MetricsLine> {
-    std::fs::read_to_string(path)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
+    std::fs::read_to_string(path).unwrap_or_default().lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
 }

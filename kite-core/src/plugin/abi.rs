@@ -118,7 +118,13 @@ pub unsafe fn write_str(s: &str, buf: *mut u8, cap: usize, len: *mut usize) -> S
         *len = b.len();
     }
     if buf.is_null() || cap < b.len() + 1 {
-        return if buf.is_null() && cap == 0 { STATUS_BUFFER_TOO_SMALL } else if buf.is_null() { STATUS_INVALID_ARGUMENT } else { STATUS_BUFFER_TOO_SMALL };
+        return if buf.is_null() && cap == 0 {
+            STATUS_BUFFER_TOO_SMALL
+        } else if buf.is_null() {
+            STATUS_INVALID_ARGUMENT
+        } else {
+            STATUS_BUFFER_TOO_SMALL
+        };
     }
     std::ptr::copy_nonoverlapping(b.as_ptr(), buf, b.len());
     *buf.add(b.len()) = 0;

@@ -153,8 +153,11 @@ impl Bundle {
             tensors.push((format!("file:{p}"), Tensor::u8(vec![b.len()], b)));
         }
         let meta = serde_json::to_string(&self.meta).expect("metadata serialises");
-        safetensors_bytes(tensors.iter().map(|(n, t)| (n.as_str(), Tensor { dtype: t.dtype, shape: t.shape.clone(), data: Cow::Borrowed(&t.data[..]) })).collect(), &meta)
-            .map_err(PluginError::Invalid)
+        safetensors_bytes(
+            tensors.iter().map(|(n, t)| (n.as_str(), Tensor { dtype: t.dtype, shape: t.shape.clone(), data: Cow::Borrowed(&t.data[..]) })).collect(),
+            &meta,
+        )
+        .map_err(PluginError::Invalid)
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Bundle, PluginError> {

@@ -42,10 +42,8 @@ impl Plugin {
         let lib = unsafe { libloading::Library::new(path) }.map_err(|e| bad(path, format!("cannot be loaded as a shared library: {e}")))?;
         // SAFETY: the symbol's type is the ABI's entry function; checked by name only,
         // so the table's header is verified before any other field is read.
-        let entry: EntryFn = unsafe {
-            *lib.get::<EntryFn>(ENTRY_SYMBOL)
-                .map_err(|_| bad(path, "missing symbol `kite_plugin_entry`: not a KITE decoder plugin"))?
-        };
+        let entry: EntryFn =
+            unsafe { *lib.get::<EntryFn>(ENTRY_SYMBOL).map_err(|_| bad(path, "missing symbol `kite_plugin_entry`: not a KITE decoder plugin"))? };
         // SAFETY: calling the plugin's entry (no arguments; returns a static table pointer).
         let api = unsafe { entry() };
         if api.is_null() {
@@ -59,11 +57,17 @@ impl Plugin {
         if header.abi_version != ABI_VERSION {
             return Err(bad(
                 path,
-                format!("plugin ABI version {}; this runtime speaks version {ABI_VERSION}. Emit the plugin again with this KITE (`kite onboard`)", header.abi_version),
+                format!(
+                    "plugin ABI version {}; this runtime speaks version {ABI_VERSION}. Emit the plugin again with this KITE (`kite onboard`)",
+                    header.abi_version
+                ),
             ));
         }
         if (header.struct_size as usize) < std::mem::size_of::<KitePluginApi>() {
-            return Err(bad(path, format!("plugin ABI table is {} bytes; version {ABI_VERSION} needs {}", header.struct_size, std::mem::size_of::<KitePluginApi>())));
+            return Err(bad(
+                path,
+                format!("plugin ABI table is {} bytes; version {ABI_VERSION} needs {}", header.struct_size, std::mem::size_of::<KitePluginApi>()),
+            ));
         }
         // SAFETY: header checked; the table is static in the loaded library.
         let t = unsafe { &*api };
@@ -105,12 +109,14 @@ impl Plugin {
 
     /// A metadata string through the ABI.
     pub fn string(&self, key: u32) -> Result<String, PluginError> {
-        read_string(|b, c, l| unsafe { (self.api().string)(self.handle, key, b, c, l) }).map_err(|st| bad(&self.path, format!("string {key}: {}", status_name(st))))
+        read_string(|b, c, l| unsafe { (self.api().string)(self.handle, key, b, c, l) })
+            .map_err(|st| bad(&self.path, format!("string {key}: {}", status_name(st))))
     }
 
     /// Name of configuration slot `slot` through the ABI.
     pub fn slot_name(&self, slot: usize) -> Result<String, PluginError> {
-        read_string(|b, c, l| unsafe { (self.api().slot_name)(self.handle, slot as u32, b, c, l) }).map_err(|st| bad(&self.path, format!("slot {slot}: {}", status_name(st))))
+        read_string(|b, c, l| unsafe { (self.api().slot_name)(self.handle, slot as u32, b, c, l) })
+            .map_err(|st| bad(&self.path, format!("slot {slot}: {}", status_name(st))))
     }
 
     /// Limits of configuration slot `slot` through the ABI.
@@ -124,7 +130,10 @@ impl Plugin {
     /// Refuses a plugin that was not built for `body` (by name and content hash).
     pub fn expect_body(&self, body: &Embodiment) -> Result<(), PluginError> {
         if self.meta().body != body.model.name {
-            return Err(bad(&self.path, format!("this plugin decodes for body `{}`, but the runtime drives `{}` ({})", self.meta().body, body.model.name, body.path.display())));
+            return Err(bad(
+                &self.path,
+                format!("this plugin decodes for body `{}`, but the runtime drives `{}` ({})", self.meta().body, body.model.name, body.path.display()),
+            ));
         }
         if self.meta().content_hash != body.content_hash {
             return Err(bad(
@@ -189,4 +198,3 @@ fn read_string(mut f: impl FnMut(*mut u8, usize, *mut usize) -> Status) -> Resul
         }
     }
 }
-

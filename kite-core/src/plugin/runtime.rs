@@ -118,7 +118,15 @@ impl RuntimeDecoder {
                 .enumerate()
                 .map(|(s, slot)| SlotMeta {
                     name: slot.name.clone(),
-                    kind: if slot.joint.is_none() { if s < 3 { "base translation (m)".into() } else { "base rotation (6D)".into() } } else { "joint".into() },
+                    kind: if slot.joint.is_none() {
+                        if s < 3 {
+                            "base translation (m)".into()
+                        } else {
+                            "base rotation (6D)".into()
+                        }
+                    } else {
+                        "joint".into()
+                    },
                     lower: slot.lower.is_finite().then_some(slot.lower),
                     upper: slot.upper.is_finite().then_some(slot.upper),
                 })
@@ -154,7 +162,8 @@ impl RuntimeDecoder {
     /// checked against the recorded content hash), then removed.
     pub fn from_bundle(bundle: Bundle) -> Result<RuntimeDecoder, PluginError> {
         let tmp = tempfile::tempdir().map_err(err)?;
-        let inside = |rel: &Path| !rel.is_absolute() && !rel.components().any(|c| matches!(c, std::path::Component::ParentDir | std::path::Component::Prefix(_)));
+        let inside =
+            |rel: &Path| !rel.is_absolute() && !rel.components().any(|c| matches!(c, std::path::Component::ParentDir | std::path::Component::Prefix(_)));
         if !inside(Path::new(&bundle.meta.yaml)) {
             return Err(err(format!("plugin payload: the body YAML path `{}` leaves the bundle", bundle.meta.yaml)));
         }
@@ -174,7 +183,11 @@ impl RuntimeDecoder {
         }
         let body = Embodiment::load(tmp.path().join(&bundle.meta.yaml)).map_err(|e| err(format!("plugin payload: the body does not load: {e}")))?;
         if body.content_hash != bundle.meta.content_hash {
-            return Err(err(format!("plugin payload: body content hash {} differs from the recorded {}", short(&body.content_hash), short(&bundle.meta.content_hash))));
+            return Err(err(format!(
+                "plugin payload: body content hash {} differs from the recorded {}",
+                short(&body.content_hash),
+                short(&bundle.meta.content_hash)
+            )));
         }
         if bundle.meta.slots.len() != body.model.dof() {
             return Err(err(format!("plugin payload: {} slots recorded, the body has {}", bundle.meta.slots.len(), body.model.dof())));
@@ -209,7 +222,6 @@ impl RuntimeDecoder {
         self.data.body
     }
 
-
     pub fn body_data(&self) -> &BodyData<'_> {
         &self.data
     }
@@ -237,8 +249,12 @@ impl RuntimeDecoder {
         &self.kernel
     }
 
-
-    fn decode_with(&self, z: &[f32], q_init: &[f64], network: &dyn Fn(&crate::latent::data::DecoderInputs) -> Result<Vec<f32>, PluginError>) -> Result<Vec<f64>, PluginError> {
+    fn decode_with(
+        &self,
+        z: &[f32],
+        q_init: &[f64],
+        network: &dyn Fn(&crate::latent::data::DecoderInputs) -> Result<Vec<f32>, PluginError>,
+    ) -> Result<Vec<f64>, PluginError> {
         if z.len() != self.z_dim() {
             return Err(err(format!("z has {} values; this decoder's latent space has {}", z.len(), self.z_dim())));
         }
@@ -265,7 +281,13 @@ impl RuntimeDecoder {
         if pred.iter().any(|v| !v.is_finite()) {
             return Err(err("the decoder produced a non-finite value"));
         }
-        Ok(crate::latent::refine::refine_decoded(&self.data, &self.model.decoder.refinement(), self.model.decoder.anchor_count(), z, self.data.coding.apply(q_init, &pred)))
+        Ok(crate::latent::refine::refine_decoded(
+            &self.data,
+            &self.model.decoder.refinement(),
+            self.model.decoder.anchor_count(),
+            z,
+            self.data.coding.apply(q_init, &pred),
+        ))
     }
 
     /// z = psi(contacts): 1 to 6 contacts (world position, unit normal).

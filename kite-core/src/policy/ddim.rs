@@ -21,9 +21,7 @@ fn alpha_bar(t: f64) -> f64 {
 /// beta_i = min(1 - alpha_bar((i+1)/T) / alpha_bar(i/T), MAX_BETA) for i < T.
 pub fn squaredcos_cap_v2_betas(num_train_timesteps: usize) -> Vec<f64> {
     let n = num_train_timesteps as f64;
-    (0..num_train_timesteps)
-        .map(|i| (1.0 - alpha_bar((i + 1) as f64 / n) / alpha_bar(i as f64 / n)).min(MAX_BETA))
-        .collect()
+    (0..num_train_timesteps).map(|i| (1.0 - alpha_bar((i + 1) as f64 / n) / alpha_bar(i as f64 / n)).min(MAX_BETA)).collect()
 }
 
 #[derive(Debug, Clone)]
@@ -104,13 +102,7 @@ mod tests {
     use burn::tensor::{Device, TensorData};
 
     fn config(prediction_type: PredictionType) -> DiffusionConfig {
-        DiffusionConfig {
-            num_train_timesteps: 50,
-            num_inference_steps: 10,
-            beta_schedule: BetaSchedule::SquaredcosCapV2,
-            prediction_type,
-            clip_sample: true,
-        }
+        DiffusionConfig { num_train_timesteps: 50, num_inference_steps: 10, beta_schedule: BetaSchedule::SquaredcosCapV2, prediction_type, clip_sample: true }
     }
 
     #[test]

@@ -96,11 +96,7 @@ pub enum PolicyError {
 impl PolicyMeta {
     pub fn validate(&self) -> Result<(), PolicyError> {
         if !TARGET_KINDS.contains(&self.target_kind.as_str()) {
-            return Err(PolicyError::Data(format!(
-                "PolicyMeta.target_kind is `{}`; expected one of {}",
-                self.target_kind,
-                TARGET_KINDS.join(", ")
-            )));
+            return Err(PolicyError::Data(format!("PolicyMeta.target_kind is `{}`; expected one of {}", self.target_kind, TARGET_KINDS.join(", "))));
         }
         if self.target_dim == 0 {
             return Err(PolicyError::Data("PolicyMeta.target_dim must be at least 1".into()));

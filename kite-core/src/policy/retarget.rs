@@ -62,7 +62,8 @@ pub struct RetargetInfo {
 impl RetargetInfo {
     pub fn load(dir: &Path) -> Result<RetargetInfo, PolicyError> {
         let p = dir.join(RETARGET_FILE);
-        let text = std::fs::read_to_string(&p).map_err(|e| PolicyError::Checkpoint(format!("{}: cannot read ({e}); is this a `kite retarget-policy` checkpoint?", p.display())))?;
+        let text = std::fs::read_to_string(&p)
+            .map_err(|e| PolicyError::Checkpoint(format!("{}: cannot read ({e}); is this a `kite retarget-policy` checkpoint?", p.display())))?;
         let info: RetargetInfo = serde_json::from_str(&text).map_err(|e| PolicyError::Checkpoint(format!("{}: {e}", p.display())))?;
         if info.format != RETARGET_FORMAT {
             return Err(PolicyError::Checkpoint(format!("{}: format {}; this KITE reads {RETARGET_FORMAT}", p.display(), info.format)));
@@ -95,14 +96,24 @@ pub fn retarget_policy(o: &RetargetOptions<'_>, progress: RetargetProgress<'_>) 
     let task_name = crate::sim::Task::load(o.task_path).map_err(|e| data(e.to_string()))?.name().to_string();
     let slots = match o.target_kind {
         "latent" => None,
-        "contact-slots" => Some(ablation_slots(&task_name).ok_or_else(|| data(format!("task `{task_name}` has no w/o-Latent slot count (appendix B.2 names cube_pick, keyboard_press, bottle_pump)")))?),
+        "contact-slots" => Some(
+            ablation_slots(&task_name)
+                .ok_or_else(|| data(format!("task `{task_name}` has no w/o-Latent slot count (appendix B.2 names cube_pick, keyboard_press, bottle_pump)")))?,
+        ),
         other => return Err(data(format!("target kind `{other}`; expected `latent` or `contact-slots`"))),
     };
-    let labels = label_demos_with(o.demos, o.latent, Some(o.task_path), slots, ContactSource::default(), crate::contact::SlotRule::default(), &mut |d, t| progress("labelling", d, t, f32::NAN)).map_err(|e| data(e.to_string()))?;
+    let labels = label_demos_with(o.demos, o.latent, Some(o.task_path), slots, ContactSource::default(), crate::contact::SlotRule::default(), &mut |d, t| {
+        progress("labelling", d, t, f32::NAN)
+    })
+    .map_err(|e| data(e.to_string()))?;
     let demos = read_demos(o.demos).map_err(|e| data(e.to_string()))?;
     let mut episodes = Vec::with_capacity(labels.episodes.len());
     for le in &labels.episodes {
-        let de = demos.episodes.iter().find(|d| d.episode == le.meta.episode).ok_or_else(|| data(format!("{}: episode {} vanished", o.demos.display(), le.meta.episode)))?;
+        let de = demos
+            .episodes
+            .iter()
+            .find(|d| d.episode == le.meta.episode)
+            .ok_or_else(|| data(format!("{}: episode {} vanished", o.demos.display(), le.meta.episode)))?;
         let clouds = de.frames.iter().map(|f| f.cloud.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()).collect();
         let targets = match slots {
             None => le.z.clone(),

@@ -34,11 +34,7 @@ pub fn synthetic_episodes(episodes: usize, frames: usize, points: usize, dim: us
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..episodes)
         .map(|_| {
-            let centre = [
-                rng.random_range(-REGION_HALF_M..REGION_HALF_M),
-                rng.random_range(-REGION_HALF_M..REGION_HALF_M),
-                OBJECT_RADIUS_M,
-            ];
+            let centre = [rng.random_range(-REGION_HALF_M..REGION_HALF_M), rng.random_range(-REGION_HALF_M..REGION_HALF_M), OBJECT_RADIUS_M];
             let clouds = (0..frames)
                 .map(|_| {
                     (0..points)

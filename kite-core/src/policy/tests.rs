@@ -221,4 +221,3 @@ fn epochs_set_the_number_of_steps() {
     seen.sort();
     assert_eq!(seen, (0..data.windows.len()).collect::<Vec<_>>(), "an epoch visits every window once");
 }
-

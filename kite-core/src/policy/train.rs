@@ -116,7 +116,14 @@ pub(crate) fn load_weights<M: ModuleSnapshot>(dir: &Path, file: &str, want_sha: 
     let bytes = std::fs::read(&p).map_err(|e| ck(&p, format!("cannot read: {e}")))?;
     let got = sha256_hex(&bytes);
     if got != want_sha {
-        return Err(ck(&p, format!("content hash {} does not match the {} recorded in {INFO_FILE} (corrupt, or from another run)", &got[..12], &want_sha[..want_sha.len().min(12)])));
+        return Err(ck(
+            &p,
+            format!(
+                "content hash {} does not match the {} recorded in {INFO_FILE} (corrupt, or from another run)",
+                &got[..12],
+                &want_sha[..want_sha.len().min(12)]
+            ),
+        ));
     }
     if safetensors::SafeTensors::deserialize(&bytes).is_err() {
         return Err(ck(&p, "corrupted (not a valid safetensors file)"));
@@ -250,9 +257,7 @@ pub(crate) fn run(
             ema = Ema::resume(ema_model, info.ema_step, t.ema.clone());
             let op = out_dir.join(OPTIMIZER_FILE);
             let ob = std::fs::read(&op).map_err(|e| ck(&op, format!("cannot read: {e}")))?;
-            optimizer = optimizer
-                .from_bytes(burn::tensor::Bytes::from_bytes_vec(ob))
-                .map_err(|e| ck(&op, format!("not this run's optimizer state: {e:?}")))?;
+            optimizer = optimizer.from_bytes(burn::tensor::Bytes::from_bytes_vec(ob)).map_err(|e| ck(&op, format!("not this run's optimizer state: {e:?}")))?;
             first = info.step;
             resumed_from = Some(info.step);
             crate::latent::train::truncate_metrics(&metrics_path, info.step);
@@ -352,4 +357,3 @@ fn save(
     let text = serde_json::to_string_pretty(&info).map_err(|e| ck(&p, e))?;
     write_atomic(&p, text.as_bytes()).map_err(|e| ck(&p, format!("cannot write: {e}")))
 }
-

@@ -328,7 +328,11 @@ pub fn run_episode_filtered(
             return Ok(EpisodeOutcome { steps: step, records, stopped: StopCause::SourceExhausted, holds });
         };
         if z.len() != z_dim {
-            return Err(RuntimeError::Dimension(format!("{}, step {step}: an intent of {} values; the decoder's latent space has {z_dim}", source.describe(), z.len())));
+            return Err(RuntimeError::Dimension(format!(
+                "{}, step {step}: an intent of {} values; the decoder's latent space has {z_dim}",
+                source.describe(),
+                z.len()
+            )));
         }
         let held = match z.iter().position(|v| !v.is_finite()) {
             Some(index) => Some(HoldCause::NonFiniteIntent { index }),
@@ -340,7 +344,12 @@ pub fn run_episode_filtered(
                     Some(f) => f.filter(&z, &obs, &q, cmd),
                     None => cmd,
                 } {
-                    cmd if cmd.len() != dim => return Err(RuntimeError::Dimension(format!("step {step}: the command filter returned {} values; the backend's body has {dim} slots", cmd.len()))),
+                    cmd if cmd.len() != dim => {
+                        return Err(RuntimeError::Dimension(format!(
+                            "step {step}: the command filter returned {} values; the backend's body has {dim} slots",
+                            cmd.len()
+                        )))
+                    }
                     cmd => match cmd.iter().position(|v| !v.is_finite()) {
                         Some(slot) => Some(HoldCause::NonFiniteCommand { slot }),
                         None => {
@@ -484,4 +493,3 @@ impl IntentSource for FixedIntent {
         format!("fixed intent ({} values, {} steps)", self.z.len(), self.steps)
     }
 }
-

@@ -112,7 +112,14 @@ pub struct PressSettings {
 
 impl Default for PressSettings {
     fn default() -> Self {
-        PressSettings { depth_m: DEFAULT_PRESS_DEPTH_M, activity_m: DEFAULT_PRESS_ACTIVITY_M, iterations: DEFAULT_PRESS_ITERATIONS, land_m: 0.0, stick: false, stick_on_contact: false }
+        PressSettings {
+            depth_m: DEFAULT_PRESS_DEPTH_M,
+            activity_m: DEFAULT_PRESS_ACTIVITY_M,
+            iterations: DEFAULT_PRESS_ITERATIONS,
+            land_m: 0.0,
+            stick: false,
+            stick_on_contact: false,
+        }
     }
 }
 
@@ -183,7 +190,10 @@ impl<'a> ContactPress<'a> {
     pub fn from_anchors(model: &'a KinematicModel, template: &'a Template, settings: PressSettings, config: &ModelConfig) -> Result<Self, String> {
         settings.check()?;
         if settings.is_on() && config.anchors != AnchorMode::SortedContacts {
-            return Err("the press reads the requested contacts from z's anchors, which this latent space's psi blends (model.anchors: pointer); pass --press-mm 0".into());
+            return Err(
+                "the press reads the requested contacts from z's anchors, which this latent space's psi blends (model.anchors: pointer); pass --press-mm 0"
+                    .into(),
+            );
         }
         let anchors = config.anchor_count();
         Ok(ContactPress::new(model, template, settings, Box::new(move |z: &[f32]| anchor_requests(z, anchors))))
@@ -213,9 +223,16 @@ impl<'a> ContactPress<'a> {
         let active: Vec<&ContactRequest> = requests.iter().filter(|r| self.is_active(r, object_points)).collect();
         if active.is_empty() {
             if tracing::enabled!(tracing::Level::DEBUG) {
-                let nearest = |r: &ContactRequest| object_points.iter().map(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm()).fold(f64::INFINITY, f64::min);
+                let nearest =
+                    |r: &ContactRequest| object_points.iter().map(|y| (Point3::new(y[0], y[1], y[2]) - r.position).norm()).fold(f64::INFINITY, f64::min);
                 let d: Vec<String> = requests.iter().map(|r| format!("{:.3} m at {:?}", nearest(r), r.position.coords.as_slice())).collect();
-                tracing::debug!("press: none of {} requests within {} m of the {} object points (nearest: {})", requests.len(), self.settings.activity_m, object_points.len(), d.join(", "));
+                tracing::debug!(
+                    "press: none of {} requests within {} m of the {} object points (nearest: {})",
+                    requests.len(),
+                    self.settings.activity_m,
+                    object_points.len(),
+                    d.join(", ")
+                );
             }
             return command;
         }
@@ -287,7 +304,11 @@ impl ContactPress<'_> {
                     let measured_match = at_measured(r);
                     let m = measured_match.or_else(|| matching_facing(&xs, &ns, r, self.settings.land_m));
                     let link = m.map(|i| self.model.links[self.template.points[i].link].name.as_str());
-                    tracing::debug!("stick: a new request at {:?} matched body point {m:?} (link {link:?}, at the measured configuration: {})", r.position.coords.as_slice(), measured_match.is_some());
+                    tracing::debug!(
+                        "stick: a new request at {:?} matched body point {m:?} (link {link:?}, at the measured configuration: {})",
+                        r.position.coords.as_slice(),
+                        measured_match.is_some()
+                    );
                     m
                 }),
             };
@@ -325,7 +346,14 @@ impl ContactPress<'_> {
 fn track(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest]) -> Vec<Option<usize>> {
     let candidates: Vec<Vec<(usize, f64)>> = requests
         .iter()
-        .map(|r| previous.iter().enumerate().map(|(pi, (p, _))| (pi, (p - r.position).norm_squared())).filter(|(_, d2)| *d2 <= STICK_TRACK_M * STICK_TRACK_M).collect())
+        .map(|r| {
+            previous
+                .iter()
+                .enumerate()
+                .map(|(pi, (p, _))| (pi, (p - r.position).norm_squared()))
+                .filter(|(_, d2)| *d2 <= STICK_TRACK_M * STICK_TRACK_M)
+                .collect()
+        })
         .collect();
     struct Search<'c> {
         candidates: &'c [Vec<(usize, f64)>],
@@ -351,7 +379,8 @@ fn track(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest]) -> Vec<
         }
         visit(s, ri + 1, paired, cost);
     }
-    let mut search = Search { candidates: &candidates, used: vec![false; previous.len()], current: vec![None; requests.len()], best: (0, 0.0, vec![None; requests.len()]) };
+    let mut search =
+        Search { candidates: &candidates, used: vec![false; previous.len()], current: vec![None; requests.len()], best: (0, 0.0, vec![None; requests.len()]) };
     visit(&mut search, 0, 0, 0.0);
     search.best.2.into_iter().map(|p| p.map(|pi| previous[pi].1)).collect()
 }

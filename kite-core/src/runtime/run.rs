@@ -21,8 +21,8 @@ use std::time::Instant;
 
 use serde_json::json;
 
-use super::wuji::{CloudSource, FileCloud, MountCalibration, NoCamera, PoseSpec, WujiBackend, WujiConfig, WujiStats};
 use super::press::PressSettings;
+use super::wuji::{CloudSource, FileCloud, MountCalibration, NoCamera, PoseSpec, WujiBackend, WujiConfig, WujiStats};
 use super::{Decoder, EpisodeHooks, FixedIntent, IntentSource, RuntimeError, StepRecord, StopCause};
 use crate::embodiment::Embodiment;
 use crate::plugin::loader::Plugin;
@@ -255,14 +255,22 @@ pub fn intent_source_from_args(spec: &IntentSpec, z_dim: usize, max_steps: usize
         IntentSpec::Policy { policy, latent } => {
             let src = super::policy::PolicyIntents::load(policy, latent)?;
             if src.z_dim() != Some(z_dim) {
-                return Err(RuntimeError::Dimension(format!("--policy {}: intents of dim {:?}, the plugin's latent space has {z_dim}", policy.display(), src.z_dim())));
+                return Err(RuntimeError::Dimension(format!(
+                    "--policy {}: intents of dim {:?}, the plugin's latent space has {z_dim}",
+                    policy.display(),
+                    src.z_dim()
+                )));
             }
             Ok(Box::new(src))
         }
         IntentSpec::Intents(p) => {
             let labels = crate::contact::labels::Labels::load(p).map_err(|e| RuntimeError::Config(e.to_string()))?;
             if labels.meta.z_dim != z_dim {
-                return Err(RuntimeError::Dimension(format!("--intents {}: intents of dim {}, the plugin's latent space has {z_dim}", p.display(), labels.meta.z_dim)));
+                return Err(RuntimeError::Dimension(format!(
+                    "--intents {}: intents of dim {}, the plugin's latent space has {z_dim}",
+                    p.display(),
+                    labels.meta.z_dim
+                )));
             }
             Ok(Box::new(super::LabelIntents::new(p.display().to_string(), labels)?))
         }
@@ -314,7 +322,11 @@ impl Press {
     fn new(body: &Embodiment, plugin: &Plugin, settings: PressSettings) -> Result<Press, RuntimeError> {
         settings.check().map_err(|e| RuntimeError::Config(format!("--press-mm / --press-activity-mm / --land-mm: {e}")))?;
         let template = if settings.is_on() {
-            Some(crate::geometry::Template::load_or_build(body, &crate::geometry::default_cache_dir()).map_err(|e| RuntimeError::Config(format!("the press needs {}'s template: {e}", body.model.name)))?.0)
+            Some(
+                crate::geometry::Template::load_or_build(body, &crate::geometry::default_cache_dir())
+                    .map_err(|e| RuntimeError::Config(format!("the press needs {}'s template: {e}", body.model.name)))?
+                    .0,
+            )
         } else {
             None
         };
@@ -325,7 +337,9 @@ impl Press {
     /// The stage (None when the press is off); its settings were checked in [`Press::new`].
     fn filter(&self) -> Result<Option<super::press::ContactPress<'_>>, RuntimeError> {
         let Some(template) = &self.template else { return Ok(None) };
-        super::press::ContactPress::from_anchors(&self.body.model, template, self.settings, &self.config).map(Some).map_err(|e| RuntimeError::Config(format!("{}: {e}", self.body.model.name)))
+        super::press::ContactPress::from_anchors(&self.body.model, template, self.settings, &self.config)
+            .map(Some)
+            .map_err(|e| RuntimeError::Config(format!("{}: {e}", self.body.model.name)))
     }
 }
 
@@ -351,7 +365,8 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
         BackendKind::Mujoco => {
             let task = task.as_ref().ok_or_else(|| RuntimeError::Config("--backend mujoco needs --task (a task file, e.g. tasks/cube_pick.yaml)".into()))?;
             let body = &plugin.meta().body;
-            let mut env = MujocoBackend::new(task, body).map_err(|e| RuntimeError::Config(format!("the plugin's body `{body}` in task `{}`: {e}", task.name())))?;
+            let mut env =
+                MujocoBackend::new(task, body).map_err(|e| RuntimeError::Config(format!("the plugin's body `{body}` in task `{}`: {e}", task.name())))?;
             plugin.expect_body(&env.body)?;
             let press = Press::new(&env.body, &plugin, args.press)?;
             let filter = press.filter()?;
@@ -383,7 +398,9 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
                 run_wuji(&mut hand, source.as_mut(), &decoder, &press, task.as_ref(), &opts, progress)
             } else {
                 let t = kite_wuji::usb::UsbTransport::open(&kite_wuji::usb::UsbFilter { serial: args.serial.clone(), ..Default::default() }).map_err(|e| {
-                    RuntimeError::Config(format!("opening the Wuji hand over USB: {e} (udev rule and first run: docs/wuji-hardware.md; --fake for the simulated hand)"))
+                    RuntimeError::Config(format!(
+                        "opening the Wuji hand over USB: {e} (udev rule and first run: docs/wuji-hardware.md; --fake for the simulated hand)"
+                    ))
                 })?;
                 let mut hand = WujiBackend::start(t, &body, mount, cloud, cfg)?;
                 run_wuji(&mut hand, source.as_mut(), &decoder, &press, task.as_ref(), &opts, progress)
@@ -427,7 +444,8 @@ pub fn wuji_mount(calibration: Option<&Path>, task: Option<&Task>, body: &Embodi
     }
     let Some(task) = task else {
         return Err(RuntimeError::Config(
-            "--backend wuji needs the hand's mounting pose: --calibration FILE (docs/wuji-hardware.md), or --task T to use the task's initial pose of the body".into(),
+            "--backend wuji needs the hand's mounting pose: --calibration FILE (docs/wuji-hardware.md), or --task T to use the task's initial pose of the body"
+                .into(),
         ));
     };
     let init = task.spec.bodies.get(&body.model.name).ok_or_else(|| {

@@ -128,7 +128,8 @@ impl MountCalibration {
     /// Reads a calibration YAML (unknown keys are errors; errors name the file and field).
     pub fn load(path: &Path) -> Result<Self, RuntimeError> {
         let text = std::fs::read_to_string(path).map_err(|e| cfg_err(path, format!("cannot read the calibration: {e}")))?;
-        let c: MountCalibration = serde_yaml::from_str(&text).map_err(|e| cfg_err(path, format!("not a valid calibration ({e}); see docs/wuji-hardware.md")))?;
+        let c: MountCalibration =
+            serde_yaml::from_str(&text).map_err(|e| cfg_err(path, format!("not a valid calibration ({e}); see docs/wuji-hardware.md")))?;
         c.hand_base.check(path, "hand_base")?;
         c.camera.check(path, "camera")?;
         Ok(c)
@@ -346,7 +347,10 @@ pub fn joint_map(layout: &ConfigLayout, body_name: &str, device_names: &[String]
         map.push(s);
     }
     if let Some(extra) = body_joints.iter().find(|n| !device_names.iter().any(|d| d == *n)) {
-        return Err(RuntimeError::Config(format!("body `{body_name}` has joint `{extra}`, the hand has none of that name (its joints: {})", device_names.join(", "))));
+        return Err(RuntimeError::Config(format!(
+            "body `{body_name}` has joint `{extra}`, the hand has none of that name (its joints: {})",
+            device_names.join(", ")
+        )));
     }
     Ok(map)
 }
@@ -403,7 +407,13 @@ impl<T: Transport> WujiBackend<T> {
     }
 
     /// Wraps an already started safety layer (its rate should be 1 / `cfg.control_period_s`).
-    pub fn with_hand(mut hand: HandBackend<T>, body: &Embodiment, mount: MountCalibration, cloud: Box<dyn CloudSource>, cfg: WujiConfig) -> Result<Self, RuntimeError> {
+    pub fn with_hand(
+        mut hand: HandBackend<T>,
+        body: &Embodiment,
+        mount: MountCalibration,
+        cloud: Box<dyn CloudSource>,
+        cfg: WujiConfig,
+    ) -> Result<Self, RuntimeError> {
         cfg.check()?;
         let layout = body.model.layout.clone();
         let slot_of = match joint_map(&layout, &body.model.name, hand.joint_names()) {
@@ -553,7 +563,10 @@ impl<T: Transport> Backend for WujiBackend<T> {
         let bad = if q_target.len() != dim {
             Some(format!("a configuration has {dim} values, got {}", q_target.len()))
         } else {
-            q_target.iter().position(|v| !v.is_finite()).map(|i| format!("configuration value {i} (`{}`) is {}; expected a finite number", self.layout.slots[i].name, q_target[i]))
+            q_target
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| format!("configuration value {i} (`{}`) is {}; expected a finite number", self.layout.slots[i].name, q_target[i]))
         };
         if let Some(m) = bad {
             if let SafetyOutcome::Stopped(r) = self.hand.hold() {

@@ -18,8 +18,8 @@ use serde_json::json;
 use super::backend::Backend;
 use super::camera::NoiseSpec;
 use super::env::{EpisodeParams, MujocoBackend, ObjectState};
-use super::kinematic::{rollout_human, ObjectScene};
 use super::error::{Result, SimError};
+use super::kinematic::{rollout_human, ObjectScene};
 use super::scripted::{run_script, script_for};
 use super::success::SuccessDetector;
 use super::task::Task;
@@ -385,7 +385,9 @@ pub fn read_demos(path: &Path) -> Result<Demos> {
                     slot_names = serde_json::from_value(names.clone()).map_err(|e| demo_err(path, format!("/source/q `slot_names`: {e}")))?;
                 }
                 let q_target: Option<Vec<f64>> = match v.get("q_target") {
-                    Some(t) => Some(serde_json::from_value(t.clone()).map_err(|e| demo_err(path, format!("/source/q `q_target` is not a list of numbers: {e}")))?),
+                    Some(t) => {
+                        Some(serde_json::from_value(t.clone()).map_err(|e| demo_err(path, format!("/source/q `q_target` is not a list of numbers: {e}")))?)
+                    }
                     None => None,
                 };
                 let key = (e as usize, k as usize);

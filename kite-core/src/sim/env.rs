@@ -26,9 +26,9 @@ use crate::embodiment::{rotation_from_6d, rotation_to_6d, BaseKind, ConfigLayout
 /// (MJCF allows repeated sections).
 pub fn compose_scene(task: &Task, body: &BodyMjcf) -> Result<String> {
     let xml = &task.scene_xml;
-    let end = xml.rfind("</mujoco>").ok_or_else(|| {
-        SimError::in_file(&task.scene_path, "not an MJCF document: no closing `</mujoco>` tag; expected a <mujoco> root element")
-    })?;
+    let end = xml
+        .rfind("</mujoco>")
+        .ok_or_else(|| SimError::in_file(&task.scene_path, "not an MJCF document: no closing `</mujoco>` tag; expected a <mujoco> root element"))?;
     Ok(format!("{}{}{}", &xml[..end], body.sections(), &xml[end..]))
 }
 
@@ -153,9 +153,11 @@ impl MujocoBackend {
 
     /// As [`Self::new`] with an already loaded body (its name must have an initial configuration in the task).
     pub fn with_body(task: &Task, body: Embodiment) -> Result<Self> {
-        let init = task.spec.bodies.get(&body.model.name).ok_or_else(|| {
-            SimError::in_file(&task.path, format!("field `bodies`: no initial configuration for body `{}`", body.model.name))
-        })?;
+        let init = task
+            .spec
+            .bodies
+            .get(&body.model.name)
+            .ok_or_else(|| SimError::in_file(&task.path, format!("field `bodies`: no initial configuration for body `{}`", body.model.name)))?;
         let initial_q = initial_configuration(task, &body, init)?;
         let root = root_pose(&body, &initial_q);
         let body_mjcf = mjcf::body_mjcf(&body, &root)?;
@@ -428,9 +430,7 @@ pub fn initial_configuration(task: &Task, body: &Embodiment, init: &super::task:
 
 fn resolve_ids(task: &Task, body: &Embodiment, bm: &BodyMjcf, model: &MjModel) -> Result<Ids> {
     let need = |ty: MjtObjBase, name: &str, what: &str| {
-        model
-            .name_to_id(ty, name)
-            .ok_or_else(|| SimError::in_file(&task.scene_path, format!("the compiled scene has no {what} named `{name}`")))
+        model.name_to_id(ty, name).ok_or_else(|| SimError::in_file(&task.scene_path, format!("the compiled scene has no {what} named `{name}`")))
     };
     let jnt_qposadr = model.jnt_qposadr();
     let base_qpos = match &bm.base_joint {
@@ -467,14 +467,12 @@ fn resolve_ids(task: &Task, body: &Embodiment, bm: &BodyMjcf, model: &MjModel) -
 pub(crate) fn resolve_object(task: &Task, model: &MjModel) -> Result<ObjectIds> {
     let jnt_qposadr = model.jnt_qposadr();
     let need = |ty: MjtObjBase, name: &str, what: &str| {
-        model
-            .name_to_id(ty, name)
-            .ok_or_else(|| SimError::in_file(&task.scene_path, format!("the compiled scene has no {what} named `{name}`")))
+        model.name_to_id(ty, name).ok_or_else(|| SimError::in_file(&task.scene_path, format!("the compiled scene has no {what} named `{name}`")))
     };
     let o = &task.spec.object;
-    let object_body = model.name_to_id(MjtObjBase::mjOBJ_BODY, &o.body).ok_or_else(|| {
-        SimError::in_file(&task.path, format!("field `object.body`: the scene {} has no body named `{}`", task.scene_path.display(), o.body))
-    })?;
+    let object_body = model
+        .name_to_id(MjtObjBase::mjOBJ_BODY, &o.body)
+        .ok_or_else(|| SimError::in_file(&task.path, format!("field `object.body`: the scene {} has no body named `{}`", task.scene_path.display(), o.body)))?;
     let parent = model.body_parentid();
     let nbody = parent.len();
     let mut object_bodies = vec![false; nbody];
@@ -495,9 +493,9 @@ pub(crate) fn resolve_object(task: &Task, model: &MjModel) -> Result<ObjectIds> 
     };
     let mut object_joints = Vec::new();
     for n in joint_names {
-        let j = model.name_to_id(MjtObjBase::mjOBJ_JOINT, &n).ok_or_else(|| {
-            SimError::in_file(&task.path, format!("field `object`: the scene {} has no joint named `{n}`", task.scene_path.display()))
-        })?;
+        let j = model
+            .name_to_id(MjtObjBase::mjOBJ_JOINT, &n)
+            .ok_or_else(|| SimError::in_file(&task.path, format!("field `object`: the scene {} has no joint named `{n}`", task.scene_path.display())))?;
         object_joints.push((n, jnt_qposadr[j] as usize));
     }
     if let ObjectKind::Cube(c) = o.kind() {
@@ -505,9 +503,8 @@ pub(crate) fn resolve_object(task: &Task, model: &MjModel) -> Result<ObjectIds> 
     }
     let jnt_body = model.jnt_bodyid();
     let jnt_type = model.jnt_type();
-    let object_free_qpos = (0..jnt_body.len())
-        .find(|&j| jnt_body[j] as usize == object_body && jnt_type[j] == MjtJoint::mjJNT_FREE)
-        .map(|j| jnt_qposadr[j] as usize);
+    let object_free_qpos =
+        (0..jnt_body.len()).find(|&j| jnt_body[j] as usize == object_body && jnt_type[j] == MjtJoint::mjJNT_FREE).map(|j| jnt_qposadr[j] as usize);
     Ok(ObjectIds { body: object_body, bodies: object_bodies, joints: object_joints, free_qpos: object_free_qpos })
 }
 

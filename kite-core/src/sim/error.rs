@@ -36,10 +36,13 @@ impl std::error::Error for SimError {}
 
 impl From<crate::embodiment::EmbodimentError> for SimError {
     fn from(e: crate::embodiment::EmbodimentError) -> Self {
-        Self { file: Some(e.file.clone()), message: match &e.location {
-            Some(l) => format!("line {} column {}: {}", l.line, l.column, e.message),
-            None => e.message.clone(),
-        } }
+        Self {
+            file: Some(e.file.clone()),
+            message: match &e.location {
+                Some(l) => format!("line {} column {}: {}", l.line, l.column, e.message),
+                None => e.message.clone(),
+            },
+        }
     }
 }
 

@@ -215,9 +215,10 @@ fn posture_and_press_point(
     qb[..3].copy_from_slice(&[0.0; 3]);
     qb[3..FLOATING_BASE_DOF].copy_from_slice(&crate::embodiment::rotation_to_6d(rot.to_rotation_matrix().matrix()));
     let sk = m.skin.as_ref().ok_or_else(|| SimError::in_file(&body.path, "the human source needs a MANO body (with a skin)"))?;
-    let kj = crate::embodiment::mano::MANO_JOINT_NAMES.iter().position(|n| *n == press_joint).ok_or_else(|| {
-        SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: `{press_joint}` is not a MANO joint (e.g. index3)"))
-    })?;
+    let kj = crate::embodiment::mano::MANO_JOINT_NAMES
+        .iter()
+        .position(|n| *n == press_joint)
+        .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.human.press_joint`: `{press_joint}` is not a MANO joint (e.g. index3)")))?;
     /// A vertex belongs to the pressing joint when that joint carries most of its skinning weight.
     const PRESS_WEIGHT_MIN: f64 = 0.5;
     let low = skin(body, &qb)
@@ -397,11 +398,7 @@ fn rollout_human_bottle(
         let lift = if t >= t_grasp { q[2] - z_grasp } else { 0.0 };
         let verts = skin(body, &q);
         let top = rest_top[2] + lift;
-        let low = verts
-            .iter()
-            .filter(|v| (v.x - rest_top[0]).abs() <= h[0] && (v.y - rest_top[1]).abs() <= h[1])
-            .map(|v| v.z)
-            .fold(f64::INFINITY, f64::min);
+        let low = verts.iter().filter(|v| (v.x - rest_top[0]).abs() <= h[0] && (v.y - rest_top[1]).abs() <= h[1]).map(|v| v.z).fold(f64::INFINITY, f64::min);
         let mut st = rest.clone();
         st.pos_m[2] += lift;
         st.joints_m = vec![(b.pump_joint.clone(), -(top - low).clamp(0.0, b.travel_m))];

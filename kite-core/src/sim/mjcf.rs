@@ -160,9 +160,7 @@ fn joint_motion(kind: &JointKind, value: f64) -> Pose64 {
             let a = nalgebra::Unit::new_normalize(Vector3::from(*axis));
             Pose64::from_parts(nalgebra::Translation3::identity(), Rotation3::from_axis_angle(&a, value))
         }
-        JointKind::Prismatic { axis } => {
-            Pose64::from_parts(nalgebra::Translation3::from(Vector3::from(*axis) * value), Rotation3::identity())
-        }
+        JointKind::Prismatic { axis } => Pose64::from_parts(nalgebra::Translation3::from(Vector3::from(*axis) * value), Rotation3::identity()),
         JointKind::Fixed | JointKind::Ball => Pose64::identity(),
     }
 }
@@ -174,7 +172,10 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
     if m.kind == BodyKind::Mano || m.joints.iter().any(|j| j.kind == JointKind::Ball) {
         return Err(SimError::in_file(
             &body.path,
-            format!("body `{}` is a MANO hand (ball joints): it is kinematic only and is not simulated; use it as the kinematic source (sim::kinematic)", m.name),
+            format!(
+                "body `{}` is a MANO hand (ball joints): it is kinematic only and is not simulated; use it as the kinematic source (sim::kinematic)",
+                m.name
+            ),
         ));
     }
     let p = SimParams::of(body);
@@ -272,11 +273,7 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
                     JointKind::Fixed | JointKind::Ball => unreachable!("handled above"),
                 };
                 let limited = !matches!(kind, JointKind::Continuous { .. });
-                let range = if limited {
-                    format!(" range=\"{} {}\"", joint.lower[0], joint.upper[0])
-                } else {
-                    String::new()
-                };
+                let range = if limited { format!(" range=\"{} {}\"", joint.lower[0], joint.upper[0]) } else { String::new() };
                 let _ = writeln!(
                     wb,
                     "{ind}  <joint name=\"{jname}\" type=\"{ty}\" axis=\"{} {} {}\" limited=\"{limited}\"{range} armature=\"{}\"/>",
@@ -284,11 +281,8 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
                 );
                 match &joint.drive {
                     JointDrive::Config { offset } => {
-                        let force = joint
-                            .effort_limit
-                            .filter(|e| *e > 0.0)
-                            .map(|e| format!(" forcelimited=\"true\" forcerange=\"{} {e}\"", -e))
-                            .unwrap_or_default();
+                        let force =
+                            joint.effort_limit.filter(|e| *e > 0.0).map(|e| format!(" forcelimited=\"true\" forcerange=\"{} {e}\"", -e)).unwrap_or_default();
                         let _ = writeln!(
                             out.actuator,
                             "    <position name=\"{jname}\" joint=\"{jname}\" kp=\"{}\" kv=\"{}\" ctrllimited=\"true\" ctrlrange=\"{} {}\"{force}/>",

@@ -18,19 +18,19 @@
 
 pub mod backend;
 pub mod camera;
+pub mod demos;
 pub mod env;
 pub mod error;
 pub mod kinematic;
 pub mod mjcf;
 pub mod picture;
 pub mod scripted;
-pub mod demos;
 pub mod success;
 pub mod task;
 
 pub use backend::{Backend, Observation};
 pub use env::{MujocoBackend, ObjectState};
 pub use error::{Result, SimError};
-pub use task::Task;
 /// The MuJoCo bindings, for tools and tests that inspect the simulation state.
 pub use mujoco_rs;
+pub use task::Task;

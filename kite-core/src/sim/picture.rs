@@ -62,11 +62,7 @@ pub fn picture(task_path: &Path, body: &str, seed: u64, out_png: &Path) -> Resul
     for i in 0..4 {
         scene.segments.push(Segment { a: p3(corners[i]), b: p3(corners[(i + 1) % 4]), colour: REGION_RGB, width_px: 1.5 });
     }
-    scene.legend = vec![
-        ("object point cloud".into(), OBJECT_RGB),
-        (body.to_string(), BODY_RGB),
-        ("object region".into(), REGION_RGB),
-    ];
+    scene.legend = vec![("object point cloud".into(), OBJECT_RGB), (body.to_string(), BODY_RGB), ("object region".into(), REGION_RGB)];
     png::render(&scene, &View::ALL, PANEL_PX, out_png).map_err(|e| SimError::in_file(out_png, format!("cannot write the picture: {e}")))
 }
 

@@ -103,9 +103,11 @@ pub struct WujiKeyboardParams {
 }
 
 fn params<T: for<'de> Deserialize<'de>>(task: &Task, source: &str) -> Result<T> {
-    let v = task.spec.scripted.get(source).ok_or_else(|| {
-        SimError::in_file(&task.path, format!("field `scripted`: no scripted policy parameters for source `{source}`"))
-    })?;
+    let v = task
+        .spec
+        .scripted
+        .get(source)
+        .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted`: no scripted policy parameters for source `{source}`")))?;
     serde_yaml::from_value(v.clone()).map_err(|e| SimError::in_file(&task.path, format!("field `scripted.{source}`: {e}")))
 }
 
@@ -147,7 +149,14 @@ pub struct HandBottleParams {
 
 /// Which scripted sources exist: (task, source body).
 /// (`human` is the kinematic MANO source of [`super::kinematic`].)
-pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[("cube_pick", "robotiq_2f85"), ("keyboard_press", "wuji"), ("keyboard_press", "human"), ("bottle_pump", "wuji"), ("bottle_pump", "allegro"), ("bottle_pump", "human")];
+pub const SCRIPTED_SOURCES: &[(&str, &str)] = &[
+    ("cube_pick", "robotiq_2f85"),
+    ("keyboard_press", "wuji"),
+    ("keyboard_press", "human"),
+    ("bottle_pump", "wuji"),
+    ("bottle_pump", "allegro"),
+    ("bottle_pump", "human"),
+];
 
 /// The script of `source` for the episode `ep` of `task`, starting at configuration `q0`.
 pub fn script_for(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64]) -> Result<Script> {
@@ -213,14 +222,16 @@ fn wuji_keyboard(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64],
     let j0 = m.layout.joint_offset();
     let mut posture = q0.to_vec();
     for (name, v) in &p.posture {
-        let s = m.layout.slot_index(name).filter(|&s| s >= j0).ok_or_else(|| {
-            SimError::in_file(&task.path, format!("field `scripted.wuji.posture`: `{name}` is not a joint of `{}`", m.name))
-        })?;
+        let s = m
+            .layout
+            .slot_index(name)
+            .filter(|&s| s >= j0)
+            .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.wuji.posture`: `{name}` is not a joint of `{}`", m.name)))?;
         posture[s] = *v;
     }
-    let link = m.link_index(&p.press_link).ok_or_else(|| {
-        SimError::in_file(&task.path, format!("field `scripted.wuji.press_link`: `{}` is not a link of `{}`", p.press_link, m.name))
-    })?;
+    let link = m
+        .link_index(&p.press_link)
+        .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.wuji.press_link`: `{}` is not a link of `{}`", p.press_link, m.name)))?;
     // the press link's offset in the base frame, at the posture (base at identity)
     let mut qb = posture.clone();
     qb[..FLOATING_BASE_DOF].copy_from_slice(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
@@ -348,14 +359,18 @@ fn hand_bottle(task: &Task, body: &Embodiment, ep: &EpisodeParams, q0: &[f64], p
     let lifted = base_at(0.0, p.lift_m);
     let mut open = q0.to_vec();
     for (name, v) in &p.open_posture {
-        let s = m.layout.slot_index(name).filter(|&s| s >= j0).ok_or_else(|| {
-            SimError::in_file(&task.path, format!("field `scripted.{source}.open_posture`: `{name}` is not a joint of `{}`", m.name))
-        })?;
+        let s = m
+            .layout
+            .slot_index(name)
+            .filter(|&s| s >= j0)
+            .ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.{source}.open_posture`: `{name}` is not a joint of `{}`", m.name)))?;
         open[s] = *v;
     }
     // the joint slots on a link's chain: those of its finger
     let chain_slots = |link: usize| -> Vec<usize> { (j0..m.layout.dim()).filter(|&s| m.slot_affects[s][link]).collect() };
-    let link_of = |name: &str| m.link_index(name).ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.{source}`: `{name}` is not a link of `{}`", m.name)));
+    let link_of = |name: &str| {
+        m.link_index(name).ok_or_else(|| SimError::in_file(&task.path, format!("field `scripted.{source}`: `{name}` is not a link of `{}`", m.name)))
+    };
     // wrap: each fingertip to the point at `wrap_angle_rad` around the axis, at its own height
     let mut wrap = open.clone();
     wrap[..3].copy_from_slice(touch.as_slice());

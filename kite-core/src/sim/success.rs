@@ -68,9 +68,7 @@ impl SuccessDetector {
         match &self.criterion {
             Criterion::Cube { lift_m } => cube_lifted(self.z0_m, state.pos_m[2], *lift_m),
             Criterion::Keys { targets, travel_m, fraction } => targets.iter().all(|t| key_pressed(joint(state, t), *travel_m, *fraction)),
-            Criterion::Bottle { pump_joint, lift_m, pump_m } => {
-                bottle_pumped(self.z0_m, state.pos_m[2], joint(state, pump_joint), *lift_m, *pump_m)
-            }
+            Criterion::Bottle { pump_joint, lift_m, pump_m } => bottle_pumped(self.z0_m, state.pos_m[2], joint(state, pump_joint), *lift_m, *pump_m),
         }
     }
 

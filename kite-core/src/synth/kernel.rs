@@ -145,7 +145,9 @@ fn draw_halves_avx512<const L: usize>(rng: &mut [[u64; L]; 4], pairs: usize, u: 
         out
     };
     // (bits 40..64, bits 16..40) as f32, like `halves`.
-    let halves8 = |x: __m512i| (_mm512_cvtepi64_ps(_mm512_srli_epi64::<40>(x)), _mm512_cvtepi64_ps(_mm512_and_si512(_mm512_srli_epi64::<16>(x), _mm512_set1_epi64(0xFF_FFFF))));
+    let halves8 = |x: __m512i| {
+        (_mm512_cvtepi64_ps(_mm512_srli_epi64::<40>(x)), _mm512_cvtepi64_ps(_mm512_and_si512(_mm512_srli_epi64::<16>(x), _mm512_set1_epi64(0xFF_FFFF))))
+    };
     let scale = _mm256_set1_ps(INV_2_24);
     for g in (0..L).step_by(8) {
         // SAFETY (loads and stores): g + 8 <= L for every row touched.
@@ -215,11 +217,19 @@ fn ln(x: f32) -> f32 {
 /// (limits rounded inward, so a stored value never leaves the f64 limits).
 fn f32_at_most(x: f64) -> f32 {
     let y = x as f32;
-    if (y as f64) > x { y.next_down() } else { y }
+    if (y as f64) > x {
+        y.next_down()
+    } else {
+        y
+    }
 }
 fn f32_at_least(x: f64) -> f32 {
     let y = x as f32;
-    if (y as f64) < x { y.next_up() } else { y }
+    if (y as f64) < x {
+        y.next_up()
+    } else {
+        y
+    }
 }
 
 /// Per-slot constants of the kernel (f32, limits rounded inward).
@@ -286,7 +296,10 @@ impl Sampler<'_> {
         #[cfg(target_arch = "x86_64")]
         let in_registers = avx512 && L % 8 == 0;
         #[cfg(not(target_arch = "x86_64"))]
-        let in_registers = { let _ = avx512; false };
+        let in_registers = {
+            let _ = avx512;
+            false
+        };
         if in_registers {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the caller runs with AVX-512 F and DQ.
@@ -492,7 +505,15 @@ impl Sampler<'_> {
             for l in 0..L {
                 d[l] = sd * n[l];
                 let v = qc[l] + d[l];
-                qi[l] = if !bounded { v } else if v < lo { lo } else if v > hi { hi } else { v };
+                qi[l] = if !bounded {
+                    v
+                } else if v < lo {
+                    lo
+                } else if v > hi {
+                    hi
+                } else {
+                    v
+                };
             }
         }
 

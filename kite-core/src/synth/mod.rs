@@ -115,15 +115,27 @@ fn transpose8_avx2<const L: usize>(src: &[[f32; L]], dst: &mut [f32], n: usize) 
             // The standard 8 x 8 transpose: interleave pairs, then quads, then 128-bit halves.
             let t: [__m256; 8] = std::array::from_fn(|k| {
                 let (a, b) = (v[k & !1], v[k | 1]);
-                if k % 2 == 0 { _mm256_unpacklo_ps(a, b) } else { _mm256_unpackhi_ps(a, b) }
+                if k % 2 == 0 {
+                    _mm256_unpacklo_ps(a, b)
+                } else {
+                    _mm256_unpackhi_ps(a, b)
+                }
             });
             let u: [__m256; 8] = std::array::from_fn(|k| {
                 let (a, b) = (t[k / 4 * 4 + k / 2 % 2], t[k / 4 * 4 + k / 2 % 2 + 2]);
-                if k % 2 == 0 { _mm256_shuffle_ps::<0x44>(a, b) } else { _mm256_shuffle_ps::<0xEE>(a, b) }
+                if k % 2 == 0 {
+                    _mm256_shuffle_ps::<0x44>(a, b)
+                } else {
+                    _mm256_shuffle_ps::<0xEE>(a, b)
+                }
             });
             let r: [__m256; 8] = std::array::from_fn(|k| {
                 let (a, b) = (u[k % 4], u[k % 4 + 4]);
-                if k < 4 { _mm256_permute2f128_ps::<0x20>(a, b) } else { _mm256_permute2f128_ps::<0x31>(a, b) }
+                if k < 4 {
+                    _mm256_permute2f128_ps::<0x20>(a, b)
+                } else {
+                    _mm256_permute2f128_ps::<0x31>(a, b)
+                }
             });
             for (i, r) in r.into_iter().enumerate() {
                 let o = &mut dst[(l0 + i) * dof + s0..(l0 + i) * dof + s0 + 8];
@@ -287,18 +299,7 @@ impl<'a> Sampler<'a> {
                 l = parents[x];
             }
         }
-        Sampler {
-            model,
-            template,
-            plan,
-            plan32,
-            lanes_fk,
-            needed_links,
-            points32,
-            point_mask,
-            words,
-            slots: SlotConstants::new(&model.layout.slots),
-        }
+        Sampler { model, template, plan, plan32, lanes_fk, needed_links, points32, point_mask, words, slots: SlotConstants::new(&model.layout.slots) }
     }
 
     pub fn dof(&self) -> usize {
@@ -419,12 +420,20 @@ impl<'a> Sampler<'a> {
                 let st = &mut scratch.1;
                 // (8 floats of slack for the transposition's last tile.)
                 st.resize(m * dof + 8, 0.0);
-                for (src, dst) in [(&b.q_contact, &mut rows.q_contact[rq.clone()]), (&b.q_init, &mut rows.q_init[rq.clone()]), (&b.q_goal, &mut rows.q_goal[rq.clone()])] {
+                for (src, dst) in
+                    [(&b.q_contact, &mut rows.q_contact[rq.clone()]), (&b.q_init, &mut rows.q_init[rq.clone()]), (&b.q_goal, &mut rows.q_goal[rq.clone()])]
+                {
                     transpose_into(src, st, m, true);
                     stream_copy(bytemuck::cast_slice_mut(dst), bytemuck::cast_slice(&st[..m * dof]));
                 }
-                stream_copy(bytemuck::cast_slice_mut(&mut rows.contacts[rm.start * cf..rm.end * cf]), bytemuck::cast_slice(&b.contacts.as_flattened()[..m * cf]));
-                stream_copy(bytemuck::cast_slice_mut(&mut rows.indices[rm.start * K_MAX..rm.end * K_MAX]), bytemuck::cast_slice(&b.indices.as_flattened()[..m * K_MAX]));
+                stream_copy(
+                    bytemuck::cast_slice_mut(&mut rows.contacts[rm.start * cf..rm.end * cf]),
+                    bytemuck::cast_slice(&b.contacts.as_flattened()[..m * cf]),
+                );
+                stream_copy(
+                    bytemuck::cast_slice_mut(&mut rows.indices[rm.start * K_MAX..rm.end * K_MAX]),
+                    bytemuck::cast_slice(&b.indices.as_flattened()[..m * K_MAX]),
+                );
             } else {
                 transpose_into(&b.q_contact, &mut rows.q_contact[rq.clone()], m, false);
                 transpose_into(&b.q_init, &mut rows.q_init[rq.clone()], m, false);
@@ -545,7 +554,10 @@ mod tests {
             (bits(&c), k, ix, bits(&qc), bits(&qi), bits(&qg), m)
         };
         let best = Simd::detect();
-        let paths: Vec<Simd> = [Simd::Portable, Simd::Avx2, Simd::Avx512].into_iter().filter(|&p| p == Simd::Portable || best == Simd::Avx512 || (best == Simd::Avx2 && p == Simd::Avx2)).collect();
+        let paths: Vec<Simd> = [Simd::Portable, Simd::Avx2, Simd::Avx512]
+            .into_iter()
+            .filter(|&p| p == Simd::Portable || best == Simd::Avx512 || (best == Simd::Avx2 && p == Simd::Avx2))
+            .collect();
         println!("paths compared on this CPU: {paths:?}");
         let want = fill(Simd::Portable);
         assert!(want.1.iter().all(|&k| (K_MIN as u8..=K_MAX as u8).contains(&k)));

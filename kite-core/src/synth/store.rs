@@ -181,7 +181,17 @@ impl<T: bytemuck::Pod + std::fmt::Debug> std::fmt::Debug for LineBuf<T> {
 impl Shard {
     /// A shard with no examples, to be filled by [`Shard::generate_into`].
     pub fn empty(dof: usize) -> Shard {
-        Shard { n: 0, dof, contacts: LineBuf::default(), k: LineBuf::default(), indices: LineBuf::default(), q_contact: LineBuf::default(), q_init: LineBuf::default(), q_goal: LineBuf::default(), mask: LineBuf::default() }
+        Shard {
+            n: 0,
+            dof,
+            contacts: LineBuf::default(),
+            k: LineBuf::default(),
+            indices: LineBuf::default(),
+            q_contact: LineBuf::default(),
+            q_init: LineBuf::default(),
+            q_goal: LineBuf::default(),
+            mask: LineBuf::default(),
+        }
     }
 
     /// Generates examples `start..start + n` (in parallel on rayon's pool).
@@ -283,7 +293,17 @@ impl Shard {
         if qs != [n, dof] || contacts.len() != n * K_MAX * CONTACT_FEATURES || indices.len() != n * K_MAX || mask.len() != n * dof {
             return Err(io_err(path, format!("tensor shapes disagree with {n} examples of {dof} DOF")));
         }
-        Ok(Shard { n, dof, contacts: contacts.into(), k: k.into(), indices: indices.into(), q_contact: q_contact.into(), q_init: q_init.into(), q_goal: q_goal.into(), mask: mask.into() })
+        Ok(Shard {
+            n,
+            dof,
+            contacts: contacts.into(),
+            k: k.into(),
+            indices: indices.into(),
+            q_contact: q_contact.into(),
+            q_init: q_init.into(),
+            q_goal: q_goal.into(),
+            mask: mask.into(),
+        })
     }
 }
 
@@ -341,12 +361,7 @@ fn write_shards(
 
 /// Synthesizes `opts.n` pairs for `body` into `opts.out_dir`. `progress` is
 /// called with the number of examples done after each shard.
-pub fn synthesize(
-    body: &Embodiment,
-    template: &Template,
-    opts: &SynthOptions,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<Manifest, SynthError> {
+pub fn synthesize(body: &Embodiment, template: &Template, opts: &SynthOptions, progress: &(dyn Fn(u64) + Sync)) -> Result<Manifest, SynthError> {
     if opts.n == 0 {
         return Err(SynthError::Invalid("N = 0: nothing to synthesize; expected N >= 1".into()));
     }

@@ -119,7 +119,10 @@ mod tests {
             title: "t".into(),
             y_label: "%".into(),
             series: vec![("ours".into(), [200, 80, 40]), ("paper".into(), [120, 120, 120])],
-            groups: vec![BarGroup { label: "a\nb".into(), values: vec![Some(50.0), Some(100.0)] }, BarGroup { label: "c".into(), values: vec![None, Some(20.0)] }],
+            groups: vec![
+                BarGroup { label: "a\nb".into(), values: vec![Some(50.0), Some(100.0)] },
+                BarGroup { label: "c".into(), values: vec![None, Some(20.0)] },
+            ],
             y_max: 100.0,
             y_step: 20.0,
         }

@@ -66,10 +66,7 @@ pub struct McapWriter {
 
 impl std::fmt::Debug for McapWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("McapWriter")
-            .field("path", &self.path)
-            .field("topics", &self.channels.keys().collect::<Vec<_>>())
-            .finish()
+        f.debug_struct("McapWriter").field("path", &self.path).field("topics", &self.channels.keys().collect::<Vec<_>>()).finish()
     }
 }
 
@@ -81,24 +78,12 @@ impl McapWriter {
         }
         let tmp = temp_path_for(path);
         let file = File::create(&tmp).map_err(|e| VizError::io(path, e))?;
-        let opts = ::mcap::WriteOptions::new()
-            .profile("")
-            .library(LIBRARY)
-            .compression(Some(::mcap::Compression::Zstd))
-            .compression_threads(0);
+        let opts = ::mcap::WriteOptions::new().profile("").library(LIBRARY).compression(Some(::mcap::Compression::Zstd)).compression_threads(0);
         match opts.create(BufWriter::new(file)) {
-            Ok(w) => Ok(McapWriter {
-                path: path.to_path_buf(),
-                tmp,
-                writer: Some(w),
-                channels: BTreeMap::new(),
-            }),
+            Ok(w) => Ok(McapWriter { path: path.to_path_buf(), tmp, writer: Some(w), channels: BTreeMap::new() }),
             Err(e) => {
                 let _ = fs::remove_file(&tmp);
-                Err(VizError::Mcap {
-                    path: path.to_path_buf(),
-                    source: e,
-                })
+                Err(VizError::Mcap { path: path.to_path_buf(), source: e })
             }
         }
     }
@@ -111,24 +96,10 @@ impl McapWriter {
     /// A `foxglove.PointCloud` at `t_ns` in `frame_id` (identity pose). Fields are
     /// `x, y, z` as FLOAT32 (stride 12); with `colours` (one RGBA per point) also
     /// `red, green, blue, alpha` as UINT8 (stride 16). Data is little-endian, base64 in JSON.
-    pub fn point_cloud(
-        &mut self,
-        topic: &str,
-        t_ns: u64,
-        frame_id: &str,
-        points: &[[f32; 3]],
-        colours: Option<&[[u8; 4]]>,
-    ) -> Result<(), VizError> {
+    pub fn point_cloud(&mut self, topic: &str, t_ns: u64, frame_id: &str, points: &[[f32; 3]], colours: Option<&[[u8; 4]]>) -> Result<(), VizError> {
         if let Some(c) = colours {
             if c.len() != points.len() {
-                return Err(VizError::invalid(
-                    &self.path,
-                    format!(
-                        "point_cloud on {topic}: {} colours for {} points",
-                        c.len(),
-                        points.len()
-                    ),
-                ));
+                return Err(VizError::invalid(&self.path, format!("point_cloud on {topic}: {} colours for {} points", c.len(), points.len())));
             }
         }
         let stride: usize = if colours.is_some() { 16 } else { 12 };
@@ -141,11 +112,7 @@ impl McapWriter {
                 data.extend_from_slice(&c[i]);
             }
         }
-        let mut fields = vec![
-            field("x", 0, numeric_type::FLOAT32),
-            field("y", 4, numeric_type::FLOAT32),
-            field("z", 8, numeric_type::FLOAT32),
-        ];
+        let mut fields = vec![field("x", 0, numeric_type::FLOAT32), field("y", 4, numeric_type::FLOAT32), field("z", 8, numeric_type::FLOAT32)];
         if colours.is_some() {
             fields.push(field("red", 12, numeric_type::UINT8));
             fields.push(field("green", 13, numeric_type::UINT8));
@@ -178,21 +145,12 @@ impl McapWriter {
         colour: [f32; 4],
         thickness: f32,
     ) -> Result<(), VizError> {
-        let all_finite = segments
-            .iter()
-            .all(|(a, b)| a.iter().chain(b).all(|c| c.is_finite()))
-            && colour.iter().all(|c| c.is_finite())
-            && thickness.is_finite();
+        let all_finite =
+            segments.iter().all(|(a, b)| a.iter().chain(b).all(|c| c.is_finite())) && colour.iter().all(|c| c.is_finite()) && thickness.is_finite();
         if !all_finite {
-            return Err(VizError::invalid(
-                &self.path,
-                format!("lines on {topic}: non-finite value"),
-            ));
+            return Err(VizError::invalid(&self.path, format!("lines on {topic}: non-finite value")));
         }
-        let points: Vec<Value> = segments
-            .iter()
-            .flat_map(|(a, b)| [point3(a), point3(b)])
-            .collect();
+        let points: Vec<Value> = segments.iter().flat_map(|(a, b)| [point3(a), point3(b)]).collect();
         let msg = json!({
             "deletions": [],
             "entities": [{
@@ -227,80 +185,30 @@ impl McapWriter {
 
     /// Any JSON message on `topic` with the caller's schema (`schema_json` must be
     /// a JSON Schema document; it is checked to parse and stored verbatim).
-    pub fn json(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema_json: &str,
-        t_ns: u64,
-        message: &Value,
-    ) -> Result<(), VizError> {
+    pub fn json(&mut self, topic: &str, schema_name: &str, schema_json: &str, t_ns: u64, message: &Value) -> Result<(), VizError> {
         if !self.channels.contains_key(topic) {
-            serde_json::from_str::<Value>(schema_json).map_err(|e| VizError::Json {
-                path: self.path.clone(),
-                source: e,
-            })?;
+            serde_json::from_str::<Value>(schema_json).map_err(|e| VizError::Json { path: self.path.clone(), source: e })?;
         }
         self.write_json(topic, schema_name, schema_json, t_ns, message)
     }
 
-    fn write_json(
-        &mut self,
-        topic: &str,
-        schema_name: &str,
-        schema_json: &str,
-        t_ns: u64,
-        message: &Value,
-    ) -> Result<(), VizError> {
-        let data = serde_json::to_vec(message).map_err(|e| VizError::Json {
-            path: self.path.clone(),
-            source: e,
-        })?;
+    fn write_json(&mut self, topic: &str, schema_name: &str, schema_json: &str, t_ns: u64, message: &Value) -> Result<(), VizError> {
+        let data = serde_json::to_vec(message).map_err(|e| VizError::Json { path: self.path.clone(), source: e })?;
         let path = self.path.clone();
-        let mcap_err = |e| VizError::Mcap {
-            path: path.clone(),
-            source: e,
-        };
-        let writer = self
-            .writer
-            .as_mut()
-            .ok_or_else(|| VizError::invalid(&path, "writer already finished"))?;
+        let mcap_err = |e| VizError::Mcap { path: path.clone(), source: e };
+        let writer = self.writer.as_mut().ok_or_else(|| VizError::invalid(&path, "writer already finished"))?;
         if !self.channels.contains_key(topic) {
-            let schema_id = writer
-                .add_schema(schema_name, "jsonschema", schema_json.as_bytes())
-                .map_err(mcap_err)?;
-            let id = writer
-                .add_channel(schema_id, topic, "json", &BTreeMap::new())
-                .map_err(mcap_err)?;
-            self.channels.insert(
-                topic.to_string(),
-                ChannelState {
-                    id,
-                    schema_name: schema_name.to_string(),
-                    next_sequence: 0,
-                },
-            );
+            let schema_id = writer.add_schema(schema_name, "jsonschema", schema_json.as_bytes()).map_err(mcap_err)?;
+            let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+            self.channels.insert(topic.to_string(), ChannelState { id, schema_name: schema_name.to_string(), next_sequence: 0 });
         }
         let ch = self.channels.get_mut(topic).expect("registered above");
         if ch.schema_name != schema_name {
-            return Err(VizError::invalid(
-                &path,
-                format!(
-                    "topic {topic} already has schema {}, not {schema_name}",
-                    ch.schema_name
-                ),
-            ));
+            return Err(VizError::invalid(&path, format!("topic {topic} already has schema {}, not {schema_name}", ch.schema_name)));
         }
-        let header = ::mcap::records::MessageHeader {
-            channel_id: ch.id,
-            sequence: ch.next_sequence,
-            log_time: t_ns,
-            publish_time: t_ns,
-        };
+        let header = ::mcap::records::MessageHeader { channel_id: ch.id, sequence: ch.next_sequence, log_time: t_ns, publish_time: t_ns };
         ch.next_sequence = ch.next_sequence.wrapping_add(1);
-        writer
-            .write_to_known_channel(&header, &data)
-            .map_err(mcap_err)
+        writer.write_to_known_channel(&header, &data).map_err(mcap_err)
     }
 
     /// Write the summary and footer, flush, fsync and rename into place.
@@ -308,18 +216,10 @@ impl McapWriter {
         let path = self.path.clone();
         let tmp = self.tmp.clone();
         let result = (|| -> Result<(), VizError> {
-            let mut writer = self
-                .writer
-                .take()
-                .ok_or_else(|| VizError::invalid(&path, "writer already finished"))?;
-            writer.finish().map_err(|e| VizError::Mcap {
-                path: path.clone(),
-                source: e,
-            })?;
+            let mut writer = self.writer.take().ok_or_else(|| VizError::invalid(&path, "writer already finished"))?;
+            writer.finish().map_err(|e| VizError::Mcap { path: path.clone(), source: e })?;
             let buf = writer.into_inner();
-            let file = buf
-                .into_inner()
-                .map_err(|e| VizError::io(&path, e.into_error()))?;
+            let file = buf.into_inner().map_err(|e| VizError::io(&path, e.into_error()))?;
             file.sync_all().map_err(|e| VizError::io(&path, e))?;
             drop(file);
             fs::rename(&tmp, &path).map_err(|e| VizError::io(&path, e))

@@ -9,8 +9,8 @@
 //! Every file is written atomically: the bytes go to a temporary file in the
 //! destination directory, which is renamed into place only once complete.
 
-pub mod mcap;
 pub mod bars;
+pub mod mcap;
 pub mod plot;
 pub mod png;
 
@@ -48,16 +48,10 @@ pub enum VizError {
 
 impl VizError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        VizError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
+        VizError::Io { path: path.to_path_buf(), source }
     }
     pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Self {
-        VizError::Invalid {
-            path: path.to_path_buf(),
-            message: message.into(),
-        }
+        VizError::Invalid { path: path.to_path_buf(), message: message.into() }
     }
     /// The file this error is about.
     pub fn path(&self) -> &Path {
@@ -76,10 +70,7 @@ impl VizError {
 pub(crate) fn temp_path_for(path: &Path) -> PathBuf {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "viz".to_string());
+    let name = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "viz".to_string());
     let tmp_name = format!(".{name}.{}.{n}.tmp", std::process::id());
     match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir.join(tmp_name),

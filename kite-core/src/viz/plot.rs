@@ -42,15 +42,10 @@
 
 use std::path::Path;
 
-use tiny_skia::{
-    Color, FillRule, LineCap, LineJoin, Mask, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke,
-    Transform,
-};
+use tiny_skia::{Color, FillRule, LineCap, LineJoin, Mask, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
 
+use super::png::{darker, draw_text, has_font, label_width, paint_rgb, BG, FRAME, INK, MUTED, PANEL_BG};
 use super::RenderError;
-use super::png::{
-    darker, draw_text, has_font, label_width, paint_rgb, BG, FRAME, INK, MUTED, PANEL_BG,
-};
 use super::{write_atomic, VizError};
 
 /// One line of a [`Chart`]: `(x, y)` points joined in the given order.
@@ -64,11 +59,7 @@ pub struct Series {
 
 impl Series {
     pub fn new(name: impl Into<String>, colour: [u8; 3], points: Vec<(f64, f64)>) -> Series {
-        Series {
-            name: name.into(),
-            colour,
-            points,
-        }
+        Series { name: name.into(), colour, points }
     }
 }
 
@@ -98,16 +89,10 @@ pub const MAX_SIDE: u32 = 16384;
 /// Fails (naming `path`) if the chart has no series, the size is below
 /// [`MIN_WIDTH`] × [`MIN_HEIGHT`] (zero included) or above [`MAX_SIDE`], or
 /// the file cannot be written.
-pub fn line_chart(
-    chart: &Chart,
-    width_px: u32,
-    height_px: u32,
-    path: &Path,
-) -> Result<(), VizError> {
+pub fn line_chart(chart: &Chart, width_px: u32, height_px: u32, path: &Path) -> Result<(), VizError> {
     let bytes = render_to_bytes(chart, width_px, height_px).map_err(|e| e.at(path))?;
     write_atomic(path, &bytes)
 }
-
 
 // ---------------------------------------------------------------------------
 // Data
@@ -261,27 +246,13 @@ fn linear_axis(min: f64, max: f64, target: usize) -> Axis {
     let max_abs = lo.abs().max(hi.abs());
     let first = (lo / step).ceil() * step;
     let n = ((hi / step - first / step) + 1e-9).floor();
-    let n = if n.is_finite() {
-        n.clamp(0.0, 200.0) as usize
-    } else {
-        0
-    };
+    let n = if n.is_finite() { n.clamp(0.0, 200.0) as usize } else { 0 };
     let ticks = (0..=n)
         .map(|k| first + k as f64 * step)
         .filter(|&v| v >= lo - step * 1e-9 && v <= hi + step * 1e-9)
-        .map(|v| Tick {
-            pos: v,
-            label: Some(format_linear(v, step, max_abs)),
-            priority: 0,
-            major: true,
-        })
+        .map(|v| Tick { pos: v, label: Some(format_linear(v, step, max_abs)), priority: 0, major: true })
         .collect();
-    Axis {
-        lo,
-        hi,
-        log: false,
-        ticks,
-    }
+    Axis { lo, hi, log: false, ticks }
 }
 
 /// Label for `m × 10^k`.
@@ -310,29 +281,14 @@ fn log_axis(min: f64, max: f64, px: f32) -> Axis {
         let per_decade = px as f64 / (hi - lo);
         let (klo, khi) = (lo as i32, hi as i32);
         for k in klo..=khi {
-            ticks.push(Tick {
-                pos: k as f64,
-                label: Some(format_pow(1, k)),
-                priority: 0,
-                major: per_decade >= 6.0,
-            });
+            ticks.push(Tick { pos: k as f64, label: Some(format_pow(1, k)), priority: 0, major: per_decade >= 6.0 });
             if k < khi && per_decade >= 40.0 {
                 for m in 2..=9u32 {
-                    ticks.push(Tick {
-                        pos: k as f64 + (m as f64).log10(),
-                        label: None,
-                        priority: 3,
-                        major: false,
-                    });
+                    ticks.push(Tick { pos: k as f64 + (m as f64).log10(), label: None, priority: 3, major: false });
                 }
             }
         }
-        return Axis {
-            lo,
-            hi,
-            log: true,
-            ticks,
-        };
+        return Axis { lo, hi, log: true, ticks };
     }
     // Narrow range: snap the ends to 1/2/5 × 10ⁿ (or to 1…9 × 10ⁿ when that
     // would leave fewer than three labelled ticks).
@@ -347,16 +303,8 @@ fn log_axis(min: f64, max: f64, px: f32) -> Axis {
         v
     };
     let limits = |c: &[(f64, u32, i32)]| -> (f64, f64) {
-        let lo = c
-            .iter()
-            .map(|t| t.0)
-            .filter(|&t| t <= a + 1e-12)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let hi = c
-            .iter()
-            .map(|t| t.0)
-            .filter(|&t| t >= b - 1e-12)
-            .fold(f64::INFINITY, f64::min);
+        let lo = c.iter().map(|t| t.0).filter(|&t| t <= a + 1e-12).fold(f64::NEG_INFINITY, f64::max);
+        let hi = c.iter().map(|t| t.0).filter(|&t| t >= b - 1e-12).fold(f64::INFINITY, f64::min);
         (lo, hi)
     };
     let in_range = |t: f64, lo: f64, hi: f64| t >= lo - 1e-12 && t <= hi + 1e-12;
@@ -382,27 +330,15 @@ fn log_axis(min: f64, max: f64, px: f32) -> Axis {
             _ if label.is_some() => 2,
             _ => 3,
         };
-        ticks.push(Tick {
-            pos: t,
-            label,
-            priority,
-            major: m == 1,
-        });
+        ticks.push(Tick { pos: t, label, priority, major: m == 1 });
     }
-    Axis {
-        lo,
-        hi,
-        log: true,
-        ticks,
-    }
+    Axis { lo, hi, log: true, ticks }
 }
 
 /// Which tick labels to show: greedily by priority, then position, skipping a
 /// label that would come closer than `gap(i, j)` pixels to one already placed.
 fn place_labels(axis: &Axis, len_px: f32, gap: impl Fn(usize, usize) -> f32) -> Vec<bool> {
-    let mut order: Vec<usize> = (0..axis.ticks.len())
-        .filter(|&i| axis.ticks[i].label.is_some())
-        .collect();
+    let mut order: Vec<usize> = (0..axis.ticks.len()).filter(|&i| axis.ticks[i].label.is_some()).collect();
     order.sort_by_key(|&i| (axis.ticks[i].priority, i));
     let at = |i: usize| axis.frac_pos(axis.ticks[i].pos) as f32 * len_px;
     let mut shown = vec![false; axis.ticks.len()];
@@ -455,10 +391,7 @@ impl Layout {
         self.y1 - self.y0
     }
     fn px(&self, x: f64, y: f64) -> (f32, f32) {
-        (
-            self.x0 + (self.xa.frac(x) * self.plot_w() as f64) as f32,
-            self.y1 - (self.ya.frac(y) * self.plot_h() as f64) as f32,
-        )
+        (self.x0 + (self.xa.frac(x) * self.plot_w() as f64) as f32, self.y1 - (self.ya.frac(y) * self.plot_h() as f64) as f32)
     }
 }
 
@@ -475,18 +408,10 @@ fn x_axis_fitting(data: &Data, plot_w: f32, tick_px: f32) -> (Axis, Vec<bool>) {
     let mut finer: Option<(Axis, Vec<bool>)> = None;
     loop {
         let axis = linear_axis(xmin, xmax, target);
-        let widths: Vec<f32> = axis
-            .ticks
-            .iter()
-            .map(|t| t.label.as_deref().map_or(0.0, |s| label_width(tick_px, s)))
-            .collect();
+        let widths: Vec<f32> = axis.ticks.iter().map(|t| t.label.as_deref().map_or(0.0, |s| label_width(tick_px, s))).collect();
         let gap = |i: usize, j: usize| 0.5 * (widths[i] + widths[j]) + tick_px * 0.9;
         let shown = place_labels(&axis, plot_w, gap);
-        let all = axis
-            .ticks
-            .iter()
-            .zip(&shown)
-            .all(|(t, &s)| s || t.label.is_none());
+        let all = axis.ticks.iter().zip(&shown).all(|(t, &s)| s || t.label.is_none());
         if all {
             return (axis, shown);
         }
@@ -494,14 +419,7 @@ fn x_axis_fitting(data: &Data, plot_w: f32, tick_px: f32) -> (Axis, Vec<bool>) {
             // Nothing fits every label: rather than a coarse step that leaves
             // much of the axis empty, keep the finer step with thinned labels.
             return match finer {
-                Some((fa, fs))
-                    if data_span > 0.0
-                        && waste(&axis) > 1.2
-                        && waste(&fa) < waste(&axis)
-                        && fs.iter().filter(|&&s| s).count() >= 2 =>
-                {
-                    (fa, fs)
-                }
+                Some((fa, fs)) if data_span > 0.0 && waste(&axis) > 1.2 && waste(&fa) < waste(&axis) && fs.iter().filter(|&&s| s).count() >= 2 => (fa, fs),
                 _ => (axis, shown),
             };
         }
@@ -510,39 +428,24 @@ fn x_axis_fitting(data: &Data, plot_w: f32, tick_px: f32) -> (Axis, Vec<bool>) {
     }
 }
 
-fn layout(
-    chart: &Chart,
-    data: &Data,
-    width: u32,
-    height: u32,
-    band_h: f32,
-) -> Result<Layout, String> {
+fn layout(chart: &Chart, data: &Data, width: u32, height: u32, band_h: f32) -> Result<Layout, String> {
     let (w, h) = (width as f32, height as f32);
     let tp = text_size(width, height);
     let tick_px = tp * 0.9;
     let title_px = tp * 1.3;
 
     // Vertical bands.
-    let (top, title_baseline) = if chart.title.is_empty() {
-        ((tick_px * 0.6 + 6.0).max(10.0).ceil(), 0.0)
-    } else {
-        ((PAD + title_px * 1.2 + 8.0).ceil(), PAD + title_px * 0.95)
-    };
+    let (top, title_baseline) =
+        if chart.title.is_empty() { ((tick_px * 0.6 + 6.0).max(10.0).ceil(), 0.0) } else { ((PAD + title_px * 1.2 + 8.0).ceil(), PAD + title_px * 0.95) };
     let x_tick_off = TICK_LEN + 3.0 + tick_px * 0.95;
     let x_label_off = x_tick_off + tick_px * 0.25 + 6.0 + tp * 0.95;
-    let bottom = if chart.x_label.is_empty() {
-        x_tick_off + tick_px * 0.25 + PAD
-    } else {
-        x_label_off + tp * 0.25 + PAD
-    };
+    let bottom = if chart.x_label.is_empty() { x_tick_off + tick_px * 0.25 + PAD } else { x_label_off + tp * 0.25 + PAD };
     let band_top = h - band_h;
     let y0 = top;
     let y1 = (band_top - bottom).floor();
     let plot_h = y1 - y0;
     if plot_h < 24.0 {
-        return Err(format!(
-            "image of {width}x{height} px is too small for the axes and labels"
-        ));
+        return Err(format!("image of {width}x{height} px is too small for the axes and labels"));
     }
 
     // y axis and its labels.
@@ -556,19 +459,9 @@ fn layout(
         }
     };
     let y_shown = place_labels(&ya, plot_h, |_, _| tick_px * 1.8);
-    let y_label_w = ya
-        .ticks
-        .iter()
-        .zip(&y_shown)
-        .filter(|(_, &s)| s)
-        .filter_map(|(t, _)| t.label.as_deref())
-        .map(|s| label_width(tick_px, s))
-        .fold(0.0f32, f32::max);
-    let y_title_band = if chart.y_label.is_empty() {
-        PAD
-    } else {
-        PAD + tp * 1.2 + 6.0
-    };
+    let y_label_w =
+        ya.ticks.iter().zip(&y_shown).filter(|(_, &s)| s).filter_map(|(t, _)| t.label.as_deref()).map(|s| label_width(tick_px, s)).fold(0.0f32, f32::max);
+    let y_title_band = if chart.y_label.is_empty() { PAD } else { PAD + tp * 1.2 + 6.0 };
     let mut left = y_title_band + y_label_w + 4.0 + TICK_LEN;
 
     // x axis: the right margin must hold half of the last tick label, the left
@@ -578,9 +471,7 @@ fn layout(
     for _ in 0..3 {
         let plot_w = (w - left.ceil() - right.ceil()).floor();
         if plot_w < 24.0 {
-            return Err(format!(
-                "image of {width}x{height} px is too small for the axes and labels"
-            ));
+            return Err(format!("image of {width}x{height} px is too small for the axes and labels"));
         }
         let (xa, x_shown) = x_axis_fitting(data, plot_w, tick_px);
         let edge = |first: bool| {
@@ -610,29 +501,13 @@ fn layout(
     let x0 = left.ceil();
     let x1 = (w - right.ceil()).floor();
     if x1 - x0 < 24.0 {
-        return Err(format!(
-            "image of {width}x{height} px is too small for the axes and labels"
-        ));
+        return Err(format!("image of {width}x{height} px is too small for the axes and labels"));
     }
     let (xa, x_shown) = match x {
         Some((xa, shown, pw)) if pw == x1 - x0 => (xa, shown),
         _ => x_axis_fitting(data, x1 - x0, tick_px),
     };
-    Ok(Layout {
-        tp,
-        x0,
-        y0,
-        x1,
-        y1,
-        xa,
-        ya,
-        x_shown,
-        y_shown,
-        title_baseline,
-        x_tick_baseline: y1 + x_tick_off,
-        x_label_baseline: y1 + x_label_off,
-        band_top,
-    })
+    Ok(Layout { tp, x0, y0, x1, y1, xa, ya, x_shown, y_shown, title_baseline, x_tick_baseline: y1 + x_tick_off, x_label_baseline: y1 + x_label_off, band_top })
 }
 
 // ---------------------------------------------------------------------------
@@ -652,11 +527,7 @@ fn legend_entries(chart: &Chart, data: &Data) -> Vec<Entry> {
         .zip(&data.runs)
         .filter(|(s, _)| !s.name.is_empty())
         .map(|(s, runs)| Entry {
-            name: if runs.is_empty() {
-                format!("{} (no data)", s.name)
-            } else {
-                s.name.clone()
-            },
+            name: if runs.is_empty() { format!("{} (no data)", s.name) } else { s.name.clone() },
             colour: s.colour,
             marker_only: !runs.is_empty() && runs.iter().all(|r| r.len() == 1),
         })
@@ -753,10 +624,7 @@ enum LegendPlace {
 /// Size of the inside box for `names` (already shortened).
 fn inside_box_size(tp: f32, names: &[String]) -> (f32, f32) {
     let lp = legend_px(tp);
-    let max_name = names
-        .iter()
-        .map(|n| label_width(lp, n))
-        .fold(0.0f32, f32::max);
+    let max_name = names.iter().map(|n| label_width(lp, n)).fold(0.0f32, f32::max);
     let bw = (7.0 + SWATCH_W + 6.0 + max_name + 8.0).ceil();
     let bh = (names.len() as f32 * legend_row_h(tp) + 8.0).ceil();
     (bw, bh)
@@ -765,10 +633,7 @@ fn inside_box_size(tp: f32, names: &[String]) -> (f32, f32) {
 /// Columns, column width and band height of the legend below the plot.
 fn below_geometry(tp: f32, names: &[String], width: u32) -> (usize, f32, f32) {
     let lp = legend_px(tp);
-    let max_name = names
-        .iter()
-        .map(|n| label_width(lp, n))
-        .fold(0.0f32, f32::max);
+    let max_name = names.iter().map(|n| label_width(lp, n)).fold(0.0f32, f32::max);
     let col_w = (SWATCH_W + 6.0 + max_name + 20.0).ceil();
     let usable = (width as f32 - 2.0 * PAD).max(col_w);
     let n = names.len();
@@ -795,10 +660,7 @@ fn draw_marker(pm: &mut Pixmap, x: f32, y: f32, r: f32, rgb: [u8; 3]) {
         pm.fill_path(&c, &paint_rgb(rgb), FillRule::Winding, id, None);
     }
     if let Some(ring) = PathBuilder::from_circle(x, y, r - 0.5) {
-        let stroke = Stroke {
-            width: 1.0,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: 1.0, ..Stroke::default() };
         pm.stroke_path(&ring, &paint_rgb(darker(rgb, 0.55)), &stroke, id, None);
     }
 }
@@ -810,12 +672,7 @@ fn draw_line(pm: &mut Pixmap, pts: &[(f32, f32)], width: f32, rgb: [u8; 3], mask
         pb.line_to(p.0, p.1);
     }
     if let Some(path) = pb.finish() {
-        let stroke = Stroke {
-            width,
-            line_cap: LineCap::Round,
-            line_join: LineJoin::Round,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width, line_cap: LineCap::Round, line_join: LineJoin::Round, ..Stroke::default() };
         pm.stroke_path(&path, &paint_rgb(rgb), &stroke, Transform::identity(), mask);
     }
 }
@@ -832,10 +689,7 @@ fn hairline(pm: &mut Pixmap, vertical: bool, at: f32, from: f32, to: f32, rgb: [
         pb.line_to(to, c);
     }
     if let Some(path) = pb.finish() {
-        let stroke = Stroke {
-            width: 1.0,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: 1.0, ..Stroke::default() };
         pm.stroke_path(&path, &paint_rgb(rgb), &stroke, Transform::identity(), None);
     }
 }
@@ -867,14 +721,7 @@ fn draw_text_vertical(pm: &mut Pixmap, px: f32, s: &str, left: f32, centre_y: f3
     }
     let x = (left - 2.0).round() as i32;
     let y = (centre_y - tw as f32 * 0.5).round() as i32;
-    pm.draw_pixmap(
-        x,
-        y,
-        rot.as_ref(),
-        &PixmapPaint::default(),
-        Transform::identity(),
-        None,
-    );
+    pm.draw_pixmap(x, y, rot.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
 }
 
 /// Draw `s` centred on `cx`, kept within the image horizontally.
@@ -899,14 +746,10 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         return Err(RenderError::Invalid("chart has no series to plot".into()));
     }
     if width < MIN_WIDTH || height < MIN_HEIGHT {
-        return Err(RenderError::Invalid(format!(
-            "image size {width}x{height} px is below the minimum {MIN_WIDTH}x{MIN_HEIGHT}"
-        )));
+        return Err(RenderError::Invalid(format!("image size {width}x{height} px is below the minimum {MIN_WIDTH}x{MIN_HEIGHT}")));
     }
     if width > MAX_SIDE || height > MAX_SIDE {
-        return Err(RenderError::Invalid(format!(
-            "image size {width}x{height} px is above the maximum {MAX_SIDE}x{MAX_SIDE}"
-        )));
+        return Err(RenderError::Invalid(format!("image size {width}x{height} px is above the maximum {MAX_SIDE}x{MAX_SIDE}")));
     }
     let data = prepare(chart);
     let mut l = layout(chart, &data, width, height, 0.0).map_err(RenderError::Invalid)?;
@@ -917,18 +760,10 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
     let mut place = LegendPlace::None;
     if !entries.is_empty() {
         let lp = legend_px(l.tp);
-        let inside_names: Vec<String> = entries
-            .iter()
-            .map(|e| fit_text(lp, &e.name, l.plot_w() * 0.45))
-            .collect();
+        let inside_names: Vec<String> = entries.iter().map(|e| fit_text(lp, &e.name, l.plot_w() * 0.45)).collect();
         let (bw, bh) = inside_box_size(l.tp, &inside_names);
         let fits = bw <= l.plot_w() * 0.6 && bh <= l.plot_h() * 0.6;
-        let corners = [
-            Corner::TopRight,
-            Corner::TopLeft,
-            Corner::BottomRight,
-            Corner::BottomLeft,
-        ];
+        let corners = [Corner::TopRight, Corner::TopLeft, Corner::BottomRight, Corner::BottomLeft];
         let (best, crowd) = corners
             .iter()
             .map(|&c| {
@@ -940,10 +775,7 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         let mut below = None;
         let mut drop_legend = false;
         if !fits || crowd > 0 {
-            let below_names: Vec<String> = entries
-                .iter()
-                .map(|e| fit_text(lp, &e.name, width as f32 - 2.0 * PAD - SWATCH_W - 26.0))
-                .collect();
+            let below_names: Vec<String> = entries.iter().map(|e| fit_text(lp, &e.name, width as f32 - 2.0 * PAD - SWATCH_W - 26.0)).collect();
             let (cols, col_w, band) = below_geometry(l.tp, &below_names, width);
             // Crowded but fitting: go below only if the plot keeps half its
             // height (else overlap a little). Not fitting: below whenever the
@@ -968,20 +800,15 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
                 for (e, n) in entries.iter_mut().zip(inside_names) {
                     e.name = n;
                 }
-                place = LegendPlace::Inside {
-                    rect: corner_box(&l, best, bw, bh),
-                };
+                place = LegendPlace::Inside { rect: corner_box(&l, best, bw, bh) };
             }
         }
     }
 
-    let mut pm = Pixmap::new(width, height).ok_or_else(|| {
-        RenderError::Invalid(format!("image of {width}x{height} px cannot be allocated"))
-    })?;
+    let mut pm = Pixmap::new(width, height).ok_or_else(|| RenderError::Invalid(format!("image of {width}x{height} px cannot be allocated")))?;
     pm.fill(Color::from_rgba8(BG[0], BG[1], BG[2], 255));
     let id = Transform::identity();
-    let plot_rect = Rect::from_ltrb(l.x0, l.y0, l.x1, l.y1)
-        .ok_or_else(|| RenderError::Invalid("degenerate plot area".into()))?;
+    let plot_rect = Rect::from_ltrb(l.x0, l.y0, l.x1, l.y1).ok_or_else(|| RenderError::Invalid("degenerate plot area".into()))?;
     pm.fill_rect(plot_rect, &paint_rgb(PANEL_BG), id, None);
 
     // Grid: minor first, then major/labelled on top.
@@ -1012,14 +839,8 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
     }
 
     // Curves, clipped to the plot area; isolated points as markers.
-    let mut mask = Mask::new(width, height)
-        .ok_or_else(|| RenderError::Invalid("clip mask cannot be allocated".into()))?;
-    mask.fill_path(
-        &PathBuilder::from_rect(plot_rect),
-        FillRule::Winding,
-        false,
-        id,
-    );
+    let mut mask = Mask::new(width, height).ok_or_else(|| RenderError::Invalid("clip mask cannot be allocated".into()))?;
+    mask.fill_path(&PathBuilder::from_rect(plot_rect), FillRule::Winding, false, id);
     for (s, runs) in chart.series.iter().zip(&data.runs) {
         for run in runs {
             let pts: Vec<(f32, f32)> = run.iter().map(|&(x, y)| l.px(x, y)).collect();
@@ -1031,29 +852,13 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         }
     }
     if data.x.is_none() {
-        draw_centred(
-            &mut pm,
-            l.tp,
-            "no data",
-            0.5 * (l.x0 + l.x1),
-            0.5 * (l.y0 + l.y1) + l.tp * 0.36,
-            MUTED,
-        );
+        draw_centred(&mut pm, l.tp, "no data", 0.5 * (l.x0 + l.x1), 0.5 * (l.y0 + l.y1) + l.tp * 0.36, MUTED);
     }
 
     // Frame and tick marks.
     if let Some(r) = Rect::from_xywh(l.x0 - 0.5, l.y0 - 0.5, pw + 1.0, ph + 1.0) {
-        let stroke = Stroke {
-            width: 1.0,
-            ..Stroke::default()
-        };
-        pm.stroke_path(
-            &PathBuilder::from_rect(r),
-            &paint_rgb(FRAME),
-            &stroke,
-            id,
-            None,
-        );
+        let stroke = Stroke { width: 1.0, ..Stroke::default() };
+        pm.stroke_path(&PathBuilder::from_rect(r), &paint_rgb(FRAME), &stroke, id, None);
     }
     let tick_px = l.tick_px();
     for (t, &shown) in l.ya.ticks.iter().zip(&l.y_shown) {
@@ -1067,14 +872,7 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         if shown {
             let s = t.label.as_deref().unwrap_or("");
             let w = label_width(tick_px, s);
-            draw_text(
-                &mut pm,
-                tick_px,
-                s,
-                l.x0 - TICK_LEN - 4.0 - w,
-                y + tick_px * 0.36,
-                MUTED,
-            );
+            draw_text(&mut pm, tick_px, s, l.x0 - TICK_LEN - 4.0 - w, y + tick_px * 0.36, MUTED);
         }
     }
     for (t, &shown) in l.xa.ticks.iter().zip(&l.x_shown) {
@@ -1114,24 +912,13 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
     let row_h = legend_row_h(l.tp);
     match place {
         LegendPlace::None => {}
-        LegendPlace::Inside {
-            rect: (bx, by, bw, bh),
-        } => {
+        LegendPlace::Inside { rect: (bx, by, bw, bh) } => {
             if let Some(r) = Rect::from_xywh(bx, by, bw, bh) {
                 pm.fill_rect(r, &paint_rgb(PANEL_BG), id, None);
             }
             if let Some(r) = Rect::from_xywh(bx + 0.5, by + 0.5, bw - 1.0, bh - 1.0) {
-                let stroke = Stroke {
-                    width: 1.0,
-                    ..Stroke::default()
-                };
-                pm.stroke_path(
-                    &PathBuilder::from_rect(r),
-                    &paint_rgb(FRAME),
-                    &stroke,
-                    id,
-                    None,
-                );
+                let stroke = Stroke { width: 1.0, ..Stroke::default() };
+                pm.stroke_path(&PathBuilder::from_rect(r), &paint_rgb(FRAME), &stroke, id, None);
             }
             for (i, e) in entries.iter().enumerate() {
                 let cy = by + 4.0 + (i as f32 + 0.5) * row_h;
@@ -1140,10 +927,7 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         }
         LegendPlace::Below { cols, col_w } => {
             let block_w = cols as f32 * col_w - 20.0;
-            let sx = (cx - 0.5 * block_w)
-                .min(wf - PAD - block_w)
-                .max(PAD)
-                .round();
+            let sx = (cx - 0.5 * block_w).min(wf - PAD - block_w).max(PAD).round();
             for (i, e) in entries.iter().enumerate() {
                 let (col, row) = (i % cols, i / cols);
                 let x = sx + col as f32 * col_w;
@@ -1153,8 +937,7 @@ fn render_to_bytes(chart: &Chart, width: u32, height: u32) -> Result<Vec<u8>, Re
         }
     }
 
-    pm.encode_png()
-        .map_err(|e| RenderError::Encode(e.to_string()))
+    pm.encode_png().map_err(|e| RenderError::Encode(e.to_string()))
 }
 
 #[cfg(test)]
@@ -1169,10 +952,7 @@ mod tests {
     fn linear_ticks_are_nice() {
         let a = linear_axis(0.0, 3000.0, 6);
         assert_eq!((a.lo, a.hi), (0.0, 3000.0));
-        assert_eq!(
-            labels(&a),
-            ["0", "500", "1000", "1500", "2000", "2500", "3000"]
-        );
+        assert_eq!(labels(&a), ["0", "500", "1000", "1500", "2000", "2500", "3000"]);
         let a = linear_axis(0.013, 0.087, 4);
         assert_eq!(labels(&a), ["0.00", "0.02", "0.04", "0.06", "0.08", "0.10"]);
         let a = linear_axis(-1.0, 1.0, 4);

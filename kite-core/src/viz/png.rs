@@ -31,10 +31,7 @@ use std::sync::OnceLock;
 
 use ab_glyph::{point, Font, FontVec, PxScale, ScaleFont};
 use nalgebra::{Point3, Vector3};
-use tiny_skia::{
-    Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, PixmapPaint, PremultipliedColorU8, Rect,
-    Stroke, Transform,
-};
+use tiny_skia::{Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, PixmapPaint, PremultipliedColorU8, Rect, Stroke, Transform};
 
 use super::RenderError;
 use super::{write_atomic, VizError};
@@ -100,11 +97,7 @@ impl View {
             View::Front => (Vector3::x(), Vector3::z(), -Vector3::y()),
             View::Side => (Vector3::y(), Vector3::z(), Vector3::x()),
             View::Top => (Vector3::x(), Vector3::y(), Vector3::z()),
-            View::Iso => (
-                Vector3::new(1.0, 1.0, 0.0).normalize(),
-                Vector3::new(-1.0, 1.0, 2.0).normalize(),
-                Vector3::new(1.0, -1.0, 1.0).normalize(),
-            ),
+            View::Iso => (Vector3::new(1.0, 1.0, 0.0).normalize(), Vector3::new(-1.0, 1.0, 2.0).normalize(), Vector3::new(1.0, -1.0, 1.0).normalize()),
         }
     }
 
@@ -138,11 +131,7 @@ pub fn palette(i: usize) -> [u8; 3] {
     let k = (i - BASE.len()) as f64;
     let hue = (0.07 + k * 0.618_033_988_749_895).fract() * 6.0;
     // Alternate saturation/value a little so neighbours differ in more than hue.
-    let (s, v) = if (i - BASE.len()) % 2 == 0 {
-        (0.70, 0.85)
-    } else {
-        (0.55, 0.70)
-    };
+    let (s, v) = if (i - BASE.len()) % 2 == 0 { (0.70, 0.85) } else { (0.55, 0.70) };
     hsv_to_rgb(hue, s, v)
 }
 
@@ -207,11 +196,7 @@ fn font() -> Option<&'static FontVec> {
         env.map(std::path::PathBuf::from)
             .into_iter()
             .chain(FONT_CANDIDATES.iter().map(std::path::PathBuf::from))
-            .find_map(|p| {
-                std::fs::read(&p)
-                    .ok()
-                    .and_then(|b| FontVec::try_from_vec(b).ok())
-            })
+            .find_map(|p| std::fs::read(&p).ok().and_then(|b| FontVec::try_from_vec(b).ok()))
     })
     .as_ref()
 }
@@ -281,13 +266,7 @@ fn blend_over(dst: PremultipliedColorU8, rgb: [u8; 3], cov: f32) -> Premultiplie
     let k = 1.0 - cov;
     let mix = |s: u8, d: u8| (s as f32 * cov + d as f32 * k).round().clamp(0.0, 255.0) as u8;
     let a = mix(255, dst.alpha());
-    PremultipliedColorU8::from_rgba(
-        mix(rgb[0], dst.red()).min(a),
-        mix(rgb[1], dst.green()).min(a),
-        mix(rgb[2], dst.blue()).min(a),
-        a,
-    )
-    .unwrap_or(dst)
+    PremultipliedColorU8::from_rgba(mix(rgb[0], dst.red()).min(a), mix(rgb[1], dst.green()).min(a), mix(rgb[2], dst.blue()).min(a), a).unwrap_or(dst)
 }
 
 // ---------------------------------------------------------------------------
@@ -318,41 +297,18 @@ impl Layout {
     fn new(scene: &Scene, n_views: usize, panel_px: u32) -> Layout {
         let text_px = (panel_px as f32 / 26.0).clamp(10.0, 16.0);
         let width = panel_px.saturating_mul(n_views.max(1) as u32);
-        let title_h = if scene.title.is_empty() {
-            PANEL_GAP * 2
-        } else {
-            (text_px * 1.35 + 14.0).ceil() as u32
-        };
+        let title_h = if scene.title.is_empty() { PANEL_GAP * 2 } else { (text_px * 1.35 + 14.0).ceil() as u32 };
         let legend_row_h = (text_px + 7.0).ceil();
         let swatch = text_px;
-        let max_name = scene
-            .legend
-            .iter()
-            .map(|(n, _)| label_width(text_px, n))
-            .fold(0.0f32, f32::max);
+        let max_name = scene.legend.iter().map(|(n, _)| label_width(text_px, n)).fold(0.0f32, f32::max);
         let legend_col_w = (swatch + 6.0 + max_name + 18.0).ceil();
         let usable = (width as f32 - 20.0).max(legend_col_w);
         let n = scene.legend.len();
         let legend_cols = ((usable / legend_col_w).floor() as usize).clamp(1, n.max(1));
         let legend_rows = n.div_ceil(legend_cols);
         let legend_top = title_h + panel_px;
-        let legend_h = if n == 0 {
-            PANEL_GAP * 2
-        } else {
-            (legend_rows as f32 * legend_row_h + 12.0).ceil() as u32
-        };
-        Layout {
-            panel_px,
-            text_px,
-            title_h,
-            legend_top,
-            legend_cols,
-            legend_rows,
-            legend_col_w,
-            legend_row_h,
-            width,
-            height: legend_top + legend_h,
-        }
+        let legend_h = if n == 0 { PANEL_GAP * 2 } else { (legend_rows as f32 * legend_row_h + 12.0).ceil() as u32 };
+        Layout { panel_px, text_px, title_h, legend_top, legend_cols, legend_rows, legend_col_w, legend_row_h, width, height: legend_top + legend_h }
     }
 
     /// Side of the square panel drawing area (inside the gap).
@@ -400,25 +356,14 @@ fn finite(p: &Point3<f64>) -> bool {
 
 /// Shared fit of the scene in every view: `(scale px/m, per-view centre (u, v))`.
 fn fit(scene: &Scene, views: &[View], l: &Layout) -> (f64, Vec<(f64, f64)>) {
-    let max_r = scene
-        .points
-        .iter()
-        .map(|p| p.radius_px)
-        .chain(scene.segments.iter().map(|s| s.width_px * 0.5))
-        .filter(|r| r.is_finite())
-        .fold(0.0f32, f32::max) as f64;
+    let max_r =
+        scene.points.iter().map(|p| p.radius_px).chain(scene.segments.iter().map(|s| s.width_px * 0.5)).filter(|r| r.is_finite()).fold(0.0f32, f32::max) as f64;
     let inner = l.inner() as f64;
     let margin = (inner * 0.05).max(10.0) + max_r;
     let avail_w = (inner - 2.0 * margin).max(8.0);
     let avail_h = (inner - 2.0 * margin - l.top_band() as f64 - l.bottom_band() as f64).max(8.0);
 
-    let pts: Vec<&Point3<f64>> = scene
-        .points
-        .iter()
-        .map(|p| &p.p)
-        .chain(scene.segments.iter().flat_map(|s| [&s.a, &s.b]))
-        .filter(|p| finite(p))
-        .collect();
+    let pts: Vec<&Point3<f64>> = scene.points.iter().map(|p| &p.p).chain(scene.segments.iter().flat_map(|s| [&s.a, &s.b])).filter(|p| finite(p)).collect();
 
     let mut scale = f64::INFINITY;
     let mut centres = Vec::with_capacity(views.len());
@@ -453,15 +398,8 @@ fn fit(scene: &Scene, views: &[View], l: &Layout) -> (f64, Vec<(f64, f64)>) {
 
 /// Scale bar length in metres and its label.
 fn scale_bar(scale: f64, max_px: f64) -> (f64, String) {
-    const NICE: [f64; 12] = [
-        0.001, 0.005, 0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 10.0, 50.0, 100.0, 500.0,
-    ];
-    let m = NICE
-        .iter()
-        .copied()
-        .rev()
-        .find(|m| m * scale <= max_px)
-        .unwrap_or(NICE[0]);
+    const NICE: [f64; 12] = [0.001, 0.005, 0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 10.0, 50.0, 100.0, 500.0];
+    let m = NICE.iter().copied().rev().find(|m| m * scale <= max_px).unwrap_or(NICE[0]);
     let label = if m < 0.01 {
         format!("{} mm", (m * 1000.0).round())
     } else if m < 1.0 {
@@ -477,32 +415,17 @@ enum Item {
     Seg(usize),
 }
 
-fn render_panel(
-    scene: &Scene,
-    view: View,
-    scale: f64,
-    centre: (f64, f64),
-    l: &Layout,
-) -> Option<Pixmap> {
+fn render_panel(scene: &Scene, view: View, scale: f64, centre: (f64, f64), l: &Layout) -> Option<Pixmap> {
     let side = l.inner();
     let mut pm = Pixmap::new(side, side)?;
-    pm.fill(Color::from_rgba8(
-        PANEL_BG[0],
-        PANEL_BG[1],
-        PANEL_BG[2],
-        255,
-    ));
+    pm.fill(Color::from_rgba8(PANEL_BG[0], PANEL_BG[1], PANEL_BG[2], 255));
     let sidef = side as f64;
     // Centre of the content box (between the label band and the scale bar band).
     let cx = sidef * 0.5;
     let cy = l.top_band() as f64 + (sidef - l.top_band() as f64 - l.bottom_band() as f64) * 0.5;
     let to_px = |p: &Point3<f64>| -> (f32, f32, f64) {
         let (u, v, d) = view.project(p);
-        (
-            (cx + (u - centre.0) * scale) as f32,
-            (cy - (v - centre.1) * scale) as f32,
-            d,
-        )
+        ((cx + (u - centre.0) * scale) as f32, (cy - (v - centre.1) * scale) as f32, d)
     };
 
     // Painter's order: farthest first; segments sorted by their midpoint.
@@ -533,17 +456,8 @@ fn render_panel(
                 if r >= 1.5 {
                     let w = (r * 0.22).clamp(0.6, 1.5);
                     if let Some(ring) = PathBuilder::from_circle(x, y, r - 0.5 * w) {
-                        let stroke = Stroke {
-                            width: w,
-                            ..Stroke::default()
-                        };
-                        pm.stroke_path(
-                            &ring,
-                            &paint_rgb(darker(sp.colour, 0.55)),
-                            &stroke,
-                            id,
-                            None,
-                        );
+                        let stroke = Stroke { width: w, ..Stroke::default() };
+                        pm.stroke_path(&ring, &paint_rgb(darker(sp.colour, 0.55)), &stroke, id, None);
                     }
                 }
             }
@@ -555,11 +469,7 @@ fn render_panel(
                 pb.move_to(ax, ay);
                 pb.line_to(bx, by);
                 if let Some(path) = pb.finish() {
-                    let stroke = Stroke {
-                        width: s.width_px,
-                        line_cap: LineCap::Round,
-                        ..Stroke::default()
-                    };
+                    let stroke = Stroke { width: s.width_px, line_cap: LineCap::Round, ..Stroke::default() };
                     pm.stroke_path(&path, &paint_rgb(s.colour), &stroke, id, None);
                 }
             }
@@ -575,11 +485,7 @@ fn render_panel(
     let len = (sidef * 0.06).clamp(14.0, 40.0);
     let ox = (sidef - len - 14.0) as f32;
     let oy = (sidef - len - 10.0) as f32;
-    let axes = [
-        (Vector3::x(), [200u8, 40, 40], "x"),
-        (Vector3::y(), [30, 150, 40], "y"),
-        (Vector3::z(), [40, 80, 210], "z"),
-    ];
+    let axes = [(Vector3::x(), [200u8, 40, 40], "x"), (Vector3::y(), [30, 150, 40], "y"), (Vector3::z(), [40, 80, 210], "z")];
     for (axis, col, name) in axes {
         let (du, dv) = (axis.dot(&right), axis.dot(&up));
         if (du * du + dv * dv).sqrt() < 0.2 {
@@ -591,24 +497,13 @@ fn render_panel(
         pb.move_to(ox, oy);
         pb.line_to(ex, ey);
         if let Some(path) = pb.finish() {
-            let stroke = Stroke {
-                width: 1.5,
-                line_cap: LineCap::Round,
-                ..Stroke::default()
-            };
+            let stroke = Stroke { width: 1.5, line_cap: LineCap::Round, ..Stroke::default() };
             pm.stroke_path(&path, &paint_rgb(col), &stroke, id, None);
         }
         let n = ((du * du + dv * dv).sqrt()) as f32;
         let (lx, ly) = (ex + (du as f32 / n) * 7.0, ey - (dv as f32 / n) * 7.0);
         let s = tp * 0.8;
-        draw_text(
-            &mut pm,
-            s,
-            name,
-            lx - label_width(s, name) * 0.5,
-            ly + s * 0.35,
-            col,
-        );
+        draw_text(&mut pm, s, name, lx - label_width(s, name) * 0.5, ly + s * 0.35, col);
     }
 
     // Scale bar, bottom left.
@@ -621,10 +516,7 @@ fn render_panel(
     pb.line_to(x0 + bar, yb);
     pb.line_to(x0 + bar, yb - 4.0);
     if let Some(path) = pb.finish() {
-        let stroke = Stroke {
-            width: 1.5,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: 1.5, ..Stroke::default() };
         pm.stroke_path(&path, &paint_rgb(INK), &stroke, id, None);
     }
     let s = tp * 0.85;
@@ -635,10 +527,7 @@ fn render_panel(
     // Frame.
     if let Some(rect) = Rect::from_xywh(0.5, 0.5, side as f32 - 1.0, side as f32 - 1.0) {
         let path = PathBuilder::from_rect(rect);
-        let stroke = Stroke {
-            width: 1.0,
-            ..Stroke::default()
-        };
+        let stroke = Stroke { width: 1.0, ..Stroke::default() };
         pm.stroke_path(&path, &paint_rgb(FRAME), &stroke, id, None);
     }
     Some(pm)
@@ -654,39 +543,23 @@ pub fn render(scene: &Scene, views: &[View], panel_px: u32, path: &Path) -> Resu
     write_atomic(path, &bytes)
 }
 
-
 fn render_to_bytes(scene: &Scene, views: &[View], panel_px: u32) -> Result<Vec<u8>, RenderError> {
     if views.is_empty() {
         return Err(RenderError::Invalid("no views requested".into()));
     }
     if panel_px < MIN_PANEL_PX {
-        return Err(RenderError::Invalid(format!(
-            "panel_px {panel_px} is below the minimum {MIN_PANEL_PX}"
-        )));
+        return Err(RenderError::Invalid(format!("panel_px {panel_px} is below the minimum {MIN_PANEL_PX}")));
     }
     let l = Layout::new(scene, views.len(), panel_px);
-    let mut pm = Pixmap::new(l.width, l.height).ok_or_else(|| {
-        RenderError::Invalid(format!(
-            "image of {}x{} px cannot be allocated",
-            l.width, l.height
-        ))
-    })?;
+    let mut pm = Pixmap::new(l.width, l.height).ok_or_else(|| RenderError::Invalid(format!("image of {}x{} px cannot be allocated", l.width, l.height)))?;
     pm.fill(Color::from_rgba8(BG[0], BG[1], BG[2], 255));
 
     let (scale, centres) = fit(scene, views, &l);
     for (i, (&view, &centre)) in views.iter().zip(&centres).enumerate() {
-        let panel = render_panel(scene, view, scale, centre, &l)
-            .ok_or_else(|| RenderError::Invalid("panel cannot be allocated".into()))?;
+        let panel = render_panel(scene, view, scale, centre, &l).ok_or_else(|| RenderError::Invalid("panel cannot be allocated".into()))?;
         let x = (i as u32 * panel_px + PANEL_GAP) as i32;
         let y = (l.title_h + PANEL_GAP) as i32;
-        pm.draw_pixmap(
-            x,
-            y,
-            panel.as_ref(),
-            &PixmapPaint::default(),
-            Transform::identity(),
-            None,
-        );
+        pm.draw_pixmap(x, y, panel.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
     }
 
     let tp = l.text_px;
@@ -694,11 +567,7 @@ fn render_to_bytes(scene: &Scene, views: &[View], panel_px: u32) -> Result<Vec<u
     if !scene.title.is_empty() {
         let s = tp * 1.3;
         let w = label_width(s, &scene.title);
-        let x = if w + 20.0 < l.width as f32 {
-            (l.width as f32 - w) * 0.5
-        } else {
-            10.0
-        };
+        let x = if w + 20.0 < l.width as f32 { (l.width as f32 - w) * 0.5 } else { 10.0 };
         draw_text(&mut pm, s, &scene.title, x, 6.0 + s, INK);
     }
 
@@ -714,18 +583,12 @@ fn render_to_bytes(scene: &Scene, views: &[View], panel_px: u32) -> Result<Vec<u
         let ys = y + (l.legend_row_h - sw) * 0.5;
         if let Some(rect) = Rect::from_xywh(x, ys, sw, sw) {
             pm.fill_rect(rect, &paint_rgb(*rgb), id, None);
-            let path = PathBuilder::from_rect(
-                Rect::from_xywh(x + 0.5, ys + 0.5, sw - 1.0, sw - 1.0).unwrap_or(rect),
-            );
-            let stroke = Stroke {
-                width: 1.0,
-                ..Stroke::default()
-            };
+            let path = PathBuilder::from_rect(Rect::from_xywh(x + 0.5, ys + 0.5, sw - 1.0, sw - 1.0).unwrap_or(rect));
+            let stroke = Stroke { width: 1.0, ..Stroke::default() };
             pm.stroke_path(&path, &paint_rgb(darker(*rgb, 0.55)), &stroke, id, None);
         }
         draw_text(&mut pm, tp, name, x + sw + 6.0, ys + sw * 0.85, INK);
     }
 
-    pm.encode_png()
-        .map_err(|e| RenderError::Encode(e.to_string()))
+    pm.encode_png().map_err(|e| RenderError::Encode(e.to_string()))
 }

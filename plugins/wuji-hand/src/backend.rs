@@ -21,8 +21,8 @@ use crate::codec::SdoMessage;
 use crate::hand::{DeviceInfo, Feedback, Hand, HandConfig, HandError};
 use crate::od::{hand as hand_od, joint as joint_od, JointId, JOINT_COUNT};
 use crate::safety::{
-    critical_mask, decode_error_code, intersect_limits, wuji_right_urdf_limits, BodyLimits, ErrorBit, Filtered,
-    HoldReason, JointLimit, LimitsError, SafetyFilter, SafetyOutcome, StopReason,
+    critical_mask, decode_error_code, intersect_limits, wuji_right_urdf_limits, BodyLimits, ErrorBit, Filtered, HoldReason, JointLimit, LimitsError,
+    SafetyFilter, SafetyOutcome, StopReason,
 };
 use crate::sdo::LinkStats;
 use crate::transport::Transport;
@@ -77,8 +77,7 @@ impl BackendConfig {
     }
     /// Effective watchdog timeout.
     pub fn watchdog(&self) -> Duration {
-        self.watchdog_timeout
-            .unwrap_or_else(|| Duration::from_secs_f64(WATCHDOG_PERIODS / self.rate_hz).max(MIN_WATCHDOG_TIMEOUT))
+        self.watchdog_timeout.unwrap_or_else(|| Duration::from_secs_f64(WATCHDOG_PERIODS / self.rate_hz).max(MIN_WATCHDOG_TIMEOUT))
     }
 }
 
@@ -306,11 +305,7 @@ impl<T: Transport> HandBackend<T> {
         if let Some(since) = self.probe_pending_since {
             if now.duration_since(since) > self.cfg.hand.sdo.timeout {
                 return Some(StopReason::Disconnected {
-                    detail: format!(
-                        "no answer to the {} probe within {} ms",
-                        hand_od::INPUT_VOLTAGE_V.id,
-                        self.cfg.hand.sdo.timeout.as_millis()
-                    ),
+                    detail: format!("no answer to the {} probe within {} ms", hand_od::INPUT_VOLTAGE_V.id, self.cfg.hand.sdo.timeout.as_millis()),
                 });
             }
         } else if now.duration_since(self.last_probe_at) >= self.cfg.probe_interval {
@@ -562,7 +557,11 @@ impl fmt::Display for TimingReport {
         writeln!(f, "rate {:.0} Hz for {:.2} s: {} ticks, {} missed deadlines", self.rate_hz, self.duration_s, self.ticks, self.missed_deadlines)?;
         writeln!(f, "jitter (wake-up lateness) p50 {:.1} us, p99 {:.1} us, max {:.1} us", self.jitter.p50_us, self.jitter.p99_us, self.jitter.max_us)?;
         writeln!(f, "command time p50 {:.1} us, p99 {:.1} us, max {:.1} us", self.command_time.p50_us, self.command_time.p99_us, self.command_time.max_us)?;
-        write!(f, "outcomes: {} applied, {} held, {} stopped; {} feedback frames, {} malformed", self.applied, self.held, self.stopped, self.feedback_frames, self.malformed_frames)
+        write!(
+            f,
+            "outcomes: {} applied, {} held, {} stopped; {} feedback frames, {} malformed",
+            self.applied, self.held, self.stopped, self.feedback_frames, self.malformed_frames
+        )
     }
 }
 

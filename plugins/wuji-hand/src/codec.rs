@@ -90,7 +90,11 @@ pub const LATENCY_RESULT_LEN: usize = JOINT_COUNT * 6 * 4 + 2 * 4;
 pub fn rad_to_raw(rad: f64, reversed: bool) -> i32 {
     let scaled = (rad * RAW_COUNTS_PER_RAD).clamp(i32::MIN as f64, i32::MAX as f64).round();
     let raw = scaled as i32; // saturating cast, NaN -> 0
-    if reversed { raw.saturating_neg() } else { raw }
+    if reversed {
+        raw.saturating_neg()
+    } else {
+        raw
+    }
 }
 
 /// Decode a raw device position into radians (URDF sign).
@@ -127,12 +131,24 @@ pub struct SdoValue {
 }
 
 impl SdoValue {
-    pub fn u8(v: u8) -> Self { SdoValue { size: ValueSize::U8, raw: v as u64 } }
-    pub fn u16(v: u16) -> Self { SdoValue { size: ValueSize::U16, raw: v as u64 } }
-    pub fn u32(v: u32) -> Self { SdoValue { size: ValueSize::U32, raw: v as u64 } }
-    pub fn i32(v: i32) -> Self { Self::u32(v as u32) }
-    pub fn f32(v: f32) -> Self { Self::u32(v.to_bits()) }
-    pub fn u64(v: u64) -> Self { SdoValue { size: ValueSize::U64, raw: v } }
+    pub fn u8(v: u8) -> Self {
+        SdoValue { size: ValueSize::U8, raw: v as u64 }
+    }
+    pub fn u16(v: u16) -> Self {
+        SdoValue { size: ValueSize::U16, raw: v as u64 }
+    }
+    pub fn u32(v: u32) -> Self {
+        SdoValue { size: ValueSize::U32, raw: v as u64 }
+    }
+    pub fn i32(v: i32) -> Self {
+        Self::u32(v as u32)
+    }
+    pub fn f32(v: f32) -> Self {
+        Self::u32(v.to_bits())
+    }
+    pub fn u64(v: u64) -> Self {
+        SdoValue { size: ValueSize::U64, raw: v }
+    }
     /// Value of `size` from little-endian bytes (the slice must hold `size` bytes).
     fn from_le(size: ValueSize, b: &[u8]) -> Self {
         let mut buf = [0u8; 8];
@@ -142,11 +158,21 @@ impl SdoValue {
     fn write_le(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.raw.to_le_bytes()[..self.size.bytes()]);
     }
-    pub fn as_u8(&self) -> u8 { self.raw as u8 }
-    pub fn as_u16(&self) -> u16 { self.raw as u16 }
-    pub fn as_u32(&self) -> u32 { self.raw as u32 }
-    pub fn as_i32(&self) -> i32 { self.raw as u32 as i32 }
-    pub fn as_f32(&self) -> f32 { f32::from_bits(self.raw as u32) }
+    pub fn as_u8(&self) -> u8 {
+        self.raw as u8
+    }
+    pub fn as_u16(&self) -> u16 {
+        self.raw as u16
+    }
+    pub fn as_u32(&self) -> u32 {
+        self.raw as u32
+    }
+    pub fn as_i32(&self) -> i32 {
+        self.raw as u32 as i32
+    }
+    pub fn as_f32(&self) -> f32 {
+        f32::from_bits(self.raw as u32)
+    }
 }
 
 /// One SDO sub-message, either direction.
@@ -220,9 +246,7 @@ impl SdoMessage {
         out.push(object.sub);
         match *self {
             SdoMessage::WriteRequest { value, .. } | SdoMessage::ReadOk { value, .. } => value.write_le(out),
-            SdoMessage::ReadError { code, .. } | SdoMessage::WriteError { code, .. } => {
-                out.extend_from_slice(&code.to_le_bytes())
-            }
+            SdoMessage::ReadError { code, .. } | SdoMessage::WriteError { code, .. } => out.extend_from_slice(&code.to_le_bytes()),
             _ => {}
         }
     }
@@ -549,9 +573,7 @@ pub fn decode_host_frame(bytes: &[u8]) -> Result<HostFrame, CodecError> {
                     let timestamp_us = r.u32("RPDO timestamp")?;
                     Ok(HostFrame::Pdo(HostPdo::Command { read_id, targets_raw, timestamp_us }))
                 }
-                pdo_id::LATENCY_TEST if read_id == pdo_id::LATENCY_TEST => {
-                    Ok(HostFrame::Pdo(HostPdo::LatencyTest { id: r.u32("latency id")? }))
-                }
+                pdo_id::LATENCY_TEST if read_id == pdo_id::LATENCY_TEST => Ok(HostFrame::Pdo(HostPdo::LatencyTest { id: r.u32("latency id")? })),
                 _ => Err(CodecError::UnknownPdo { write_id, read_id }),
             }
         }
@@ -606,9 +628,8 @@ mod tests {
 
     #[test]
     fn sdo_batches_split_into_frames() {
-        let msgs: Vec<SdoMessage> = (0..200)
-            .map(|i| SdoMessage::WriteRequest { object: ObjectId::new(0x2000 + i, 0), value: SdoValue::u32(i as u32) })
-            .collect();
+        let msgs: Vec<SdoMessage> =
+            (0..200).map(|i| SdoMessage::WriteRequest { object: ObjectId::new(0x2000 + i, 0), value: SdoValue::u32(i as u32) }).collect();
         let frames = encode_sdo_frames(&msgs);
         assert!(frames.len() > 1);
         let mut back = Vec::new();

@@ -14,13 +14,12 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use crate::codec::{
-    decode_host_frame, encode_device_pdo, encode_frame, encode_sdo_frames, rad_to_raw, raw_to_rad, DevicePdo, HostFrame,
-    HostPdo, PdoReadId, RawJointFeedback, SdoMessage, SdoValue, FRAME_TYPE_SDO,
+    decode_host_frame, encode_device_pdo, encode_frame, encode_sdo_frames, rad_to_raw, raw_to_rad, DevicePdo, HostFrame, HostPdo, PdoReadId, RawJointFeedback,
+    SdoMessage, SdoValue, FRAME_TYPE_SDO,
 };
 use crate::od::{
-    hand, joint, lower_limit_object, split_joint_index, upper_limit_object, FirmwareVersion, Handedness, JointId,
-    ObjectId, CONTROL_MODE_DEFAULT, CONTROL_WORD_DISABLE, CONTROL_WORD_ENABLE, JOINT_COUNT,
-    PDO_INTERVAL_LEGACY_US, PRODUCT_SN_WORDS, RESET_ERROR_VALUE, TPDO_ID_POSITIONS,
+    hand, joint, lower_limit_object, split_joint_index, upper_limit_object, FirmwareVersion, Handedness, JointId, ObjectId, CONTROL_MODE_DEFAULT,
+    CONTROL_WORD_DISABLE, CONTROL_WORD_ENABLE, JOINT_COUNT, PDO_INTERVAL_LEGACY_US, PRODUCT_SN_WORDS, RESET_ERROR_VALUE, TPDO_ID_POSITIONS,
 };
 use crate::safety::{JointLimit, DEFAULT_EFFORT_LIMIT_A, MAX_EFFORT_LIMIT_A, MILLIAMPS_PER_AMP, WUJI_RIGHT_URDF_LIMITS_RAD};
 use crate::transport::{Transport, TransportError};
@@ -90,11 +89,7 @@ impl Default for FakeConfig {
 impl FakeConfig {
     /// Old firmware: hand 3.0.0, joints 6.3.0, no full-system version — no feature flags.
     pub fn legacy_firmware() -> Self {
-        FakeConfig {
-            hand_firmware: FirmwareVersion::new(3, 0, 0, 0),
-            joint_firmware: FirmwareVersion::new(6, 3, 0, 0),
-            ..FakeConfig::default()
-        }
+        FakeConfig { hand_firmware: FirmwareVersion::new(3, 0, 0, 0), joint_firmware: FirmwareVersion::new(6, 3, 0, 0), ..FakeConfig::default() }
     }
 }
 
@@ -346,11 +341,7 @@ impl FakeState {
                 for j in JointId::all() {
                     let i = j.flat();
                     let limit_a = self.od.get(&joint::EFFORT_LIMIT_MA.at(j)).map(|v| v.as_u16() as f64 / MILLIAMPS_PER_AMP).unwrap_or(0.0);
-                    let effort = if self.enabled(j) {
-                        ((self.target_rad[i] - self.q_rad[i]) * EFFORT_PER_RAD_ERROR_A).clamp(-limit_a, limit_a)
-                    } else {
-                        0.0
-                    };
+                    let effort = if self.enabled(j) { ((self.target_rad[i] - self.q_rad[i]) * EFFORT_PER_RAD_ERROR_A).clamp(-limit_a, limit_a) } else { 0.0 };
                     f[i] = RawJointFeedback { position_raw: raw(j), effort: effort as f32, error_code: self.error_codes[i] };
                 }
                 Some(DevicePdo::PositionEffortError(Box::new(f)))
@@ -508,10 +499,7 @@ impl FakeState {
             return SdoMessage::WriteError { object, code };
         }
         if !self.is_writable(object) {
-            return SdoMessage::WriteError {
-                object,
-                code: if self.od.contains_key(&object) { SDO_ERR_READ_ONLY } else { SDO_ERR_NO_OBJECT },
-            };
+            return SdoMessage::WriteError { object, code: if self.od.contains_key(&object) { SDO_ERR_READ_ONLY } else { SDO_ERR_NO_OBJECT } };
         }
         if self.has(|f| matches!(f, Fault::IgnoreWrites { object: o } if *o == object)) {
             return SdoMessage::WriteOk { object };
@@ -529,9 +517,7 @@ impl FakeState {
                     _ => return SdoMessage::WriteError { object, code: SDO_ERR_VALUE_RANGE },
                 }
             }
-            if base == joint::EFFORT_LIMIT_MA.base
-                && object.sub == joint::EFFORT_LIMIT_MA.sub
-                && value.as_u16() as f64 > MAX_EFFORT_LIMIT_A * MILLIAMPS_PER_AMP
+            if base == joint::EFFORT_LIMIT_MA.base && object.sub == joint::EFFORT_LIMIT_MA.sub && value.as_u16() as f64 > MAX_EFFORT_LIMIT_A * MILLIAMPS_PER_AMP
             {
                 return SdoMessage::WriteError { object, code: SDO_ERR_VALUE_RANGE };
             }

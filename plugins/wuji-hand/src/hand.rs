@@ -6,15 +6,12 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
-use crate::codec::{
-    encode_host_pdo, raw_to_rad, targets_rad_to_raw, DevicePdo, HostPdo, PdoReadId, SdoValue,
-};
+use crate::codec::{encode_host_pdo, raw_to_rad, targets_rad_to_raw, DevicePdo, HostPdo, PdoReadId, SdoValue};
 use crate::od::{
-    hand, joint, lower_limit_object, upper_limit_object, Features, FirmwareVersion, Handedness, JointId, ObjectId,
-    ValueSize, CONTROL_MODE_DEFAULT, CONTROL_MODE_REALTIME_FIRMWARE_FILTER, CONTROL_MODE_REALTIME_HOST_FILTER,
-    CONTROL_WORD_DISABLE, CONTROL_WORD_ENABLE, FULL_SYSTEM_VERSION_SINCE, JOINT_COUNT, MIN_HAND_FIRMWARE,
-    PDO_INTERVAL_DIRECT_US, PDO_INTERVAL_LEGACY_US, PRODUCT_SN_WORDS, RESET_ERROR_VALUE, RPDO_ID_TARGETS,
-    TPDO_ID_POSITIONS, TPDO_ID_POSITION_EFFORT_ERROR,
+    hand, joint, lower_limit_object, upper_limit_object, Features, FirmwareVersion, Handedness, JointId, ObjectId, ValueSize, CONTROL_MODE_DEFAULT,
+    CONTROL_MODE_REALTIME_FIRMWARE_FILTER, CONTROL_MODE_REALTIME_HOST_FILTER, CONTROL_WORD_DISABLE, CONTROL_WORD_ENABLE, FULL_SYSTEM_VERSION_SINCE,
+    JOINT_COUNT, MIN_HAND_FIRMWARE, PDO_INTERVAL_DIRECT_US, PDO_INTERVAL_LEGACY_US, PRODUCT_SN_WORDS, RESET_ERROR_VALUE, RPDO_ID_TARGETS, TPDO_ID_POSITIONS,
+    TPDO_ID_POSITION_EFFORT_ERROR,
 };
 use crate::safety::{clamp_effort_limit_a, JointLimit, DEFAULT_EFFORT_LIMIT_A, MILLIAMPS_PER_AMP};
 use crate::sdo::{Link, LinkStats, SdoConfig, SdoError};
@@ -127,7 +124,6 @@ fn joint_objects(o: crate::od::JointObject) -> Vec<(ObjectId, ValueSize)> {
     JointId::all().map(|j| (o.at(j), o.size)).collect()
 }
 
-
 impl<T: Transport> Hand<T> {
     /// Connect and run the init sequence:
     /// 1. read hand, full-system and 20 joint firmware versions, derive features
@@ -171,8 +167,7 @@ impl<T: Transport> Hand<T> {
         let disable: Vec<_> = JointId::all().map(|j| (joint::CONTROL_WORD.at(j), SdoValue::u16(CONTROL_WORD_DISABLE))).collect();
         link.write_confirmed(&disable)?;
 
-        let control_mode =
-            if features.firmware_filter { CONTROL_MODE_REALTIME_FIRMWARE_FILTER } else { CONTROL_MODE_REALTIME_HOST_FILTER };
+        let control_mode = if features.firmware_filter { CONTROL_MODE_REALTIME_FIRMWARE_FILTER } else { CONTROL_MODE_REALTIME_HOST_FILTER };
         let effort_limit_a = clamp_effort_limit_a(config.effort_limit_a);
         let effort_ma = (effort_limit_a * MILLIAMPS_PER_AMP).round() as u16;
         let feedback = if features.exception_detect { PdoReadId::PositionEffortError } else { PdoReadId::Positions };
@@ -189,10 +184,7 @@ impl<T: Transport> Hand<T> {
             hand::TPDO_ID.id,
             SdoValue::u16(if feedback == PdoReadId::PositionEffortError { TPDO_ID_POSITION_EFFORT_ERROR } else { TPDO_ID_POSITIONS }),
         ));
-        writes.push((
-            hand::PDO_INTERVAL_US.id,
-            SdoValue::u32(if features.rpdo_directly_distribute { PDO_INTERVAL_DIRECT_US } else { PDO_INTERVAL_LEGACY_US }),
-        ));
+        writes.push((hand::PDO_INTERVAL_US.id, SdoValue::u32(if features.rpdo_directly_distribute { PDO_INTERVAL_DIRECT_US } else { PDO_INTERVAL_LEGACY_US })));
         writes.push((hand::PDO_ENABLED.id, SdoValue::u8(1)));
         if features.rpdo_directly_distribute {
             writes.push((hand::RPDO_DIRECTLY_DISTRIBUTE.id, SdoValue::u8(1)));

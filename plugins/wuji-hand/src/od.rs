@@ -55,10 +55,7 @@ pub struct JointId {
 impl JointId {
     /// Joint from a flat index 0..20 (finger-major). `None` when out of range.
     pub fn from_flat(i: usize) -> Option<JointId> {
-        (i < JOINT_COUNT).then_some(JointId {
-            finger: (i / JOINTS_PER_FINGER) as u8,
-            joint: (i % JOINTS_PER_FINGER) as u8,
-        })
+        (i < JOINT_COUNT).then_some(JointId { finger: (i / JOINTS_PER_FINGER) as u8, joint: (i % JOINTS_PER_FINGER) as u8 })
     }
     /// Flat index 0..20 (finger-major), the order of every `[_; 20]` array in this crate.
     pub fn flat(self) -> usize {
@@ -262,14 +259,8 @@ hand_objects! {
 }
 
 /// The product serial-number words, in order (6 x u32 LE ASCII).
-pub const PRODUCT_SN_WORDS: [HandObject; 6] = [
-    hand::PRODUCT_SN_1,
-    hand::PRODUCT_SN_2,
-    hand::PRODUCT_SN_3,
-    hand::PRODUCT_SN_4,
-    hand::PRODUCT_SN_5,
-    hand::PRODUCT_SN_6,
-];
+pub const PRODUCT_SN_WORDS: [HandObject; 6] =
+    [hand::PRODUCT_SN_1, hand::PRODUCT_SN_2, hand::PRODUCT_SN_3, hand::PRODUCT_SN_4, hand::PRODUCT_SN_5, hand::PRODUCT_SN_6];
 
 /// Vendor default control mode (position, no realtime stream).
 pub const CONTROL_MODE_DEFAULT: u16 = 6;
@@ -296,11 +287,19 @@ pub const PDO_INTERVAL_LEGACY_US: u32 = 2000;
 
 /// Object holding the URDF-frame upper limit of `joint` (sub-indices swap on reversed joints).
 pub fn upper_limit_object(joint: JointId) -> ObjectId {
-    if joint.is_reversed() { joint::LIMIT_SUB28.at(joint) } else { joint::LIMIT_SUB27.at(joint) }
+    if joint.is_reversed() {
+        joint::LIMIT_SUB28.at(joint)
+    } else {
+        joint::LIMIT_SUB27.at(joint)
+    }
 }
 /// Object holding the URDF-frame lower limit of `joint`.
 pub fn lower_limit_object(joint: JointId) -> ObjectId {
-    if joint.is_reversed() { joint::LIMIT_SUB27.at(joint) } else { joint::LIMIT_SUB28.at(joint) }
+    if joint.is_reversed() {
+        joint::LIMIT_SUB27.at(joint)
+    } else {
+        joint::LIMIT_SUB28.at(joint)
+    }
 }
 
 /// Decompose a per-joint index into (joint, base), if it is one.
@@ -309,8 +308,7 @@ pub fn split_joint_index(index: u16) -> Option<(JointId, u8)> {
     let finger = off / FINGER_INDEX_STRIDE;
     let joint = (off % FINGER_INDEX_STRIDE) / JOINT_INDEX_STRIDE;
     let base = (off % JOINT_INDEX_STRIDE) as u8;
-    (finger < FINGER_COUNT as u16 && joint < JOINTS_PER_FINGER as u16)
-        .then_some((JointId { finger: finger as u8, joint: joint as u8 }, base))
+    (finger < FINGER_COUNT as u16 && joint < JOINTS_PER_FINGER as u16).then_some((JointId { finger: finger as u8, joint: joint as u8 }, base))
 }
 
 /// Name (and joint, for per-joint objects) of a known object.
@@ -319,10 +317,7 @@ pub fn describe(id: ObjectId) -> Option<(&'static str, Option<JointId>)> {
         return Some((h.name, None));
     }
     let (j, base) = split_joint_index(id.index)?;
-    joint::ALL
-        .iter()
-        .find(|o| o.base == base && o.sub == id.sub)
-        .map(|o| (o.name, Some(j)))
+    joint::ALL.iter().find(|o| o.base == base && o.sub == id.sub).map(|o| (o.name, Some(j)))
 }
 
 /// Firmware version `{major, minor, patch, pre}`, packed little-endian in a u32

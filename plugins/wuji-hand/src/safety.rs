@@ -23,7 +23,11 @@ pub const MILLIAMPS_PER_AMP: f64 = 1000.0;
 
 /// Clamp an effort limit into `[0, MAX_EFFORT_LIMIT_A]` A; NaN becomes the default.
 pub fn clamp_effort_limit_a(a: f64) -> f64 {
-    if a.is_nan() { DEFAULT_EFFORT_LIMIT_A } else { a.clamp(0.0, MAX_EFFORT_LIMIT_A) }
+    if a.is_nan() {
+        DEFAULT_EFFORT_LIMIT_A
+    } else {
+        a.clamp(0.0, MAX_EFFORT_LIMIT_A)
+    }
 }
 
 /// One joint's position range, rad.
@@ -95,17 +99,15 @@ pub enum LimitsError {
     UnknownJoint(String, &'static str),
     #[error("joint {joint}: limit [{lower_rad}, {upper_rad}] rad is not a finite, ordered range")]
     InvalidRange { joint: String, lower_rad: f64, upper_rad: f64 },
-    #[error("joint {joint}: device range [{dev_lower_rad:.4}, {dev_upper_rad:.4}] and body range [{body_lower_rad:.4}, {body_upper_rad:.4}] rad do not overlap")]
+    #[error(
+        "joint {joint}: device range [{dev_lower_rad:.4}, {dev_upper_rad:.4}] and body range [{body_lower_rad:.4}, {body_upper_rad:.4}] rad do not overlap"
+    )]
     EmptyIntersection { joint: String, dev_lower_rad: f64, dev_upper_rad: f64, body_lower_rad: f64, body_upper_rad: f64 },
 }
 
 /// Intersect the device factory limits with the body limits. Every one of the
 /// 20 joints must appear in `body` exactly once under its URDF name for `side`.
-pub fn intersect_limits(
-    factory: &[JointLimit; JOINT_COUNT],
-    body: &BodyLimits,
-    side: Handedness,
-) -> Result<[JointLimit; JOINT_COUNT], LimitsError> {
+pub fn intersect_limits(factory: &[JointLimit; JOINT_COUNT], body: &BodyLimits, side: Handedness) -> Result<[JointLimit; JOINT_COUNT], LimitsError> {
     let names: Vec<String> = JointId::all().map(|j| j.urdf_name(side)).collect();
     let mut body_by_joint: [Option<[f64; 2]>; JOINT_COUNT] = [None; JOINT_COUNT];
     for (name, range) in &body.joints {
@@ -357,14 +359,8 @@ mod tests {
         assert_eq!(lim[1], JointLimit { lower_rad: 0.0, upper_rad: 0.5 });
         let mut body = wuji_right_urdf_limits();
         body.joints.pop();
-        assert_eq!(
-            intersect_limits(&wide(), &body, Handedness::Right),
-            Err(LimitsError::MissingJoint("right_finger5_joint4".into()))
-        );
-        assert!(matches!(
-            intersect_limits(&wide(), &wuji_right_urdf_limits(), Handedness::Left),
-            Err(LimitsError::UnknownJoint(..))
-        ));
+        assert_eq!(intersect_limits(&wide(), &body, Handedness::Right), Err(LimitsError::MissingJoint("right_finger5_joint4".into())));
+        assert!(matches!(intersect_limits(&wide(), &wuji_right_urdf_limits(), Handedness::Left), Err(LimitsError::UnknownJoint(..))));
         let mut far = wide();
         far[2] = JointLimit { lower_rad: 1.9, upper_rad: 2.0 };
         assert!(matches!(intersect_limits(&far, &wuji_right_urdf_limits(), Handedness::Right), Err(LimitsError::EmptyIntersection { .. })));
@@ -373,9 +369,7 @@ mod tests {
     #[test]
     fn filter_clamps_rate_limits_and_holds() {
         let mut f = SafetyFilter::new(wide(), 1.0, 0.01, &[0.0; JOINT_COUNT]);
-        let Filtered::Target { q_rad, clamped_joints, rate_limited_joints } = f.filter(&[5.0; JOINT_COUNT], 0.01) else {
-            panic!()
-        };
+        let Filtered::Target { q_rad, clamped_joints, rate_limited_joints } = f.filter(&[5.0; JOINT_COUNT], 0.01) else { panic!() };
         assert!((q_rad[0] - 0.01).abs() < 1e-8);
         assert_eq!(clamped_joints, (1 << JOINT_COUNT) - 1);
         assert_eq!(rate_limited_joints, (1 << JOINT_COUNT) - 1);

@@ -7,9 +7,7 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
-use crate::codec::{
-    decode_device_frame, encode_sdo_frames, CodecError, DeviceFrame, DevicePdo, SdoMessage, SdoValue,
-};
+use crate::codec::{decode_device_frame, encode_sdo_frames, CodecError, DeviceFrame, DevicePdo, SdoMessage, SdoValue};
 use crate::od::{ObjectId, ValueSize};
 use crate::transport::{Transport, TransportError};
 
@@ -209,12 +207,8 @@ impl<T: Transport> Link<T> {
             slot.entry(*o).or_default().push(i);
         }
         loop {
-            let pending: Vec<SdoMessage> = objects
-                .iter()
-                .zip(&results)
-                .filter(|(_, r)| r.is_none())
-                .map(|((o, _), _)| SdoMessage::ReadRequest { object: *o })
-                .collect();
+            let pending: Vec<SdoMessage> =
+                objects.iter().zip(&results).filter(|(_, r)| r.is_none()).map(|((o, _), _)| SdoMessage::ReadRequest { object: *o }).collect();
             if pending.is_empty() {
                 return Ok(results.into_iter().map(|r| r.expect("all answered")).collect());
             }

@@ -48,10 +48,7 @@ impl Default for UsbFilter {
 /// an iSerialNumber are skipped, as in the vendor SDK).
 pub fn list_serials(vid: u16, pid: u16) -> Result<Vec<String>, TransportError> {
     let devices = nusb::list_devices().wait().map_err(|e| TransportError::Usb(format!("enumerate: {e}")))?;
-    Ok(devices
-        .filter(|d| d.vendor_id() == vid && d.product_id() == pid)
-        .filter_map(|d| d.serial_number().map(str::to_owned))
-        .collect())
+    Ok(devices.filter(|d| d.vendor_id() == vid && d.product_id() == pid).filter_map(|d| d.serial_number().map(str::to_owned)).collect())
 }
 
 /// The hand over USB bulk endpoints.
@@ -95,8 +92,7 @@ impl UsbTransport {
         let info = &matches[0];
         let serial = info.serial_number().unwrap_or_default().to_owned();
         let device = info.open().wait().map_err(|e| usb_err("open", e))?;
-        let interface =
-            device.detach_and_claim_interface(WUJI_USB_INTERFACE).wait().map_err(|e| usb_err("claim interface 1", e))?;
+        let interface = device.detach_and_claim_interface(WUJI_USB_INTERFACE).wait().map_err(|e| usb_err("claim interface 1", e))?;
         let out_ep = interface.endpoint::<Bulk, Out>(WUJI_EP_OUT).map_err(|e| usb_err("bulk OUT 0x01", e))?;
         let mut in_ep = interface.endpoint::<Bulk, In>(WUJI_EP_IN).map_err(|e| usb_err("bulk IN 0x81", e))?;
         for _ in 0..RX_TRANSFERS_QUEUED {

@@ -61,8 +61,7 @@ fn sdo_write_requests_each_size() {
 
     // u64: 0x1234.1 = 0x0102030405060708 -> 28 12 34 01 08 07 06 05 04 03 02 01
     let m64 = SdoMessage::WriteRequest { object: ObjectId::new(0x1234, 1), value: SdoValue::u64(0x0102_0304_0506_0708) };
-    let want64 =
-        pad_to([sdo_header(0x04), vec![0x28, 0x12, 0x34, 0x01, 0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01]].concat(), 32);
+    let want64 = pad_to([sdo_header(0x04), vec![0x28, 0x12, 0x34, 0x01, 0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01]].concat(), 32);
     assert_eq!(one_sdo(m64), want64);
 
     for (m, f) in [(m8, want8), (m16, want16), (m32, want32), (m64, want64)] {
@@ -111,10 +110,9 @@ fn sdo_responses_all_kinds() {
     let frame = device_sdo(&payload, 32, 0x04);
     assert_eq!(
         decode_device_frame(&frame).unwrap(),
-        DeviceFrame::Sdo(vec![
-            SdoMessage::WriteOk { object: ObjectId::new(0x2040, 0) },
-            SdoMessage::ReadOk { object: pos, value: SdoValue::u32(0x1234_5678) },
-        ])
+        DeviceFrame::Sdo(
+            vec![SdoMessage::WriteOk { object: ObjectId::new(0x2040, 0) }, SdoMessage::ReadOk { object: pos, value: SdoValue::u32(0x1234_5678) },]
+        )
     );
 }
 
@@ -198,10 +196,7 @@ fn tpdo_position_effort_error_feedback() {
 #[test]
 fn decoder_errors_are_typed() {
     assert_eq!(decode_device_frame(&[0xAA, 0x55, 0]), Err(CodecError::TooShort { len: 3 }));
-    assert_eq!(
-        decode_device_frame(&[0x55, 0xAA, 0, 0, 0, 0, 0x21, 0]),
-        Err(CodecError::BadMagic { found: [0x55, 0xAA] })
-    );
+    assert_eq!(decode_device_frame(&[0x55, 0xAA, 0, 0, 0, 0, 0x21, 0]), Err(CodecError::BadMagic { found: [0x55, 0xAA] }));
     assert_eq!(decode_device_frame(&pad_to(vec![0xAA, 0x55, 0, 0, 0, 0xA0, 0x42, 0], 16)), Err(CodecError::UnknownFrameType(0x42)));
     assert_eq!(
         decode_device_frame(&pad_to([sdo_header(0), vec![0x77, 0, 0, 0]].concat(), 16)),
@@ -213,14 +208,8 @@ fn decoder_errors_are_typed() {
         Err(CodecError::Truncated { what: "SDO value", .. })
     ));
     // TPDO 0x02 too short.
-    assert!(matches!(
-        decode_device_frame(&pad_to(vec![0xAA, 0x55, 0, 0, 0, 0xA0, 0x11, 0, 0x00, 0x02], 32)),
-        Err(CodecError::Truncated { .. })
-    ));
-    assert_eq!(
-        decode_device_frame(&pad_to(vec![0xAA, 0x55, 0, 0, 0, 0xA0, 0x11, 0, 0x00, 0x07], 16)),
-        Err(CodecError::UnknownPdo { write_id: 0, read_id: 7 })
-    );
+    assert!(matches!(decode_device_frame(&pad_to(vec![0xAA, 0x55, 0, 0, 0, 0xA0, 0x11, 0, 0x00, 0x02], 32)), Err(CodecError::Truncated { .. })));
+    assert_eq!(decode_device_frame(&pad_to(vec![0xAA, 0x55, 0, 0, 0, 0xA0, 0x11, 0, 0x00, 0x07], 16)), Err(CodecError::UnknownPdo { write_id: 0, read_id: 7 }));
 }
 
 mod props {

@@ -183,10 +183,7 @@ fn ignored_write_fails_read_back_confirmation() {
     let fake = FakeHand::new(FakeConfig::default());
     fake.inject(Fault::IgnoreWrites { object: hand::PDO_INTERVAL_US.id });
     let e = HandBackend::start(fake.transport(), &wuji_right_urdf_limits(), fast_config()).err().unwrap();
-    assert_eq!(
-        e,
-        BackendError::Hand(HandError::Sdo(SdoError::ConfirmMismatch { object: hand::PDO_INTERVAL_US.id, written: 1000, read_back: 2000 }))
-    );
+    assert_eq!(e, BackendError::Hand(HandError::Sdo(SdoError::ConfirmMismatch { object: hand::PDO_INTERVAL_US.id, written: 1000, read_back: 2000 })));
 }
 
 #[test]

@@ -9,10 +9,7 @@ use common::*;
 use kite_wuji::backend::HandBackend;
 use kite_wuji::fake::{FakeConfig, FakeHand};
 use kite_wuji::od::JOINT_COUNT;
-use kite_wuji::safety::{
-    wuji_right_urdf_limits, Filtered, JointLimit, SafetyFilter, SafetyOutcome, GRID_TOLERANCE_RAD,
-    WUJI_RIGHT_URDF_LIMITS_RAD,
-};
+use kite_wuji::safety::{wuji_right_urdf_limits, Filtered, JointLimit, SafetyFilter, SafetyOutcome, GRID_TOLERANCE_RAD, WUJI_RIGHT_URDF_LIMITS_RAD};
 use proptest::prelude::*;
 
 /// One decoder output.
