@@ -140,9 +140,13 @@ fn a_retargeted_policy_drives_rollouts_and_belongs_to_its_latent_space() {
     let recipe = PolicyRecipe::load(&root().join("recipes/policy/tiny.yaml")).unwrap();
     for (kind, mode, dim) in [("latent", "full", 32), ("contact-slots", "no-latent", 2 * 6)] {
         let out = work.path().join(kind);
-        let opts = RetargetOptions { task_path: &task, demos: &demos, latent: &ckpt, recipe: &recipe, out_dir: &out, target_kind: kind };
+        let opts = RetargetOptions { task_path: &task, demos: &demos, latent: &ckpt, recipe: &recipe, out_dir: &out, target_kind: kind, resume: false };
         let (report, info) = retarget_policy(&opts, &mut |_, _, _, _| {}).unwrap();
         assert!(report.total_steps > 0);
+        // Resuming a finished training continues from its last checkpoint: nothing left to run.
+        let (again, info_again) = retarget_policy(&RetargetOptions { resume: true, ..opts }, &mut |_, _, _, _| {}).unwrap();
+        assert_eq!((again.resumed_from, again.steps_run), (Some(report.total_steps), 0));
+        assert_eq!(info_again, info);
         assert_eq!((info.episodes, info.target_kind.as_str(), info.initial_target.len()), (2, kind, dim));
         assert_eq!(info.slots, (kind == "contact-slots").then_some(2), "cube: two slots (appendix B.2)");
         assert_eq!(RetargetInfo::load(&out).unwrap(), info);
