@@ -10,6 +10,9 @@ use serde::Serialize;
 
 use crate::embodiment::{Embodiment, Pose};
 
+/// A decoder under test: (z, q) -> q'.
+type DecodeFn<'a> = dyn Fn(&[f32], &[f64]) -> anyhow::Result<Vec<f64>> + 'a;
+
 #[derive(Debug, Clone)]
 pub struct FkBenchOptions {
     pub body: PathBuf,
@@ -581,7 +584,7 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
             Ok((local.encode(&e.contacts[..e.k])?, e.q_init))
         })
         .collect::<anyhow::Result<_>>()?;
-    let time = |f: &dyn Fn(&[f32], &[f64]) -> anyhow::Result<Vec<f64>>| -> anyhow::Result<f64> {
+    let time = |f: &DecodeFn<'_>| -> anyhow::Result<f64> {
         let mut best = f64::INFINITY;
         for _ in 0..3 {
             let t = Instant::now();

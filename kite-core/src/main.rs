@@ -1,7 +1,7 @@
 //! The `kite` command line: parses arguments, calls one library function per
 //! command, and renders the result.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
@@ -1658,14 +1658,14 @@ fn cli_template(yaml: &PathBuf, out: Option<PathBuf>, points: Option<usize>, see
     Ok(())
 }
 
-fn cli_synth(yaml: &PathBuf, n: u64, seed: u64, out: &PathBuf, shard_size: usize, preview: Option<usize>) -> Result<()> {
+fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, preview: Option<usize>) -> Result<()> {
     use kite_core::geometry::{default_cache_dir, Template};
     use kite_core::synth::store::{synthesize, SynthOptions};
     let body = Embodiment::load(yaml)?;
     let (template, _) = Template::load_or_build(&body, &default_cache_dir())?;
     let pb = progress_bar(n, "synthesize");
     let t0 = std::time::Instant::now();
-    let manifest = synthesize(&body, &template, &SynthOptions { n, seed, shard_size, out_dir: out.clone() }, &|done| pb.set_position(done))?;
+    let manifest = synthesize(&body, &template, &SynthOptions { n, seed, shard_size, out_dir: out.to_path_buf() }, &|done| pb.set_position(done))?;
     pb.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     println!(
@@ -1860,7 +1860,7 @@ fn cli_train(
     Ok(())
 }
 
-fn cli_eval(ck: &PathBuf, examples: Option<usize>, ik_examples: usize, iterations: usize, json: bool) -> Result<()> {
+fn cli_eval(ck: &Path, examples: Option<usize>, ik_examples: usize, iterations: usize, json: bool) -> Result<()> {
     use kite_core::latent::{data::BodyData, train};
     let info = train::Checkpoint::read_info(ck)?;
     let r = info.recipe.clone();
@@ -1910,7 +1910,7 @@ fn decode_pairs(
         .collect()
 }
 
-fn cli_plugin_info(file: &PathBuf, body: Option<PathBuf>, json: bool) -> Result<()> {
+fn cli_plugin_info(file: &Path, body: Option<PathBuf>, json: bool) -> Result<()> {
     use kite_core::plugin::abi::*;
     let p = kite_core::plugin::loader::Plugin::load(file)?;
     if let Some(b) = &body {

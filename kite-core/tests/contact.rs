@@ -191,7 +191,7 @@ fn recorded_robotiq_picks_contact_the_object_with_both_fingers() {
 #[test]
 fn geometry_labelling_needs_the_recorded_object_state() {
     use kite_core::sim::demos::{DemoEpisode, DemoFrame};
-    let task = Task::load(&root().join("tasks/cube_pick.yaml")).unwrap();
+    let task = Task::load(root().join("tasks/cube_pick.yaml")).unwrap();
     let mut scene = ObjectScene::new(&task).unwrap();
     let frame = DemoFrame { step: 0, time_s: 0.0, q: vec![0.0; 10], q_target: None, cloud: vec![[0.0; 3]], object: None };
     let ep = DemoEpisode { episode: 3, seed: 7, success: true, frames: vec![frame] };

@@ -77,7 +77,7 @@ impl Decoder for FixedDecoder {
         let k = self.calls.get();
         self.calls.set(k + 1);
         let mut q = self.q.clone();
-        if k >= self.nan_from && k % 2 == 0 {
+        if k >= self.nan_from && k.is_multiple_of(2) {
             q[12] = f64::NAN;
         }
         Ok(q)

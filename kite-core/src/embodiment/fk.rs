@@ -248,7 +248,7 @@ impl<T: Real> FkPlan<T> {
     }
 
     fn check_batch(&self, qs: &[T], out: &[Pose<T>]) -> usize {
-        let n = if self.dof == 0 { out.len() / self.n_links() } else { qs.len() / self.dof };
+        let n = qs.len().checked_div(self.dof).unwrap_or_else(|| out.len() / self.n_links());
         assert_eq!(qs.len(), n * self.dof, "batch length is not a multiple of dof");
         assert_eq!(out.len(), n * self.n_links(), "output length");
         n

@@ -289,7 +289,7 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                                 ));
                             }
                             if let Some(sc) = ck.numbers(s, "scale", 3)? {
-                                if sc.iter().any(|v| *v == 0.0) {
+                                if sc.contains(&0.0) {
                                     return Err(ck.err(s, format!("<mesh> scale {sc:?}: a zero scale flattens the mesh")));
                                 }
                             }

@@ -272,6 +272,7 @@ fn correspondence_mm(
 
 /// Rolls out Oracle Intent on `target` for every labelled episode of `labels`
 /// (decoder from the latent checkpoint `latent`), recording to `record` when given.
+#[allow(clippy::too_many_arguments)]
 pub fn eval_oracle(
     task_path: &Path,
     target: &str,
@@ -298,6 +299,7 @@ fn label_jobs<'a>(labels: &'a Labels, target: &str) -> Vec<Job<'a>> {
 /// A rung of the ceiling ladder below the learnt decoder ([`ladder`]) on a self
 /// cell: the source's held-out demonstrations `demos` and their `labels` drive
 /// the source body itself, then `press` after the rung's command.
+#[allow(clippy::too_many_arguments)]
 pub fn eval_rung(
     task_path: &Path,
     rung: ladder::Rung,
@@ -844,7 +846,7 @@ mod tests {
         let ep = |i: usize| EpisodeResult {
             episode: i,
             seed: i as u64,
-            success: i % 2 == 0,
+            success: i.is_multiple_of(2),
             steps: 10,
             source_frames: 11,
             decoder_contact_mm: None,

@@ -213,7 +213,7 @@ impl Template {
         match (&p.skin, skin, &model.skin) {
             (Some(b), Some(st), Some(s)) => {
                 let v = b.vertices.map(|k| s.vertex(st, k as usize));
-                skin_point(&v.to_vec(), &SkinBinding { vertices: [0, 1, 2], bary: b.bary })
+                skin_point(v.as_ref(), &SkinBinding { vertices: [0, 1, 2], bary: b.bary })
             }
             _ => {
                 let pose = &poses[p.link];

@@ -45,7 +45,7 @@ fn scalar(p: &burn::module::Param<burn::tensor::Tensor<1>>, what: &str) -> Resul
 /// with AVX2 and FMA (detected at run time) it is compiled for them with fused
 /// multiply-adds; elsewhere for the baseline target.
 fn matmul_acc(x: &[f32], w: &[f32], out: &mut [f32], k: usize, n: usize) {
-    assert!(k > 0 && n > 0 && x.len() % k == 0 && w.len() == k * n && out.len() == x.len() / k * n, "matmul_acc: shapes disagree");
+    assert!(k > 0 && n > 0 && x.len().is_multiple_of(k) && w.len() == k * n && out.len() == x.len() / k * n, "matmul_acc: shapes disagree");
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU has AVX2 and FMA, checked just above.

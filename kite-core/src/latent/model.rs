@@ -296,14 +296,14 @@ pub fn seeded_module<M: Module>(device: &Device, seed: u64, build: impl FnOnce()
 
 impl ModelConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if self.d_model == 0 || self.heads == 0 || self.d_model % self.heads != 0 {
+        if self.d_model == 0 || self.heads == 0 || !self.d_model.is_multiple_of(self.heads) {
             return Err(format!("model.d_model ({}) must be a positive multiple of model.heads ({})", self.d_model, self.heads));
         }
         if self.z_dim == 0 || self.queries == 0 || self.d_ff == 0 || self.encoder_layers == 0 || self.decoder_layers == 0 {
             return Err("model: z_dim, queries, d_ff, encoder_layers and decoder_layers must be at least 1".into());
         }
         let anchor_dims = self.anchor_count() * ANCHOR_FEATURES;
-        if self.readout_tokens == 0 || self.z_dim <= anchor_dims || (self.z_dim - anchor_dims) % self.readout_tokens != 0 {
+        if self.readout_tokens == 0 || self.z_dim <= anchor_dims || !(self.z_dim - anchor_dims).is_multiple_of(self.readout_tokens) {
             return Err(format!(
                 "model.z_dim ({}) must be {anchor_dims} (queries x anchors_per_query x {ANCHOR_FEATURES} anchor values) plus a positive multiple of model.readout_tokens ({})",
                 self.z_dim, self.readout_tokens

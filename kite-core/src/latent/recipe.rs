@@ -83,7 +83,7 @@ impl Recipe {
         if t.steps == 0 || t.batch_per_body == 0 || t.checkpoint_every == 0 {
             return Err(bad("train.steps, train.batch_per_body and train.checkpoint_every must be at least 1".into()));
         }
-        if !(t.lr.is_finite() && t.lr > 0.0) || !(t.weight_decay.is_finite() && t.weight_decay >= 0.0) {
+        if !(t.lr.is_finite() && t.lr > 0.0 && t.weight_decay.is_finite() && t.weight_decay >= 0.0) {
             return Err(bad(format!("train.lr ({}) must be positive and train.weight_decay ({}) non-negative", t.lr, t.weight_decay)));
         }
         if !(0.0..=1.0).contains(&t.final_lr_fraction) {

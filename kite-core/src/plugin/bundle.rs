@@ -22,6 +22,9 @@ use super::PluginError;
 use crate::io::{safetensors_bytes, Tensor, TensorFile};
 use crate::latent::model::ModelConfig;
 
+/// A body's YAML name and its files: (name in the bundle, bytes) for the YAML and every file it references.
+pub type BodyFiles = (String, Vec<(String, Vec<u8>)>);
+
 pub const TRAILER_MAGIC: [u8; 8] = *b"KITEPLG1";
 /// Payload length (8) + SHA-256 (32) + magic (8).
 pub const TRAILER_LEN: usize = 48;
@@ -125,7 +128,7 @@ fn common_dir(files: &[PathBuf]) -> PathBuf {
 
 impl Bundle {
     /// Collects a body's files (relative to their common directory; the YAML first).
-    pub fn body_files(yaml: &Path, sources: &[PathBuf]) -> Result<(String, Vec<(String, Vec<u8>)>), PluginError> {
+    pub fn body_files(yaml: &Path, sources: &[PathBuf]) -> Result<BodyFiles, PluginError> {
         let canon = |p: &Path| std::fs::canonicalize(p).map_err(|e| PluginError::Invalid(format!("{}: {e}", p.display())));
         let yaml = canon(yaml)?;
         let mut all = vec![yaml.clone()];

@@ -202,14 +202,14 @@ impl PolicyRecipe {
         if let Some(d) = u.down_dims.iter().find(|&&d| d == 0 || d % u.n_groups != 0) {
             return Err(format!("`unet.down_dims` entry {d} is not a positive multiple of `unet.n_groups` ({})", u.n_groups));
         }
-        if u.kernel_size % 2 == 0 {
+        if u.kernel_size.is_multiple_of(2) {
             return Err(format!("`unet.kernel_size` ({}) must be odd (same-length convolutions)", u.kernel_size));
         }
-        if u.diffusion_step_embed_dim < 4 || u.diffusion_step_embed_dim % 2 != 0 {
+        if u.diffusion_step_embed_dim < 4 || !u.diffusion_step_embed_dim.is_multiple_of(2) {
             return Err(format!("`unet.diffusion_step_embed_dim` ({}) must be even and at least 4", u.diffusion_step_embed_dim));
         }
         let halvings = u.down_dims.len() - 1;
-        if self.horizon % (1 << halvings) != 0 {
+        if !self.horizon.is_multiple_of(1 << halvings) {
             return Err(format!(
                 "`horizon` ({}) must be divisible by 2^{halvings} (the UNet halves it at each of its {} levels but the last)",
                 self.horizon,

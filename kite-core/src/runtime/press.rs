@@ -447,7 +447,10 @@ mod tests {
 
     /// The body's neutral configuration, its template points there (positions,
     /// normals) and a point on a finger (not the palm): the one farthest from the base origin.
-    fn neutral_points(body: &Embodiment, template: &Template) -> (Vec<f64>, Vec<Point3<f64>>, Vec<Vector3<f64>>, usize) {
+    /// (q, positions, normals, finger point index).
+    type NeutralPoints = (Vec<f64>, Vec<Point3<f64>>, Vec<Vector3<f64>>, usize);
+
+    fn neutral_points(body: &Embodiment, template: &Template) -> NeutralPoints {
         let m = &body.model;
         let q = m.neutral_configuration();
         let poses = m.fk_plan::<f64>().poses(&q);

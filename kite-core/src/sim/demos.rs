@@ -75,14 +75,14 @@ struct Frame<'a> {
 /// A scripted source: simulated (MuJoCo) or the kinematic human hand.
 enum Runner {
     Physics(Box<MujocoBackend>),
-    Human { body: Embodiment, scene: Box<ObjectScene> },
+    Human { body: Box<Embodiment>, scene: Box<ObjectScene> },
 }
 
 impl Runner {
     fn new(task: &Task, source: &str) -> Result<Self> {
         let body = Embodiment::load(task.body_path(source)?)?;
         if body.model.kind == BodyKind::Mano {
-            Ok(Runner::Human { body, scene: Box::new(ObjectScene::new(task)?) })
+            Ok(Runner::Human { body: Box::new(body), scene: Box::new(ObjectScene::new(task)?) })
         } else {
             Ok(Runner::Physics(Box::new(MujocoBackend::with_body(task, body)?)))
         }

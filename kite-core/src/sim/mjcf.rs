@@ -198,6 +198,7 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
         out.base_joint = Some(fj);
     }
     // depth-first emission with an explicit stack of (link, depth, closing)
+    #[allow(clippy::too_many_arguments)]
     fn emit(
         body: &Embodiment,
         p: &SimParams,
@@ -307,7 +308,7 @@ pub fn body_mjcf(body: &Embodiment, root_pose: &Pose64) -> Result<BodyMjcf> {
     }
     emit(body, &p, &mut out, &children, 0, 0, &mut wb, &mut mesh_count)?;
     let _ = writeln!(wb, "    </body>");
-    if let Some(_) = &out.base_joint {
+    if out.base_joint.is_some() {
         let target = format!("{prefix}base_target");
         let _ = writeln!(wb, "    <body name=\"{target}\" mocap=\"true\" {root_attrs}/>");
         let _ = writeln!(

@@ -132,7 +132,7 @@ fn halves(x: u64) -> (f32, f32) {
 #[target_feature(enable = "avx512f,avx512dq")]
 fn draw_halves_avx512<const L: usize>(rng: &mut [[u64; L]; 4], pairs: usize, u: &mut [[f32; L]], raw: &mut [[f32; L]]) {
     use std::arch::x86_64::*;
-    assert!(L % 8 == 0 && u.len() >= 2 * pairs && raw.len() >= 2 * pairs);
+    assert!(L.is_multiple_of(8) && u.len() >= 2 * pairs && raw.len() >= 2 * pairs);
     let next = |s: &mut [__m512i; 4]| {
         let out = _mm512_add_epi64(_mm512_rol_epi64::<23>(_mm512_add_epi64(s[0], s[3])), s[0]);
         let t = _mm512_slli_epi64::<17>(s[1]);
@@ -294,7 +294,7 @@ impl Sampler<'_> {
         // The uniforms' draws, then the normals' (their two 24-bit halves, kept in the
         // normals' rows until Box-Muller turns them into normals).
         #[cfg(target_arch = "x86_64")]
-        let in_registers = avx512 && L % 8 == 0;
+        let in_registers = avx512 && L.is_multiple_of(8);
         #[cfg(not(target_arch = "x86_64"))]
         let in_registers = {
             let _ = avx512;
@@ -582,7 +582,8 @@ mod tests {
 
     #[test]
     fn lane_sin_cos_matches_f64() {
-        let xs: Vec<f32> = (0..20_000).map(|i| -40.0 + i as f32 * 0.004_000_1).chain([0.0, 1e-8, -1e-8, 3.141_592_7, 6.283_185_5, 1e3, -1e4]).collect();
+        let xs: Vec<f32> =
+            (0..20_000).map(|i| -40.0 + i as f32 * 0.004_000_1).chain([0.0, 1e-8, -1e-8, std::f32::consts::PI, std::f32::consts::TAU, 1e3, -1e4]).collect();
         let mut worst: f64 = 0.0;
         for chunk in xs.chunks(8) {
             let mut x = [0.0f32; 8];

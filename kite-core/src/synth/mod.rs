@@ -508,7 +508,7 @@ mod tests {
                 r.next_u64();
             }
             let k = K_MIN + below(&mut r, (K_MAX - K_MIN + 1) as u32) as usize;
-            let mut ix = vec![-1; K_MAX];
+            let mut ix = [-1; K_MAX];
             for j in 0..k {
                 ix[j] = loop {
                     let x = below(&mut r, 8);

@@ -131,7 +131,7 @@ pub fn palette(i: usize) -> [u8; 3] {
     let k = (i - BASE.len()) as f64;
     let hue = (0.07 + k * 0.618_033_988_749_895).fract() * 6.0;
     // Alternate saturation/value a little so neighbours differ in more than hue.
-    let (s, v) = if (i - BASE.len()) % 2 == 0 { (0.70, 0.85) } else { (0.55, 0.70) };
+    let (s, v) = if (i - BASE.len()).is_multiple_of(2) { (0.70, 0.85) } else { (0.55, 0.70) };
     hsv_to_rgb(hue, s, v)
 }
 
