@@ -417,6 +417,49 @@ fn refinement_lands_the_best_matching_body_points_on_anchors_within_reach() {
 }
 
 #[test]
+fn widened_q_init_scales_the_perturbation_and_keeps_q_goal_and_limits() {
+    use kite_core::embodiment::rotation_from_6d;
+    use kite_core::latent::recipe::InitWidening;
+    use nalgebra::Rotation3;
+    let r = tiny();
+    let f = fam(&["robotiq_2f85", "allegro"]);
+    let angle = |a: &[f64], b: &[f64]| {
+        let (ra, rb) = (Rotation3::from_matrix_unchecked(rotation_from_6d(&a[3..9])), Rotation3::from_matrix_unchecked(rotation_from_6d(&b[3..9])));
+        (ra.inverse() * rb).angle()
+    };
+    for x in &data(&f, &r) {
+        let plain = x.training_batch(5, 16);
+        let w = InitWidening { fraction: 0.5, scale: 3.0 };
+        let wide = x.training_batch_widened(5, 16, Some(&w));
+        assert_eq!(x.training_batch_widened(5, 16, None).target, plain.target, "no widening: the appendix's batch");
+        let slots = &x.body.model.layout.slots;
+        for (i, (p, e)) in plain.examples.iter().zip(&wide.examples).enumerate() {
+            assert_eq!((&p.q_contact, &p.contacts, &p.mask), (&e.q_contact, &e.contacts, &e.mask), "row {i}: only q_init and q_goal change");
+            let s = if i < 8 { 3.0 } else { 1.0 };
+            for a in 0..3 {
+                let (d0, d1) = (p.q_init[a] - p.q_contact[a], e.q_init[a] - e.q_contact[a]);
+                assert!((d1 - s * d0).abs() < 1e-9, "row {i}, base axis {a}: offset {d1} against {s} x {d0}");
+            }
+            let (a0, a1) = (angle(&p.q_contact, &p.q_init), angle(&e.q_contact, &e.q_init));
+            assert!((a1 - s * a0).abs() < 1e-6, "row {i}: rotation {a1} rad against {s} x {a0}");
+            for (k, slot) in slots.iter().enumerate().skip(9) {
+                assert!(e.q_init[k] >= slot.lower - 1e-12 && e.q_init[k] <= slot.upper + 1e-12, "row {i}, slot {k} outside its limits");
+                let expect = if e.mask[k] { e.q_contact[k] } else { e.q_init[k] };
+                assert_eq!(e.q_goal[k], expect, "row {i}, slot {k}: q_goal = m q_contact + (1 - m) q_init");
+            }
+            if s > 1.0 && p.q_init != p.q_contact {
+                assert_ne!(p.q_init, e.q_init, "row {i} was not widened");
+            }
+        }
+    }
+    let path = root().join("recipes/tiny.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replacen("\ntrain:\n", "\ntrain:\n  q_init_widening: { fraction: 0.5, scale: 0.5 }\n", 1);
+    let e = Recipe::from_yaml(&path, &bad).err().expect("a scale below 1 accepted").to_string();
+    assert!(e.contains("tiny.yaml") && e.contains("train.q_init_widening"), "{e}");
+}
+
+#[test]
 fn bad_refinement_settings_are_refused_with_the_field_named() {
     let path = root().join("recipes/tiny.yaml");
     let text = std::fs::read_to_string(&path).unwrap();

@@ -246,6 +246,53 @@ impl<'a> BodyData<'a> {
         Batch::from_examples(self, examples)
     }
 
+    /// [`Self::training_batch`] with the first `fraction` of its synthesized rows
+    /// widened by [`Self::widen_init`] (recipe `train.q_init_widening`).
+    pub fn training_batch_widened(&self, step: u64, n: usize, widening: Option<&super::recipe::InitWidening>) -> Batch {
+        let Some(w) = widening else {
+            return self.training_batch(step, n);
+        };
+        let from_demos = self.demo_rows(n);
+        let synthesized = n - from_demos;
+        let mut examples = self.examples(self.seed, step * n as u64, synthesized);
+        let wide = ((synthesized as f64) * w.fraction).round() as usize;
+        for e in examples.iter_mut().take(wide) {
+            self.widen_init(e, w.scale);
+        }
+        if from_demos > 0 {
+            use rand::Rng;
+            let mut rng = Sampler::rng(self.seed ^ DEMO_STREAM, step);
+            examples.extend((0..from_demos).map(|_| self.demo_pairs[rng.random_range(0..self.demo_pairs.len())].clone()));
+        }
+        Batch::from_examples(self, examples)
+    }
+
+    /// Scales an example's q_init perturbation by `scale`: the base translation
+    /// offset, the base rotation's angle (R_init = R_contact exp(scale w)), each
+    /// joint's offset (clamped to its limits); q_goal = m q_contact + (1 - m) q_init again.
+    pub fn widen_init(&self, e: &mut Example, scale: f64) {
+        let layout = &self.body.model.layout;
+        let (qc, qi) = (&e.q_contact, &mut e.q_init);
+        let j0 = layout.joint_offset();
+        if layout.base == BaseKind::Floating {
+            for a in 0..3 {
+                qi[a] = qc[a] + scale * (qi[a] - qc[a]);
+            }
+            let rc = Rotation3::from_matrix_unchecked(rotation_from_6d(&qc[3..FLOATING_BASE_DOF]));
+            let ri = Rotation3::from_matrix_unchecked(rotation_from_6d(&qi[3..FLOATING_BASE_DOF]));
+            let w = (rc.inverse() * ri).scaled_axis();
+            let wide = rc * Rotation3::new(w * scale);
+            qi[3..FLOATING_BASE_DOF].copy_from_slice(&rotation_to_6d(wide.matrix()));
+        }
+        for (s, slot) in layout.slots.iter().enumerate().skip(j0) {
+            let v = qc[s] + scale * (qi[s] - qc[s]);
+            qi[s] = if slot.lower.is_finite() && slot.upper.is_finite() { v.clamp(slot.lower, slot.upper) } else { v };
+        }
+        for s in 0..qi.len() {
+            e.q_goal[s] = if e.mask[s] { qc[s] } else { qi[s] };
+        }
+    }
+
     pub fn dof(&self) -> usize {
         self.body.model.dof()
     }

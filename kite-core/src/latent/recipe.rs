@@ -44,6 +44,26 @@ pub struct TrainConfig {
     pub data: DataSource,
     /// Write a resumable checkpoint every this many steps (and at the end).
     pub checkpoint_every: u64,
+    /// Wider q_init perturbations for part of every training batch (none: the
+    /// appendix's noise for every example), see [`InitWidening`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_init_widening: Option<InitWidening>,
+}
+
+/// A share of each training batch whose q_init perturbation (appendix A.1.1:
+/// 5 mm, 5 degrees, 0.05 of each joint's range) is scaled by `scale`: the
+/// base's translation offset and rotation angle and each joint's offset
+/// (clamped to the limits again); q_goal follows the mask as before. The
+/// runtime applies the decoder from the measured configuration, which lies
+/// farther from the intent's solution than the appendix's noise whenever the
+/// body lags a moving source.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitWidening {
+    /// Share of each batch's synthesized rows that is widened, in [0, 1].
+    pub fraction: f64,
+    /// Factor on their perturbation, at least 1.
+    pub scale: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,6 +108,14 @@ impl Recipe {
         }
         if !(0.0..=1.0).contains(&t.final_lr_fraction) {
             return Err(bad("train.final_lr_fraction must lie in [0, 1]".into()));
+        }
+        if let Some(w) = &t.q_init_widening {
+            if !((0.0..=1.0).contains(&w.fraction) && w.scale.is_finite() && w.scale >= 1.0) {
+                return Err(bad(format!(
+                    "train.q_init_widening: fraction {} must lie in [0, 1] and scale {} be a finite factor of at least 1",
+                    w.fraction, w.scale
+                )));
+            }
         }
         if r.eval.examples_per_body == 0 {
             return Err(bad("eval.examples_per_body must be at least 1".into()));

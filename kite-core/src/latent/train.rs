@@ -312,7 +312,7 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
         let mut total: Option<Tensor<1>> = None;
         let mut losses = Vec::with_capacity(data.len());
         for (e, d) in data.iter().enumerate() {
-            let batch = d.training_batch(step, b);
+            let batch = d.training_batch_widened(step, b, recipe.train.q_init_widening.as_ref());
             let (c, p, inputs, g) = batch_tensors(&batch, &dev);
             let z = model.encode(c, p);
             let pred = model.decode(e, z, inputs);
