@@ -455,7 +455,7 @@ fn widened_q_init_scales_the_perturbation_and_keeps_q_goal_and_limits() {
     let path = root().join("recipes/tiny.yaml");
     let text = std::fs::read_to_string(&path).unwrap();
     let bad = text.replacen("\ntrain:\n", "\ntrain:\n  q_init_widening: { fraction: 0.5, scale: 0.5 }\n", 1);
-    let e = Recipe::from_yaml(&path, &bad).err().expect("a scale below 1 accepted").to_string();
+    let e = Recipe::from_yaml(&path, &bad).expect_err("a scale below 1 accepted").to_string();
     assert!(e.contains("tiny.yaml") && e.contains("train.q_init_widening"), "{e}");
 }
 
