@@ -1581,6 +1581,10 @@ fn cli_retarget(
         kite_core::plugin::runtime::short(&info.latent_id)
     );
     let resumed = report.resumed_from.map(|s| format!(", resumed at step {s}")).unwrap_or_default();
+    if report.steps_run == 0 {
+        println!("  the training in {} had finished all {} steps; nothing left to run", out.display(), report.total_steps);
+        return Ok(());
+    }
     println!(
         "  {} steps ({} run) in {:.1} s ({:.2} steps/s{resumed}), final loss {:.4} -> {}",
         report.total_steps,
