@@ -431,7 +431,8 @@ fn widened_q_init_scales_the_perturbation_and_keeps_q_goal_and_limits() {
         let plain = x.training_batch(5, 16);
         let w = InitWidening { fraction: 0.5, scale: 3.0 };
         let wide = x.training_batch_widened(5, 16, Some(&w));
-        assert_eq!(x.training_batch_widened(5, 16, None).target, plain.target, "no widening: the appendix's batch");
+        let none = InitWidening { fraction: 0.0, scale: 3.0 };
+        assert_eq!(x.training_batch_widened(5, 16, Some(&none)).target, plain.target, "a zero share widens no row");
         let slots = &x.body.model.layout.slots;
         for (i, (p, e)) in plain.examples.iter().zip(&wide.examples).enumerate() {
             assert_eq!((&p.q_contact, &p.contacts, &p.mask), (&e.q_contact, &e.contacts, &e.mask), "row {i}: only q_init and q_goal change");

@@ -236,28 +236,20 @@ impl<'a> BodyData<'a> {
     /// stream, the last [`Self::demo_rows`] of them replaced by demonstration
     /// pairs drawn uniformly (with replacement) from a per-step stream.
     pub fn training_batch(&self, step: u64, n: usize) -> Batch {
-        let from_demos = self.demo_rows(n);
-        let mut examples = self.examples(self.seed, step * n as u64, n - from_demos);
-        if from_demos > 0 {
-            use rand::Rng;
-            let mut rng = Sampler::rng(self.seed ^ DEMO_STREAM, step);
-            examples.extend((0..from_demos).map(|_| self.demo_pairs[rng.random_range(0..self.demo_pairs.len())].clone()));
-        }
-        Batch::from_examples(self, examples)
+        self.training_batch_widened(step, n, None)
     }
 
     /// [`Self::training_batch`] with the first `fraction` of its synthesized rows
-    /// widened by [`Self::widen_init`] (recipe `train.q_init_widening`).
+    /// widened by [`Self::widen_init`] (recipe `train.q_init_widening`; `None`: none).
     pub fn training_batch_widened(&self, step: u64, n: usize, widening: Option<&super::recipe::InitWidening>) -> Batch {
-        let Some(w) = widening else {
-            return self.training_batch(step, n);
-        };
         let from_demos = self.demo_rows(n);
         let synthesized = n - from_demos;
         let mut examples = self.examples(self.seed, step * n as u64, synthesized);
-        let wide = ((synthesized as f64) * w.fraction).round() as usize;
-        for e in examples.iter_mut().take(wide) {
-            self.widen_init(e, w.scale);
+        if let Some(w) = widening {
+            let wide = ((synthesized as f64) * w.fraction).round() as usize;
+            for e in examples.iter_mut().take(wide) {
+                self.widen_init(e, w.scale);
+            }
         }
         if from_demos > 0 {
             use rand::Rng;
