@@ -286,6 +286,15 @@ pub fn eval_oracle(
     eval_oracle_from(task_path, target, labels, latent, decoder_iterations, press, None, record, progress)
 }
 
+/// The task of `task_path`, refused unless `labels` were extracted on it.
+fn labelled_task(task_path: &Path, labels: &Labels) -> Result<Task, EvalError> {
+    let task = Task::load(task_path).map_err(input)?;
+    if labels.meta.task != task.name() {
+        return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
+    }
+    Ok(task)
+}
+
 /// The labels' episodes as rollout jobs (with the labels' own points on a self cell).
 fn label_jobs<'a>(labels: &'a Labels, target: &str) -> Vec<Job<'a>> {
     let own = labels.meta.source == target;
@@ -310,10 +319,7 @@ pub fn eval_rung(
     record: Option<&Path>,
     progress: Progress<'_>,
 ) -> Result<CellResult, EvalError> {
-    let task = Task::load(task_path).map_err(input)?;
-    if labels.meta.task != task.name() {
-        return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
-    }
+    let task = labelled_task(task_path, labels)?;
     let target = labels.meta.source.clone();
     let episodes = ladder::frame_episodes(labels, demos)?;
     let body = Embodiment::load(&task.body_path(&target).map_err(input)?).map_err(input)?;
@@ -344,10 +350,7 @@ pub fn eval_oracle_from(
     record: Option<&Path>,
     progress: Progress<'_>,
 ) -> Result<CellResult, EvalError> {
-    let task = Task::load(task_path).map_err(input)?;
-    if labels.meta.task != task.name() {
-        return Err(input(format!("the labels are of task `{}`, not `{}`", labels.meta.task, task.name())));
-    }
+    let task = labelled_task(task_path, labels)?;
     let latent_id = checkpoint_id(latent).map_err(input)?;
     if labels.meta.latent_id != latent_id {
         return Err(input(format!(
