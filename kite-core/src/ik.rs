@@ -77,11 +77,14 @@ pub struct IkOptions {
     /// Weight of a normal residual, metres per unit of normal difference
     /// (default 0.01: a 10 degree normal error weighs like 1.7 mm of position).
     pub normal_weight_m: f64,
+    /// Hold a floating base where `q_init` has it and move the joints alone
+    /// (default false). No effect on a fixed-base model.
+    pub fixed_base: bool,
 }
 
 impl Default for IkOptions {
     fn default() -> Self {
-        IkOptions { max_iterations: 100, damping: 1e-2, tolerance_m: 1e-4, use_normals: false, normal_weight_m: 0.01 }
+        IkOptions { max_iterations: 100, damping: 1e-2, tolerance_m: 1e-4, use_normals: false, normal_weight_m: 0.01, fixed_base: false }
     }
 }
 
@@ -223,6 +226,8 @@ struct Solver<'a> {
     n: usize,
     normal_rows: bool,
     normal_weight: f64,
+    /// The floating base's six unknowns are held ([`IkOptions::fixed_base`]).
+    hold_base: bool,
 }
 
 impl<'a> Solver<'a> {
@@ -246,6 +251,7 @@ impl<'a> Solver<'a> {
             n: ik_unknowns(model),
             normal_rows,
             normal_weight,
+            hold_base: floating && opts.fixed_base,
         }
     }
 
@@ -290,7 +296,7 @@ impl<'a> Solver<'a> {
     /// `q` moved by the unknown increments `dx` (length `n`); joint slots clamped when `clamp`.
     fn retract(&self, q: &[f64], dx: &DVector<f64>, clamp: bool) -> Vec<f64> {
         let mut out = q.to_vec();
-        if self.floating {
+        if self.floating && !self.hold_base {
             for a in 0..3 {
                 out[a] += dx[a];
             }
@@ -339,6 +345,9 @@ impl<'a> Solver<'a> {
                     }
                 }
             }
+        }
+        if self.hold_base {
+            jac.columns_mut(0, 6).fill(0.0);
         }
     }
 

@@ -1378,9 +1378,10 @@ fn oracle_study_cell(
 struct PressArgs {
     /// Press after the decoder: an active requested contact (within --press-activity-mm of
     /// the observed object cloud) is pressed this far past the surface along its normal,
-    /// millimetres (5 is the DexGraspNet-style depth). Off by default: on the default
-    /// checkpoint it lowered cube success (docs/results/ladder.md).
-    #[arg(long, default_value_t = 0.0)]
+    /// through the joints alone (see --press-base), millimetres; 0 turns it off. 5 is the
+    /// DexGraspNet-style depth: on the default checkpoint it raised or held every cube and
+    /// keyboard cell (docs/results/ladder.md).
+    #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
     press_mm: f64,
     /// The press's activity radius around the observed object cloud, millimetres.
     #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
@@ -1401,6 +1402,11 @@ struct PressArgs {
     /// places it.
     #[arg(long, requires = "stick")]
     stick_on_contact: bool,
+    /// Press with the floating base free as well as the joints (the earlier press; it
+    /// lowered the cube cells). By default the base is held where the decoder, or the
+    /// landing, put it.
+    #[arg(long)]
+    press_base: bool,
 }
 
 impl PressArgs {
@@ -1411,6 +1417,7 @@ impl PressArgs {
             land_m: self.land_mm / 1000.0,
             stick: self.stick,
             stick_on_contact: self.stick_on_contact,
+            joints_only: !self.press_base,
             ..Default::default()
         };
         p.check().map_err(|e| anyhow::anyhow!("--press-mm / --press-activity-mm / --land-mm / --stick: {e}"))?;

@@ -11,6 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use kite_core::embodiment::model::JointDrive;
 use kite_core::embodiment::Embodiment;
 use kite_core::geometry::Template;
 use kite_core::ik::{dls_ik, dls_ik_with_normals, ik_unknowns, point_jacobian, IkOptions};
@@ -292,4 +293,40 @@ fn degenerate_inputs_do_not_panic() {
     let r = dls_ik(&hb.model, &ht, &he.q_init, &hidx[..2], &far, &opts);
     assert!(r.iterations <= opts.max_iterations && finite(&r.q) && r.max_error_m.is_finite());
     assert!(joints_within_limits(&hb, &r.q));
+}
+
+/// `fixed_base` moves the joints alone: the base slots come back exactly as
+/// given, a fingertip target within reach of the finger is still reached, and
+/// without the option the same solve moves the base.
+#[test]
+fn a_held_base_stays_put_while_the_joints_reach() {
+    let (b, t) = load("wuji");
+    let m = &b.model;
+    let sampler = Sampler::new(m, &t);
+    let mut sc = Scratch::default();
+    let base = m.layout.joint_offset();
+    assert!(base > 0, "the Wuji hand has a floating base");
+    let (mut tried, mut reached) = (0, 0);
+    for i in 0..20 {
+        let e = sampler.example(5, i, &mut sc);
+        let (idx, _, _) = example_targets(&e);
+        // The first selected point on a finger (not on the palm, which only the base moves),
+        // and a target 3 mm off it along its normal at q_contact: the joints can reach it.
+        let moved_by_a_joint = |p: usize| m.path_joints(t.points[p].link).iter().any(|&j| matches!(m.joints[j].drive, JointDrive::Config { .. }));
+        let Some(&p) = idx.iter().find(|&&p| moved_by_a_joint(p)) else { continue };
+        tried += 1;
+        let poses = m.fk_plan::<f64>().poses(&e.q_contact);
+        let (x, n) = t.world_all(m, &e.q_contact, &poses);
+        let target = [x[p] + n[p] * 0.003];
+        let held = dls_ik(m, &t, &e.q_contact, &[p], &target, &IkOptions { fixed_base: true, ..IkOptions::default() });
+        assert_eq!(&held.q[..base], &e.q_contact[..base], "example {i}: the held base moved");
+        assert!(joints_within_limits(&b, &held.q));
+        let free = dls_ik(m, &t, &e.q_contact, &[p], &target, &IkOptions::default());
+        assert!(free.q[..base].iter().zip(&e.q_contact[..base]).any(|(a, c)| a != c), "example {i}: a free base is used");
+        if held.max_error_m < 1e-3 {
+            reached += 1;
+        }
+    }
+    assert!(tried >= 15, "only {tried} of 20 examples select a point on a finger");
+    assert!(reached * 2 >= tried, "the joints alone reached {reached} of {tried} targets 3 mm off the surface");
 }

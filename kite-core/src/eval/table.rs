@@ -126,12 +126,12 @@ pub fn markdown(mode: &str, cells: &[CellResult]) -> String {
 
 /// CSV of the same (one header line; plain numbers).
 pub fn csv(mode: &str, cells: &[CellResult]) -> String {
-    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,unfaced_pct,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm,land_mm,stick,slot_rule,peak_lift_mm,peak_depress_mm\n");
+    let mut s = String::from("mode,task,source,target,episodes,successes,success_pct,paper_pct,decoder_contact_mm,decoder_opposed_mm,unfaced_pct,decoder_labelled_mm,measured_contact_mm,tracking_base_mm,episodes_per_min,discarded,backend_errors,decoder_iterations,press_mm,press_joints,land_mm,stick,slot_rule,peak_lift_mm,peak_depress_mm\n");
     for r in cells {
         let paper = paper_for(mode, r).map(|p| format!("{p}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{},{:.3},{:.2},{},{},{},{},{},{},{},{:.2},{:.2}",
+            "{mode},{},{},{},{},{},{:.2},{paper},{},{},{},{},{},{:.3},{:.2},{},{},{},{},{},{},{},{},{:.2},{:.2}",
             r.task,
             r.source,
             r.target,
@@ -149,6 +149,7 @@ pub fn csv(mode: &str, cells: &[CellResult]) -> String {
             r.episodes.iter().filter(|e| e.error.is_some()).count(),
             r.decoder_iterations,
             1000.0 * r.press.depth_m,
+            r.press.joints_only,
             1000.0 * r.press.land_m,
             r.press.stick,
             r.slot_rule.name(),
@@ -167,7 +168,8 @@ fn runtime_line(cells: &[CellResult]) -> String {
         let p = &r.press;
         let mut parts = Vec::new();
         if p.depth_m > 0.0 {
-            parts.push(format!("press {:.0} mm (activity {:.0} mm)", 1000.0 * p.depth_m, 1000.0 * p.activity_m));
+            let through = if p.joints_only { ", through the joints" } else { "" };
+            parts.push(format!("press {:.0} mm (activity {:.0} mm{through})", 1000.0 * p.depth_m, 1000.0 * p.activity_m));
         }
         if p.land_m > 0.0 {
             parts.push(format!("landing {:.0} mm{}", 1000.0 * p.land_m, if p.stick { ", sticky contacts" } else { "" }));

@@ -18,6 +18,13 @@
 //!   (the body's outward normal at the contact, so into the object) by a few
 //!   damped least-squares iterations ([`crate::ik`]) from the decoded command.
 //!
+//! With [`PressSettings::joints_only`] the press moves the joints alone and holds
+//! the floating base where the decoder put it (after any landing, which still
+//! moves the base). A grip's squeeze is its fingers closing past the surface;
+//! moving the whole hand cannot push opposing contacts at once, and on the
+//! bottle a free-base press moved the hand instead of pressing the pump
+//! (docs/results/ladder.md).
+//!
 //! With [`PressSettings::land_m`] set, every request (active or not) within that
 //! distance of a body point facing it (position plus a normal-disagreement cost)
 //! is first landed on it: the matched points are moved onto the requested
@@ -51,10 +58,11 @@ use crate::ik::{dls_ik, IkOptions};
 use crate::latent::model::{AnchorMode, ModelConfig};
 use crate::sim::Observation;
 
-/// The press depth past the surface when the press is on ([`PressSettings::default`]),
-/// metres: DexGraspNet's upper 5 mm. `kite eval` and `kite run` leave the press off
-/// unless asked (`--press-mm`): measured on the default checkpoint it lowered cube
-/// success (docs/results/ladder.md).
+/// The press depth past the surface ([`PressSettings::default`]), metres:
+/// DexGraspNet's upper 5 mm. `kite eval` and `kite run` press by default, through
+/// the joints alone ([`PressSettings::joints_only`]): on the default checkpoint that
+/// raised or held every cube and keyboard cell; pressing with the base free lowered
+/// the cube cells (docs/results/ladder.md).
 pub const DEFAULT_PRESS_DEPTH_M: f64 = 0.005;
 /// Default activity radius: a requested contact within this distance of an
 /// observed object point is pressed (DexGraspNet presses points within 1 cm).
@@ -108,6 +116,13 @@ pub struct PressSettings {
     /// the episode's first step.
     #[serde(default)]
     pub stick_on_contact: bool,
+    /// Press through the joints alone, the floating base held where the decoder
+    /// put it (default): the squeeze of a grip comes from the fingers closing, as
+    /// a source's command closes them past its measurement, not from the hand
+    /// moving as a whole (which cannot push opposing contacts at once). Cells
+    /// measured before this setting existed pressed with the base free.
+    #[serde(default)]
+    pub joints_only: bool,
 }
 
 impl Default for PressSettings {
@@ -119,6 +134,7 @@ impl Default for PressSettings {
             land_m: 0.0,
             stick: false,
             stick_on_contact: false,
+            joints_only: true,
         }
     }
 }
@@ -257,7 +273,7 @@ impl<'a> ContactPress<'a> {
         if indices.is_empty() {
             return command;
         }
-        let opts = IkOptions { max_iterations: self.settings.iterations, ..IkOptions::default() };
+        let opts = IkOptions { max_iterations: self.settings.iterations, fixed_base: self.settings.joints_only, ..IkOptions::default() };
         dls_ik(self.model, self.template, &command, &indices, &goals, &opts).q
     }
 }
@@ -286,7 +302,7 @@ impl ContactPress<'_> {
                 .as_ref()?;
             matching_facing(xm, nm, r, STICK_MEASURED_M)
         };
-        let (mut indices, mut goals, mut normals) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut indices, mut goals, mut normals, mut depths) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let previous = if self.settings.stick { std::mem::take(&mut *self.stuck.borrow_mut()) } else { Vec::new() };
         let mut stuck = Vec::new();
         let tracks = track(&previous, requests);
@@ -321,8 +337,10 @@ impl ContactPress<'_> {
             }
             let depth = if self.settings.depth_m > 0.0 && self.is_active(r, object_points) { self.settings.depth_m } else { 0.0 };
             indices.push(i);
-            goals.push(r.position + r.normal * depth);
+            // Through the joints alone the press is a second solve, after the landing.
+            goals.push(r.position + r.normal * if self.settings.joints_only { 0.0 } else { depth });
             normals.push(r.normal);
+            depths.push(depth);
         }
         if self.settings.stick {
             *self.stuck.borrow_mut() = stuck;
@@ -333,7 +351,17 @@ impl ContactPress<'_> {
         // A stuck point may be centimetres from where the decoder put it: iterate to convergence.
         let iterations = if self.settings.stick { STICK_ITERATIONS.max(self.settings.iterations) } else { self.settings.iterations };
         let opts = IkOptions { max_iterations: iterations, use_normals: true, normal_weight_m: LAND_NORMAL_WEIGHT_M, ..IkOptions::default() };
-        crate::ik::dls_ik_with_normals(self.model, self.template, &command, &indices, &goals, &normals, &opts).q
+        let landed = crate::ik::dls_ik_with_normals(self.model, self.template, &command, &indices, &goals, &normals, &opts).q;
+        if !self.settings.joints_only || depths.iter().all(|&d| d == 0.0) {
+            return landed;
+        }
+        // The press from the landed configuration, the base held: each active landed
+        // point moved its depth along its requested normal; the others held where they are.
+        let poses = self.model.fk_plan::<f64>().poses(&landed);
+        let (xs, _) = self.template.world_all(self.model, &landed, &poses);
+        let pressed: Vec<Point3<f64>> = indices.iter().zip(&normals).zip(&depths).map(|((&i, n), &d)| xs[i] + n * d).collect();
+        let opts = IkOptions { max_iterations: self.settings.iterations, fixed_base: true, ..IkOptions::default() };
+        dls_ik(self.model, self.template, &landed, &indices, &pressed, &opts).q
     }
 }
 
@@ -465,7 +493,8 @@ mod tests {
         let m = &body.model;
         let (q, xs, ns, i) = neutral_points(&body, &template);
         let request = ContactRequest { position: xs[i], normal: ns[i], point: Some(i) };
-        let settings = PressSettings::default();
+        // With the base free (a fingertip's end, this point, faces along its finger: the joints alone cannot push it that way).
+        let settings = PressSettings { joints_only: false, ..PressSettings::default() };
         let press = ContactPress::new(m, &template, settings, Box::new(|_| Vec::new()));
         let near = [[xs[i].x + 0.003, xs[i].y, xs[i].z]];
         let pressed = press.press(&[request], &near, q.clone());
@@ -484,6 +513,39 @@ mod tests {
         // Off: unchanged.
         let off = ContactPress::new(m, &template, PressSettings::off(), Box::new(|_| Vec::new()));
         assert_eq!(off.press(&[request], &near, q.clone()), q);
+    }
+
+    #[test]
+    fn a_press_through_the_joints_holds_the_base_and_still_moves_the_contact() {
+        let (body, template) = wuji();
+        let m = &body.model;
+        let (q, xs, ns, _) = neutral_points(&body, &template);
+        let base = m.layout.joint_offset();
+        // The point the joints move farthest along its normal per radian (one the
+        // fingers can press; a fingertip's end faces along its straight finger).
+        let along_joints = |p: usize| {
+            let j = crate::ik::point_jacobian(m, &template, &q, &[p], false);
+            (6..j.ncols()).map(|c| j.column(c).dot(&ns[p]).abs()).fold(0.0, f64::max)
+        };
+        let i = (0..xs.len()).max_by(|&a, &b| along_joints(a).total_cmp(&along_joints(b))).unwrap();
+        let request = ContactRequest { position: xs[i], normal: ns[i], point: None };
+        let near = [[xs[i].x + 0.003, xs[i].y, xs[i].z]];
+        let depth_along = |pressed: &[f64]| {
+            let poses = m.fk_plan::<f64>().poses(pressed);
+            (template.world_all(m, pressed, &poses).0[i] - xs[i]).dot(&ns[i])
+        };
+        let free = PressSettings { depth_m: 0.003, joints_only: false, ..PressSettings::default() };
+        let pressed = ContactPress::new(m, &template, free, Box::new(|_| Vec::new())).press(&[request], &near, q.clone());
+        assert_ne!(&pressed[..base], &q[..base], "the free press moves the base too");
+        for land_m in [0.0, 0.02] {
+            let held = PressSettings { joints_only: true, land_m, ..free };
+            held.check().unwrap();
+            let pressed = ContactPress::new(m, &template, held, Box::new(|_| Vec::new())).press(&[request], &near, q.clone());
+            assert_eq!(&pressed[..base], &q[..base], "land {land_m} m: the base stays where it was");
+            let along = depth_along(&pressed);
+            assert!(along > 0.5 * held.depth_m, "land {land_m} m: the joints moved the contact {:.2} mm along its normal", 1e3 * along);
+        }
+        assert!(PressSettings::default().joints_only, "the default press holds the base");
     }
 
     #[test]
