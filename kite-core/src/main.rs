@@ -627,7 +627,7 @@ fn run(cmd: Cmd) -> Result<()> {
             slot_rule,
             ..
         } => {
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_checkpoint(&latent))?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let (labels, _) = kite_core::eval::held_out_labels(&task_path, &source, episodes, &latent, slot_rule, &out, &mut |_, _, _| {})?;
             let png = out.join("oracle").join(format!("{task}_{source}_{target}_episode{n}.png"));
@@ -654,7 +654,7 @@ fn run(cmd: Cmd) -> Result<()> {
             ..
         } => {
             use kite_core::eval::sufficiency::{self, Stage, SufficiencyOptions};
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_checkpoint(&latent))?;
             let (task, source, target) = oracle_study_cell("--sufficiency", &mode, task, source, target, ["bottle_pump", "wuji", "allegro"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let opts = SufficiencyOptions {
@@ -707,7 +707,7 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Eval { mode, task, source, target, episodes, latent, tasks, out, decoder_iterations, init_robustness: true, press, slot_rule, .. } => {
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_checkpoint(&latent))?;
             let (task, source, target) = oracle_study_cell("--init-robustness", &mode, task, source, target, ["keyboard_press", "wuji", "wuji"])?;
             let task_path = tasks.join(format!("{task}.yaml"));
             let pb = progress_bar(episodes as u64, "episodes");
@@ -759,7 +759,7 @@ fn run(cmd: Cmd) -> Result<()> {
             ..
         } => {
             use kite_core::eval::table::{cells as cell_list, Cell, SELF_CELLS, TABLE1};
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_checkpoint(&latent))?;
             let mut cells: Vec<Cell> = match (task, source, target) {
                 (Some(t), Some(s), Some(g)) => vec![Cell::new(&t, &s, &g)],
                 _ if table => cell_list(&TABLE1),
@@ -814,7 +814,7 @@ fn run(cmd: Cmd) -> Result<()> {
             slot_rule,
             ..
         } => {
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_checkpoint(&latent))?;
             cli_eval_transfer(
                 &mode,
                 task,
@@ -907,7 +907,7 @@ fn run(cmd: Cmd) -> Result<()> {
             cloud,
             press,
         } => {
-            let press = press.settings()?;
+            let press = press.settings(press_readable_by_plugin(&plugin))?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy {
@@ -1378,11 +1378,12 @@ fn oracle_study_cell(
 struct PressArgs {
     /// Press after the decoder: an active requested contact (within --press-activity-mm of
     /// the observed object cloud) is pressed this far past the surface along its normal,
-    /// through the joints alone (see --press-base), millimetres; 0 turns it off. 5 is the
-    /// DexGraspNet-style depth: on the default checkpoint it raised or held every cube and
-    /// keyboard cell (docs/results/ladder.md).
-    #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M)]
-    press_mm: f64,
+    /// through the joints alone (see --press-base), millimetres; 0 turns it off. Default
+    /// 5, the DexGraspNet-style depth, where the latent space's anchors are its contacts
+    /// (`model.anchors: sorted_contacts`, the default recipe's), else 0: on the default
+    /// checkpoint it raised or held every cube and keyboard cell (docs/results/ladder.md).
+    #[arg(long)]
+    press_mm: Option<f64>,
     /// The press's activity radius around the observed object cloud, millimetres.
     #[arg(long, default_value_t = 1000.0 * kite_core::runtime::press::DEFAULT_PRESS_ACTIVITY_M)]
     press_activity_mm: f64,
@@ -1409,10 +1410,31 @@ struct PressArgs {
     press_base: bool,
 }
 
+/// Whether the latent checkpoint `latent`'s anchors are its contacts, which the
+/// press reads (None when it cannot be read: the command reports that itself).
+fn press_readable_by_checkpoint(latent: &Path) -> Option<bool> {
+    kite_core::latent::train::Checkpoint::read_info(latent).ok().map(|i| i.model.anchors == kite_core::latent::model::AnchorMode::SortedContacts)
+}
+
+/// [`press_readable_by_checkpoint`] for a decoder plugin's latent space.
+fn press_readable_by_plugin(plugin: &Path) -> Option<bool> {
+    kite_core::plugin::loader::Plugin::load(plugin).ok().map(|p| p.meta().model.anchors == kite_core::latent::model::AnchorMode::SortedContacts)
+}
+
 impl PressArgs {
-    fn settings(&self) -> Result<kite_core::runtime::press::PressSettings> {
+    /// The press settings; without --press-mm the default depth where the latent space's
+    /// anchors can be read as contacts (`readable`: Some(false) when they cannot), else none.
+    fn settings(&self, readable: Option<bool>) -> Result<kite_core::runtime::press::PressSettings> {
+        let depth_m = match self.press_mm {
+            Some(mm) => mm / 1000.0,
+            None if readable == Some(false) => {
+                eprintln!("kite: the press after the decoder is off: this latent space's psi blends the contacts into its anchors (model.anchors: pointer)");
+                0.0
+            }
+            None => kite_core::runtime::press::DEFAULT_PRESS_DEPTH_M,
+        };
         let p = kite_core::runtime::press::PressSettings {
-            depth_m: self.press_mm / 1000.0,
+            depth_m,
             activity_m: self.press_activity_mm / 1000.0,
             land_m: self.land_mm / 1000.0,
             stick: self.stick,
