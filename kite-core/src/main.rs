@@ -1413,12 +1413,12 @@ struct PressArgs {
 /// Whether the latent checkpoint `latent`'s anchors are its contacts, which the
 /// press reads (None when it cannot be read: the command reports that itself).
 fn press_readable_by_checkpoint(latent: &Path) -> Option<bool> {
-    kite_core::latent::train::Checkpoint::read_info(latent).ok().map(|i| i.model.anchors == kite_core::latent::model::AnchorMode::SortedContacts)
+    kite_core::latent::train::Checkpoint::read_info(latent).ok().map(|i| kite_core::runtime::press::ContactPress::reads_anchors(&i.model))
 }
 
 /// [`press_readable_by_checkpoint`] for a decoder plugin's latent space.
 fn press_readable_by_plugin(plugin: &Path) -> Option<bool> {
-    kite_core::plugin::loader::Plugin::load(plugin).ok().map(|p| p.meta().model.anchors == kite_core::latent::model::AnchorMode::SortedContacts)
+    kite_core::plugin::loader::Plugin::load(plugin).ok().map(|p| kite_core::runtime::press::ContactPress::reads_anchors(&p.meta().model))
 }
 
 impl PressArgs {

@@ -205,7 +205,7 @@ impl<'a> ContactPress<'a> {
     /// space whose psi blends the contacts into its anchors (`model.anchors: pointer`).
     pub fn from_anchors(model: &'a KinematicModel, template: &'a Template, settings: PressSettings, config: &ModelConfig) -> Result<Self, String> {
         settings.check()?;
-        if settings.is_on() && config.anchors != AnchorMode::SortedContacts {
+        if settings.is_on() && !Self::reads_anchors(config) {
             return Err(
                 "the press reads the requested contacts from z's anchors, which this latent space's psi blends (model.anchors: pointer); pass --press-mm 0"
                     .into(),
@@ -213,6 +213,13 @@ impl<'a> ContactPress<'a> {
         }
         let anchors = config.anchor_count();
         Ok(ContactPress::new(model, template, settings, Box::new(move |z: &[f32]| anchor_requests(z, anchors))))
+    }
+
+    /// Whether the press can read requested contacts from the z of latent space
+    /// `config`: its psi's anchors must be the contacts themselves (sorted
+    /// contacts), not learnt pointers that blend them.
+    pub fn reads_anchors(config: &ModelConfig) -> bool {
+        config.anchors == AnchorMode::SortedContacts
     }
 
     /// This stage as the runtime loop's filter, or None when the press is off.
