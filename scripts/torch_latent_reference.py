@@ -85,6 +85,10 @@ class Decoder(torch.nn.Module):
         self.token_embed = linear(w, "decoder.token_embed")
         self.mlp_in = linear(w, "decoder.mlp_in")
         self.mlp_hidden = linear(w, "decoder.mlp_hidden")
+        # The learnt term of the per-anchor assignment (model.assignment_scorer_hidden).
+        self.scorer = None
+        if cfg.get("assignment_scorer_hidden", 0) > 0:
+            self.scorer = torch.nn.Sequential(linear(w, "decoder.scorer.hidden"), torch.nn.ReLU(), linear(w, "decoder.scorer.out"))
         for name in ("log_sigma", "log_damping", "step_gain", "normal_gain", "null_logit"):
             self.register_buffer(name, w["decoder." + name].clone())
         self.layers = torch.nn.ModuleList()
@@ -108,6 +112,19 @@ class Decoder(torch.nn.Module):
         arg = (x.reshape(b, n, 3, 1) * self.freqs).reshape(b, n, -1)
         return torch.cat([x, arg.sin(), arg.cos()], 2)
 
+    def score(self, x, normals, body, ap, an, rot):
+        """AssignmentScorer::forward: [B, T, A] from the (token, anchor) pairs' features in the base frame."""
+        b, t, _ = x.shape
+        a = ap.shape[1]
+        to_units = self.cfg["position_scale_m"] / self.cfg["sd_translation_m"]
+        xb, apb, anb, nb = torch.bmm(x, rot), torch.bmm(ap, rot), torch.bmm(an, rot), torch.bmm(normals, rot)
+        centred = apb - apb.mean(1, keepdim=True)
+        offset = (apb.reshape(b, 1, a, 3) - xb.reshape(b, t, 1, 3)) * to_units
+        per_anchor = lambda v: v.reshape(b, 1, a, 3).expand(b, t, a, 3)
+        per_token = lambda v: v.reshape(b, t, 1, 3).expand(b, t, a, 3)
+        f = torch.cat([offset, per_anchor(centred), per_anchor(anb), per_token(nb), per_token(body)], 3)
+        return self.scorer(f).reshape(b, t, a)
+
     def forward(self, head, z, tokens, normals, tokens_body, rot, q_norm, jac):
         cfg = self.cfg
         b = z.shape[0]
@@ -126,6 +143,8 @@ class Decoder(torch.nn.Module):
         if cfg["assignment_weight"] > 0:
             ai = cfg["assignment_inv_two_s2"]
             l = -d2 * ai + agreement if ai > 0 else logits
+            if self.scorer is not None:
+                l = l + self.score(x, normals, tokens_body[..., :3], ap, an, rot)
             assign = torch.softmax(l, 1) * cfg["assignment_weight"]
         null = self.null_logit.reshape(1, 1, 1).expand(b, t, 1)
         wts = torch.softmax(torch.cat([logits, null], 2), 2)[..., :na]

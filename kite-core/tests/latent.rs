@@ -539,3 +539,88 @@ fn single_example_decoder_matches_burns_forward() {
         }
     }
 }
+
+/// The assignment supervision's targets: every template point's weights sum to
+/// one, lie on body tokens of its own link, and a point that is a token puts most
+/// of its weight on itself; a batch's targets follow the sorted-contact anchors.
+#[test]
+fn assignment_targets_name_the_picked_points_tokens_in_anchor_order() {
+    use kite_core::latent::data::AssignmentTargets;
+    let r = tiny();
+    let f = fam(&["barrett"]);
+    let d = data(&f, &r);
+    let (tpl, tokens) = (d[0].template, &d[0].tokens);
+    let targets = AssignmentTargets::new(tpl, tokens);
+    let anchors = 8;
+    let batch = d[0].batch(5, 0, 16);
+    let (t, supervised) = targets.for_batch(&batch, anchors);
+    let nt = tokens.len();
+    assert_eq!(t.len(), batch.n * nt * anchors);
+    assert_eq!(supervised, batch.n * anchors, "every synthesized example names its template points");
+    for (i, e) in batch.examples.iter().enumerate() {
+        let mut order: Vec<usize> = (0..e.k).collect();
+        order.sort_by(|&a, &b| e.contacts[a][0].total_cmp(&e.contacts[b][0]));
+        for a in 0..anchors {
+            let point = e.indices[order[a % e.k]] as usize;
+            let column: Vec<f32> = (0..nt).map(|j| t[(i * nt + j) * anchors + a]).collect();
+            let sum: f32 = column.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-5, "example {i} anchor {a}: weights sum to {sum}");
+            let link = tpl.points[point].link;
+            let has_tokens = tokens.indices.iter().any(|&j| tpl.points[j].link == link);
+            for (j, w) in column.iter().enumerate() {
+                if *w > 0.0 && has_tokens {
+                    assert_eq!(tpl.points[tokens.indices[j]].link, link, "example {i} anchor {a}: weight on another link's token");
+                }
+            }
+            if let Some(j) = tokens.indices.iter().position(|&x| x == point) {
+                let best = column.iter().copied().fold(0.0f32, f32::max);
+                assert_eq!(column[j], best, "example {i} anchor {a}: the picked point is token {j} but another token weighs more");
+            }
+        }
+    }
+}
+
+/// Training with the assignment supervision and the learnt scorer makes the
+/// decoder's per-anchor assignment put more mass on the picked points' tokens
+/// than the same training without it (held-out pairs' cross-entropy).
+#[test]
+fn assignment_supervision_teaches_the_assignment_the_picked_points() {
+    use burn::tensor::{Tensor, TensorData};
+    use kite_core::latent::data::AssignmentTargets;
+    use kite_core::latent::model::{AnchorMode, ANCHOR_FEATURES};
+    let mut r = tiny();
+    r.model.anchors = AnchorMode::SortedContacts;
+    r.model.anchors_per_query = 2;
+    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
+    r.model.anchor_assignment_weight = 1.0;
+    r.model.anchor_assignment_sigma_m = 0.01;
+    r.model.assignment_scorer_hidden = 8;
+    r.train.steps = 200;
+    r.train.lr = 3e-3;
+    r.train.batch_per_body = 16;
+    r.train.checkpoint_every = 200;
+    let f = fam(&["barrett"]);
+    let d = data(&f, &r);
+    let dev = train::device(r.device).unwrap();
+    let shapes: Vec<_> = d.iter().map(|x| x.head_shape()).collect();
+    let targets = AssignmentTargets::new(d[0].template, &d[0].tokens);
+    let held_out = d[0].batch(77, 0, 64);
+    let cross_entropy = |weight: f64| -> f64 {
+        let mut r = r.clone();
+        r.train.assignment_supervision = weight;
+        let dir = tempfile::tempdir().unwrap();
+        train::train(&d, &r, dir.path(), Start::Fresh, &|_| {}).unwrap();
+        let model = Checkpoint::load_model(&Checkpoint::dir(dir.path()), r.model.init(&shapes, &dev), false).unwrap();
+        let (c, p, inputs, _) = train::batch_tensors(&held_out, &dev);
+        let z = model.encode(c, p);
+        let (_, logp) = model.decoder.forward_with_assignment(&model.heads[0], z, inputs);
+        let logp = logp.expect("the assignment is on");
+        let (t, n) = targets.for_batch(&held_out, r.model.anchor_count());
+        let t = Tensor::<3>::from_data(TensorData::new(t, logp.dims()), &dev);
+        -((t * logp).sum().into_scalar::<f32>() as f64) / n as f64
+    };
+    let (without, with) = (cross_entropy(0.0), cross_entropy(1.0));
+    eprintln!("assignment cross-entropy: {with:.3} with the supervision, {without:.3} without");
+    assert!(with.is_finite() && without.is_finite());
+    assert!(with < 0.9 * without, "assignment cross-entropy on held-out pairs: {with:.3} with the supervision, {without:.3} without");
+}

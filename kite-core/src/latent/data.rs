@@ -529,3 +529,74 @@ impl DecoderInputs {
             .collect()
     }
 }
+
+/// Body tokens per template point in an [`AssignmentTargets`] row.
+pub const ASSIGNMENT_TARGET_TOKENS: usize = 4;
+
+/// Where on the body each template point lies, in terms of the decoder's body
+/// tokens: the soft targets of the assignment supervision
+/// (`train.assignment_supervision`). For template point i: the
+/// [`ASSIGNMENT_TARGET_TOKENS`] tokens of its own link nearest to it (any link's
+/// if its link has none), weighted exp(-d^2 / 2 s^2) with s the nearest one's
+/// distance (at least [`ASSIGNMENT_TARGET_MIN_SPREAD_M`]), normalised. Distances
+/// are taken at the template's canonical configuration (rigid within a link).
+#[derive(Debug, Clone)]
+pub struct AssignmentTargets {
+    per_point: Vec<Vec<(usize, f32)>>,
+    tokens: usize,
+}
+
+/// Smallest spread of an [`AssignmentTargets`] row, metres (a point that is a token keeps some weight on its neighbours).
+pub const ASSIGNMENT_TARGET_MIN_SPREAD_M: f64 = 0.002;
+
+impl AssignmentTargets {
+    pub fn new(template: &Template, tokens: &BodyTokens) -> AssignmentTargets {
+        let pos = &template.canonical_positions;
+        let per_point = (0..template.points.len())
+            .map(|i| {
+                let link = template.points[i].link;
+                let dist = |&(_, j): &(usize, usize)| (pos[j] - pos[i]).norm();
+                let mut cands: Vec<(usize, usize)> = tokens.indices.iter().copied().enumerate().filter(|&(_, j)| template.points[j].link == link).collect();
+                if cands.is_empty() {
+                    cands = tokens.indices.iter().copied().enumerate().collect();
+                }
+                cands.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+                cands.truncate(ASSIGNMENT_TARGET_TOKENS);
+                let s = cands.first().map(dist).unwrap_or(0.0).max(ASSIGNMENT_TARGET_MIN_SPREAD_M);
+                let w: Vec<f64> = cands.iter().map(|c| (-dist(c).powi(2) / (2.0 * s * s)).exp()).collect();
+                let total: f64 = w.iter().sum();
+                cands.iter().zip(w).map(|(&(t, _), w)| (t, (w / total) as f32)).collect()
+            })
+            .collect();
+        AssignmentTargets { per_point, tokens: tokens.len() }
+    }
+
+    /// The targets of `batch`'s per-anchor assignment, [n, T, anchors] (the
+    /// layout of `SharedDecoder::forward_with_assignment`'s log-probabilities),
+    /// for `anchors` sorted-contact anchors (`model::AnchorMode::SortedContacts`:
+    /// the contacts in ascending world x, cycled), and how many anchors carry one
+    /// (an example without template indices, e.g. a demonstration pair, carries none).
+    pub fn for_batch(&self, batch: &Batch, anchors: usize) -> (Vec<f32>, usize) {
+        let t = self.tokens;
+        let mut out = vec![0.0f32; batch.n * t * anchors];
+        let mut supervised = 0;
+        for (i, e) in batch.examples.iter().enumerate() {
+            let k = e.k.min(K_MAX);
+            if k == 0 || e.indices[..k].iter().any(|&ix| ix < 0 || ix as usize >= self.per_point.len()) {
+                continue;
+            }
+            // The order of `model::sorted_contact_anchors`: psi's scaled x, ascending.
+            let x = |j: usize| batch.contacts[(i * K_MAX + j) * CONTACT_FEATURES];
+            let mut order: Vec<usize> = (0..k).collect();
+            order.sort_by(|&a, &b| x(a).total_cmp(&x(b)));
+            for a in 0..anchors {
+                let point = e.indices[order[a % k]] as usize;
+                for &(tok, w) in &self.per_point[point] {
+                    out[(i * t + tok) * anchors + a] = w;
+                }
+                supervised += 1;
+            }
+        }
+        (out, supervised)
+    }
+}

@@ -26,7 +26,11 @@
 //!   corrections added) weighted by their attention mass (learnt factors
 //!   applied), (J^T M J + lambda I) dx = J^T M d with J the tokens' Jacobian
 //!   at q_init from the body's kinematics, solved by a few differentiable
-//!   conjugate-gradient iterations.
+//!   conjugate-gradient iterations. Optionally (`assignment_scorer_hidden`) a
+//!   learnt term joins the per-anchor assignment's logits, which
+//!   `train.assignment_supervision` trains toward the synthesized pairs' true
+//!   template points (an ablation: it did not raise task success,
+//!   docs/results/ladder.md).
 //!
 //! Shared across bodies: the encoder (with its anchor pointers), the unpacker,
 //! the correspondence block and kinematic step, the token embedding, the
@@ -38,7 +42,7 @@ use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
 };
 use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
-use burn::tensor::activation::softmax;
+use burn::tensor::activation::{log_softmax, relu, softmax};
 use burn::tensor::{Bool, Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
@@ -96,6 +100,15 @@ pub struct ModelConfig {
     /// anchor instead of a blend of the tokens around it.
     #[serde(default)]
     pub anchor_assignment_sigma_m: f64,
+    /// Hidden width of a learnt term of that assignment's logits (0: distance and
+    /// normal agreement alone): a small MLP scores every (body token, anchor) pair
+    /// from the anchor's offset to the token and the anchor's place in the set (base
+    /// frame), both normals, and where the token sits on the body, so that the
+    /// assignment can learn which body part realizes which contact. Trained by the
+    /// task loss and, with `train.assignment_supervision`, by the synthesized
+    /// pairs' true template points (issue 21, item 5). See [`AssignmentScorer`].
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub assignment_scorer_hidden: usize,
     /// How psi forms the anchors of z (see [`AnchorMode`]).
     #[serde(default)]
     pub anchors: AnchorMode,
@@ -116,6 +129,10 @@ pub struct ModelConfig {
     /// Grip depth of the refinement: refined points go this far past their anchors along the anchor normal, metres.
     #[serde(default)]
     pub refine_press_m: f64,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 fn default_refine_radius() -> f64 {
@@ -240,6 +257,8 @@ pub struct SharedDecoder {
     /// 1 / (2 sigma^2) of the assignment in scaled position units (0: the correspondence's).
     pub(super) assignment_inv_two_s2: f32,
     pub(super) normal_gain: Param<Tensor<1>>,
+    /// The learnt term of the assignment's logits ([`ModelConfig::assignment_scorer_hidden`]).
+    pub(super) scorer: Option<AssignmentScorer>,
     pub(super) null_logit: Param<Tensor<1>>,
     pub(super) geo_in: Linear,
     pub(super) geo_hidden: Linear,
@@ -255,6 +274,60 @@ pub struct SharedDecoder {
     /// The contact refinement after the decoder ([`ModelConfig::refinement`]; not a parameter).
     #[module(skip)]
     pub(super) refinement: super::refine::Refinement,
+}
+
+/// Inputs of [`AssignmentScorer`] per (token, anchor) pair, all in the frame of
+/// the base at q_init: the anchor's offset from the token (3, units of the q_init
+/// translation noise), the anchor's offset from the anchors' centroid (3, scaled
+/// positions), the anchor's direction (3), the token's normal (3) and its position
+/// on the body (3, scaled).
+pub const SCORER_FEATURES: usize = 15;
+
+/// A learnt term of the per-anchor assignment's logits: one hidden ReLU layer over
+/// [`SCORER_FEATURES`] for every (body token, anchor) pair, shared by every body.
+#[derive(Module, Debug)]
+pub struct AssignmentScorer {
+    hidden: Linear,
+    out: Linear,
+}
+
+impl AssignmentScorer {
+    /// `x` [B, T, 3] token positions and `normals` [B, T, 3] (world, scaled),
+    /// `body` [B, T, 3] token positions in the base frame (scaled), `ap` / `an`
+    /// [B, A, 3] anchor positions (world, scaled) and directions, `rot` [B, 3, 3]
+    /// world-from-base; returns [B, T, A].
+    fn forward(&self, x: Tensor<3>, normals: Tensor<3>, body: Tensor<3>, ap: Tensor<3>, an: Tensor<3>, rot: Tensor<3>) -> Tensor<3> {
+        let [b, t, _] = x.dims();
+        let a = ap.dims()[1];
+        let to_units = POSITION_SCALE_M / SD_TRANSLATION_M as f32;
+        // Row vectors times world-from-base: base-frame coordinates.
+        let xb = x.matmul(rot.clone());
+        let apb = ap.matmul(rot.clone());
+        let anb = an.matmul(rot.clone());
+        let nb = normals.matmul(rot);
+        let centred = apb.clone() - apb.clone().mean_dim(1);
+        // The hidden layer on the concatenated features, computed as its
+        // per-anchor and per-token parts (the same weights, [SCORER_FEATURES, h]):
+        // the offset (anchor - token) splits into the two, so only their sum and
+        // the activation run over the [B, T, A, h] pairs.
+        let w = self.hidden.weight.val();
+        let h = w.dims()[1];
+        let rows = |r: std::ops::Range<usize>| w.clone().slice([r, 0..h]).unsqueeze_dim::<3>(0).expand([b, 3, h]);
+        let per_anchor = apb.matmul(rows(0..3)).mul_scalar(to_units) + centred.matmul(rows(3..6)) + anb.matmul(rows(6..9));
+        let mut per_token = nb.matmul(rows(9..12)) + body.matmul(rows(12..15)) - xb.matmul(rows(0..3)).mul_scalar(to_units);
+        if let Some(bias) = &self.hidden.bias {
+            per_token = per_token + bias.val().reshape([1, 1, h]);
+        }
+        // ReLU, not the GELU of the other layers: an exact GELU's erf over every pair cost
+        // as much as the rest of a training step.
+        let hidden = relu(per_anchor.reshape([b, 1, a, h]) + per_token.reshape([b, t, 1, h]));
+        let wo = self.out.weight.val().reshape([1, 1, 1, h]);
+        let mut score = (hidden * wo).sum_dim(3).reshape([b, t, a]);
+        if let Some(bias) = &self.out.bias {
+            score = score + bias.val().reshape([1, 1, 1]);
+        }
+        score
+    }
 }
 
 /// The action-space projectors of one body.
@@ -313,6 +386,12 @@ impl ModelConfig {
             return Err(format!(
                 "model.anchors: sorted_contacts puts every contact in an anchor slot, so queries x anchors_per_query ({}) must be at least {K_MAX}",
                 self.anchor_count()
+            ));
+        }
+        if self.assignment_scorer_hidden > 0 && self.anchor_assignment_weight <= 0.0 {
+            return Err(format!(
+                "model.assignment_scorer_hidden ({}) scores the per-anchor assignment, which model.anchor_assignment_weight (0) turns off; set a positive weight or drop the scorer",
+                self.assignment_scorer_hidden
             ));
         }
         if self.anchors_per_query == 0 || self.token_hidden == 0 {
@@ -403,6 +482,7 @@ impl ModelConfig {
             "cg_iterations": self.kinematic_step_iterations,
             "assignment_weight": self.anchor_assignment_weight as f32,
             "assignment_inv_two_s2": self.assignment_inv_two_s2(),
+            "assignment_scorer_hidden": self.assignment_scorer_hidden,
             "attention_tokens": attention_tokens,
             "position_scale_m": POSITION_SCALE_M,
             "sd_translation_m": SD_TRANSLATION_M,
@@ -425,6 +505,11 @@ impl ModelConfig {
             assignment_weight: self.anchor_assignment_weight as f32,
             assignment_inv_two_s2: self.assignment_inv_two_s2(),
             null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
+            scorer: (self.assignment_scorer_hidden > 0).then(|| AssignmentScorer {
+                hidden: LinearConfig::new(SCORER_FEATURES, self.assignment_scorer_hidden).init(device),
+                // Zero at start: training begins from the geometric assignment.
+                out: LinearConfig::new(self.assignment_scorer_hidden, 1).with_initializer(burn::nn::Initializer::Zeros).init(device),
+            }),
             geo_in: LinearConfig::new(GEO_FEATURES + TOKEN_FEATURES, self.token_hidden).init(device),
             geo_hidden: LinearConfig::new(self.token_hidden, d).init(device),
             // Learnt corrections of each token's displacement (3) and weight (1) in the kinematic
@@ -529,6 +614,12 @@ impl SharedDecoder {
     /// `z` [B, Z] and the decoder's inputs at q_init; returns the residual
     /// q_init -> q_goal in the coordinates of `data::ResidualCoding` [B, out_dim].
     pub fn forward(&self, head: &BodyHead, z: Tensor<2>, inp: DecoderTensors) -> Tensor<2> {
+        self.forward_with_assignment(head, z, inp).0
+    }
+
+    /// [`Self::forward`], and the per-anchor assignment's log-probabilities over
+    /// the body tokens, [B, T, A] (None when `anchor_assignment_weight` is 0).
+    pub fn forward_with_assignment(&self, head: &BodyHead, z: Tensor<2>, inp: DecoderTensors) -> (Tensor<2>, Option<Tensor<3>>) {
         let [b, _] = z.dims();
         let d = self.d_model;
         let na = self.queries * self.anchors;
@@ -546,14 +637,22 @@ impl SharedDecoder {
         let d2 = (x2 + p2 - xp.mul_scalar(2.0)).clamp_min(0.0);
         let inv_two_s2 = (self.log_sigma.val().mul_scalar(-2.0)).exp().mul_scalar(0.5).reshape([1, 1, 1]);
         let gain = self.normal_gain.val().reshape([1, 1, 1]);
-        let agreement = inp.normals.matmul(an.clone().swap_dims(1, 2)) * gain;
+        let agreement = inp.normals.clone().matmul(an.clone().swap_dims(1, 2)) * gain;
         let logits = d2.clone().neg() * inv_two_s2 + agreement.clone();
         let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
         // Per-anchor assignment (kinematic step only): each anchor over the tokens.
-        let assign = (self.assignment_weight > 0.0).then(|| {
+        let assign_logp = (self.assignment_weight > 0.0).then(|| {
             let l = if self.assignment_inv_two_s2 > 0.0 { d2.neg().mul_scalar(self.assignment_inv_two_s2) + agreement } else { logits.clone() };
-            softmax(l, 1).mul_scalar(self.assignment_weight)
+            let l = match &self.scorer {
+                Some(s) => {
+                    let body = inp.tokens_body.clone().slice([0..b, 0..t, 0..3]);
+                    l + s.forward(x.clone(), inp.normals.clone(), body, ap.clone(), an.clone(), inp.base_rotation.clone())
+                }
+                None => l,
+            };
+            log_softmax(l, 1)
         });
+        let assign = assign_logp.clone().map(|lp| lp.exp().mul_scalar(self.assignment_weight));
         let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..t, 0..na]);
         let mass = w.clone().sum_dim(2); // [B, T, 1]
         let disp_w = w.clone().matmul(ap.clone()) - x.clone() * mass.clone();
@@ -583,7 +682,7 @@ impl SharedDecoder {
         let h = self.act.forward(self.mlp_hidden.forward(h));
         let out = head.q_out.forward(h);
         if self.cg_iterations == 0 {
-            return out;
+            return (out, assign_logp);
         }
         // Kinematic step: the residual dx that best moves the body tokens by
         // their displacements, weighted by their attention mass:
@@ -625,7 +724,7 @@ impl SharedDecoder {
             p = r.clone() + p * beta;
             rr = rr_new;
         }
-        out + x * self.step_gain.val().reshape([1, 1])
+        (out + x * self.step_gain.val().reshape([1, 1]), assign_logp)
     }
 }
 
@@ -671,4 +770,39 @@ impl LatentModel {
 /// `module` with parameter ids numbered by position in its module tree (see [`StableIds`]).
 pub(crate) fn with_stable_ids<M: Module>(module: M) -> M {
     module.map(&mut StableIds(0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    /// The scorer's split hidden layer equals the layer on the concatenated
+    /// per-pair features (what `scripts/torch_latent_reference.py` computes).
+    #[test]
+    fn the_split_scorer_equals_the_layer_on_concatenated_features() {
+        let device = Device::flex();
+        let (b, t, a, h) = (2, 5, 3, 4);
+        let scorer = seeded_module(&device, 7, || AssignmentScorer {
+            hidden: LinearConfig::new(SCORER_FEATURES, h).init(&device),
+            out: LinearConfig::new(h, 1).init(&device),
+        });
+        let r = |dims: [usize; 3]| Tensor::<3>::random(dims, Distribution::Normal(0.0, 0.3), &device);
+        let (x, normals, body, ap, an) = (r([b, t, 3]), r([b, t, 3]), r([b, t, 3]), r([b, a, 3]), r([b, a, 3]));
+        // An orthonormal world-from-base rotation per example (the z axis turned by 0.3 / 1.1 rad).
+        let rot_data: Vec<f32> = [0.3f32, 1.1].iter().flat_map(|&th| [th.cos(), -th.sin(), 0.0, th.sin(), th.cos(), 0.0, 0.0, 0.0, 1.0]).collect();
+        let rot = Tensor::<3>::from_data(burn::tensor::TensorData::new(rot_data, [b, 3, 3]), &device);
+        let split = scorer.forward(x.clone(), normals.clone(), body.clone(), ap.clone(), an.clone(), rot.clone());
+
+        let to_units = POSITION_SCALE_M / SD_TRANSLATION_M as f32;
+        let (xb, apb, anb, nb) = (x.matmul(rot.clone()), ap.matmul(rot.clone()), an.matmul(rot.clone()), normals.matmul(rot));
+        let centred = apb.clone() - apb.clone().mean_dim(1);
+        let offset = (apb.reshape([b, 1, a, 3]) - xb.reshape([b, t, 1, 3])).mul_scalar(to_units);
+        let per_anchor = |v: Tensor<3>| v.reshape([b, 1, a, 3]).expand([b, t, a, 3]);
+        let per_token = |v: Tensor<3>| v.reshape([b, t, 1, 3]).expand([b, t, a, 3]);
+        let f = Tensor::cat(vec![offset, per_anchor(centred), per_anchor(anb), per_token(nb), per_token(body)], 3);
+        let naive = scorer.out.forward(relu(scorer.hidden.forward(f))).reshape([b, t, a]);
+        let diff = (split - naive).abs().max().into_scalar::<f32>();
+        assert!(diff < 1e-5, "split and concatenated scorers differ by {diff}");
+    }
 }

@@ -48,6 +48,17 @@ pub struct TrainConfig {
     /// appendix's noise for every example), see [`InitWidening`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q_init_widening: Option<InitWidening>,
+    /// Weight of the assignment supervision (0: none): a cross-entropy term per
+    /// sorted-contact anchor between the decoder's per-anchor assignment over its
+    /// body tokens and the tokens nearest to the template point the synthesis
+    /// picked for that contact (`data::AssignmentTargets`), added to Eq. 5's loss
+    /// (issue 21, item 5). The logged loss stays Eq. 5's.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub assignment_supervision: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// A share of each training batch whose q_init perturbation (appendix A.1.1:
@@ -116,6 +127,14 @@ impl Recipe {
                     w.fraction, w.scale
                 )));
             }
+        }
+        if !(t.assignment_supervision.is_finite() && t.assignment_supervision >= 0.0) {
+            return Err(bad(format!("train.assignment_supervision must be a weight of 0 or more, got {}", t.assignment_supervision)));
+        }
+        if t.assignment_supervision > 0.0 && (r.model.anchors != super::model::AnchorMode::SortedContacts || r.model.anchor_assignment_weight <= 0.0) {
+            return Err(bad(
+                "train.assignment_supervision supervises the per-anchor assignment of the contacts themselves: it needs model.anchors: sorted_contacts and a positive model.anchor_assignment_weight".into(),
+            ));
         }
         if r.eval.examples_per_body == 0 {
             return Err(bad("eval.examples_per_body must be at least 1".into()));

@@ -17,7 +17,7 @@ use burn::store::{ModuleSnapshot, SafetensorsStore};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
-use super::data::{Batch, BodyData, DecoderInputs};
+use super::data::{AssignmentTargets, Batch, BodyData, DecoderInputs};
 use super::model::{DecoderTensors, LatentModel, ModelConfig};
 use super::recipe::{DeviceKind, Recipe};
 use super::LatentError;
@@ -307,6 +307,9 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
     let mut window_n = 0u64;
     let mut last_loss = vec![f64::NAN; data.len()];
     let mut metrics = String::new();
+    let supervision = recipe.train.assignment_supervision;
+    let anchors = recipe.model.anchor_count();
+    let targets: Vec<Option<AssignmentTargets>> = data.iter().map(|d| (supervision > 0.0).then(|| AssignmentTargets::new(d.template, &d.tokens))).collect();
     for step in first_step..steps {
         let lr = recipe.lr_at(step);
         let mut total: Option<Tensor<1>> = None;
@@ -315,12 +318,22 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
             let batch = d.training_batch_widened(step, b, recipe.train.q_init_widening.as_ref());
             let (c, p, inputs, g) = batch_tensors(&batch, &dev);
             let z = model.encode(c, p);
-            let pred = model.decode(e, z, inputs);
+            let (pred, assignment) = model.decoder.forward_with_assignment(&model.heads[e], z, inputs);
             let loss = (pred - g).powi_scalar(2).mean();
             losses.push(loss.clone());
+            // Eq. 5's term, plus the assignment supervision's cross-entropy (not logged).
+            let objective = match (&targets[e], assignment) {
+                (Some(t), Some(logp)) => {
+                    let (target, supervised) = t.for_batch(&batch, anchors);
+                    let dims = logp.dims();
+                    let target = Tensor::<3>::from_data(TensorData::new(target, dims), &dev);
+                    loss + (target * logp).sum().neg().div_scalar(supervised.max(1) as f32).mul_scalar(supervision as f32)
+                }
+                _ => loss,
+            };
             total = Some(match total {
-                None => loss,
-                Some(x) => x + loss,
+                None => objective,
+                Some(x) => x + objective,
             });
         }
         let total = total.expect("a family has at least one body");
