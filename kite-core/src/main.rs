@@ -422,15 +422,19 @@ enum HandCmd {
     Limits,
     /// Drive every joint to 0 rad (clamped into the limits) at the velocity limit.
     Home {
-        #[arg(long, default_value_t = 10.0)]
-        timeout_s: f64,
+        /// Give up (and disable the hand) after this many seconds, in (0, 3600].
+        #[arg(long, default_value = "10", value_parser = hand_seconds)]
+        timeout_s: std::time::Duration,
     },
-    /// Control-loop timing at a rate: missed deadlines and jitter.
+    /// Control-loop timing at a rate: missed deadlines and jitter. The safety
+    /// layer intersects the device's limits with --body's.
     Bench {
-        #[arg(long, default_value_t = 100.0)]
+        /// Control rate, Hz, in [1, 1000] (the device's own cycle is 1 kHz).
+        #[arg(long, default_value_t = 100.0, value_parser = hand_rate_hz)]
         rate_hz: f64,
-        #[arg(long, default_value_t = 2.0)]
-        seconds: f64,
+        /// Length of the run, seconds, in (0, 3600].
+        #[arg(long, default_value = "2", value_parser = hand_seconds)]
+        seconds: std::time::Duration,
     },
 }
 
@@ -2022,16 +2026,36 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
     Ok(())
 }
 
+/// A `kite hand` duration: a finite number of seconds in (0, 3600], refused at
+/// parse time, before the hand is touched.
+fn hand_seconds(s: &str) -> std::result::Result<std::time::Duration, String> {
+    let max = kite_wuji::backend::MAX_BENCH_DURATION;
+    let v: f64 = s.parse().map_err(|_| format!("expected a number of seconds in (0, {}], got `{s}`", max.as_secs()))?;
+    if !(v > 0.0 && v <= max.as_secs_f64()) {
+        return Err(format!("expected a number of seconds in (0, {}], got {s}", max.as_secs()));
+    }
+    Ok(std::time::Duration::from_secs_f64(v))
+}
+
+/// A `kite hand` control rate, Hz, in [`kite_wuji::backend::MIN_RATE_HZ`, `MAX_RATE_HZ`].
+fn hand_rate_hz(s: &str) -> std::result::Result<f64, String> {
+    use kite_wuji::backend::{MAX_RATE_HZ, MIN_RATE_HZ};
+    let v: f64 = s.parse().map_err(|_| format!("expected a rate in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz, got `{s}`"))?;
+    if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&v) {
+        return Err(format!("expected a rate in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz, got {s}"));
+    }
+    Ok(v)
+}
+
 fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf) -> Result<()> {
     use kite_wuji::backend::{control_loop_timing, BackendConfig, HandBackend};
     use kite_wuji::fake::{FakeConfig, FakeHand};
     use kite_wuji::safety::BodyLimits;
-    use std::time::Duration;
     let b = Embodiment::load(body)?;
     let limits = BodyLimits::new(b.model.layout.slots.iter().filter(|s| s.joint.is_some()).map(|s| (s.name.clone(), [s.lower, s.upper])));
     fn go<T: kite_wuji::transport::Transport>(which: HandCmd, t: T, limits: &BodyLimits) -> Result<()> {
         if let HandCmd::Bench { rate_hz, seconds } = which {
-            let r = control_loop_timing(t, rate_hz, Duration::from_secs_f64(seconds))?;
+            let r = control_loop_timing(t, limits, rate_hz, seconds)?;
             println!("{r}");
             return Ok(());
         }
@@ -2043,7 +2067,7 @@ fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf) 
                     println!("{n:<24} [{:>8.4}, {:>8.4}] rad   (factory [{:>8.4}, {:>8.4}])", l.lower_rad, l.upper_rad, f.lower_rad, f.upper_rad);
                 }
             }
-            HandCmd::Home { timeout_s } => println!("{:#?}", hand.home(Duration::from_secs_f64(timeout_s))?),
+            HandCmd::Home { timeout_s } => println!("{:#?}", hand.home(timeout_s)?),
             HandCmd::Bench { .. } => unreachable!("handled above"),
         }
         hand.stop()?;

@@ -147,3 +147,31 @@ fn help_lists_the_commands() {
         assert!(s.contains(c), "{s}");
     }
 }
+
+/// `kite hand` refuses durations and rates it cannot honour at parse time
+/// (exit 2, the flag and the allowed range named), never with a panic, and
+/// honours `--body` in `bench` (a body without the hand's joints is refused).
+#[test]
+fn hand_durations_rates_and_body_are_validated() {
+    for (args, flag, range) in [
+        (&["hand", "--fake", "home", "--timeout-s", "nan"][..], "--timeout-s", "(0, 3600]"),
+        (&["hand", "--fake", "home", "--timeout-s", "inf"][..], "--timeout-s", "(0, 3600]"),
+        (&["hand", "--fake", "home", "--timeout-s=-1"][..], "--timeout-s", "(0, 3600]"),
+        (&["hand", "--fake", "bench", "--seconds", "NaN"][..], "--seconds", "(0, 3600]"),
+        (&["hand", "--fake", "bench", "--seconds=-1"][..], "--seconds", "(0, 3600]"),
+        (&["hand", "--fake", "bench", "--rate-hz", "1e-30"][..], "--rate-hz", "[1, 1000]"),
+        (&["hand", "--fake", "bench", "--rate-hz", "1e9"][..], "--rate-hz", "[1, 1000]"),
+    ] {
+        let o = kite(args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(flag) && e.contains(range) && !e.contains("panicked"), "{args:?}: {e}");
+    }
+    let o = kite(&["hand", "--fake", "--body", "embodiments/robotiq_2f85.yaml", "bench", "--seconds", "0.1"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "a body the hand cannot take is bad input: {e}");
+    assert!(e.contains("finger_joint") && !e.contains("panicked"), "{e}");
+    let o = kite(&["hand", "--fake", "bench", "--seconds", "0.1", "--rate-hz", "200"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("rate 200 Hz"), "{}", stdout(&o));
+}

@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use kite_wuji::backend::control_loop_timing;
 use kite_wuji::fake::{FakeConfig, FakeHand};
+use kite_wuji::safety::wuji_right_urdf_limits;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -21,11 +22,15 @@ fn main() {
         [rate, secs, ..] => vec![(*rate, *secs)],
     };
     for (rate, secs) in runs {
-        let duration = Duration::from_secs_f64(secs);
+        let Ok(duration) = Duration::try_from_secs_f64(secs) else {
+            eprintln!("error: the duration must be a number of seconds, got {secs}");
+            std::process::exit(2);
+        };
+        let limits = wuji_right_urdf_limits();
         let report = match usb {
             None => {
                 println!("device: FakeHand (in-process simulation)");
-                control_loop_timing(FakeHand::new(FakeConfig::default()).transport(), rate, duration)
+                control_loop_timing(FakeHand::new(FakeConfig::default()).transport(), &limits, rate, duration)
             }
             Some(i) => {
                 #[cfg(feature = "usb")]
@@ -33,7 +38,7 @@ fn main() {
                     let filter = kite_wuji::usb::UsbFilter { serial: args.get(i + 1).cloned(), ..Default::default() };
                     println!("device: Wuji hand over USB");
                     match kite_wuji::usb::UsbTransport::open(&filter) {
-                        Ok(t) => control_loop_timing(t, rate, duration),
+                        Ok(t) => control_loop_timing(t, &limits, rate, duration),
                         Err(e) => {
                             eprintln!("error: {e}");
                             std::process::exit(1);

@@ -21,14 +21,22 @@ use crate::codec::SdoMessage;
 use crate::hand::{DeviceInfo, Feedback, Hand, HandConfig, HandError};
 use crate::od::{hand as hand_od, joint as joint_od, JointId, JOINT_COUNT};
 use crate::safety::{
-    critical_mask, decode_error_code, intersect_limits, wuji_right_urdf_limits, BodyLimits, ErrorBit, Filtered, HoldReason, JointLimit, LimitsError,
-    SafetyFilter, SafetyOutcome, StopReason,
+    critical_mask, decode_error_code, intersect_limits, BodyLimits, ErrorBit, Filtered, HoldReason, JointLimit, LimitsError, SafetyFilter, SafetyOutcome,
+    StopReason,
 };
 use crate::sdo::LinkStats;
 use crate::transport::Transport;
 
 /// Default nominal control rate, Hz.
 pub const DEFAULT_RATE_HZ: f64 = 100.0;
+/// Slowest control rate the backend accepts, Hz: below it the velocity limit's
+/// dt (one period) lets a joint travel more than its whole range in one command.
+pub const MIN_RATE_HZ: f64 = 1.0;
+/// Fastest control rate the backend accepts, Hz: the device's own control cycle
+/// (1 kHz, `../shared/reference/wuji-hand.md`); faster commands cannot be applied.
+pub const MAX_RATE_HZ: f64 = 1000.0;
+/// Longest `control_loop_timing` run.
+pub const MAX_BENCH_DURATION: Duration = Duration::from_secs(3600);
 /// Default per-joint velocity limit, rad/s (the URDF allows 8.1-13.6 rad/s; be conservative).
 pub const DEFAULT_MAX_VELOCITY_RAD_S: f64 = 2.0;
 /// The watchdog fires after this many nominal periods without a command...
@@ -181,8 +189,8 @@ impl<T: Transport> HandBackend<T> {
     /// position, hold it, then enable. The CLI calls this for every
     /// `kite hand` sub-command (with a `UsbTransport`, or a `FakeTransport` for `--fake`).
     pub fn start(transport: T, body: &BodyLimits, cfg: BackendConfig) -> Result<Self, BackendError> {
-        if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0) {
-            return Err(BackendError::Config(format!("rate_hz must be positive, got {}", cfg.rate_hz)));
+        if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&cfg.rate_hz) {
+            return Err(BackendError::Config(format!("rate_hz must lie in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz, got {}", cfg.rate_hz)));
         }
         if !(cfg.max_velocity_rad_s.is_finite() && cfg.max_velocity_rad_s > 0.0) {
             return Err(BackendError::Config(format!("max_velocity_rad_s must be positive, got {}", cfg.max_velocity_rad_s)));
@@ -589,12 +597,21 @@ pub fn wait_until(t: Instant) {
 }
 
 /// Run a realtime loop at `rate_hz` for `duration`: start a backend on
-/// `transport` with the right-hand URDF limits, command a slow sinusoid around
-/// the middle of each joint's range every tick, then stop. `kite hand bench`
-/// calls this (with `UsbTransport` or `FakeTransport`).
-pub fn control_loop_timing<T: Transport>(transport: T, rate_hz: f64, duration: Duration) -> Result<TimingReport, BackendError> {
+/// `transport` with the limits of `body` (e.g. [`crate::safety::wuji_right_urdf_limits`]),
+/// command a slow sinusoid around the middle of each joint's range every
+/// tick, then stop. `kite hand bench` calls this (with `UsbTransport` or
+/// `FakeTransport`). The rate must lie in [`MIN_RATE_HZ`, `MAX_RATE_HZ`] and
+/// the duration in (0, [`MAX_BENCH_DURATION`]]; both are checked before the hand is touched.
+pub fn control_loop_timing<T: Transport>(transport: T, body: &BodyLimits, rate_hz: f64, duration: Duration) -> Result<TimingReport, BackendError> {
+    if duration.is_zero() || duration > MAX_BENCH_DURATION {
+        return Err(BackendError::Config(format!(
+            "the benchmark's duration must lie in (0, {}] s, got {} s",
+            MAX_BENCH_DURATION.as_secs(),
+            duration.as_secs_f64()
+        )));
+    }
     let cfg = BackendConfig { rate_hz, ..BackendConfig::default() };
-    let mut backend = HandBackend::start(transport, &wuji_right_urdf_limits(), cfg)?;
+    let mut backend = HandBackend::start(transport, body, cfg)?;
     let limits = *backend.limits();
     let mid: Vec<f64> = limits.iter().map(|l| 0.5 * (l.lower_rad + l.upper_rad)).collect();
     let amp: Vec<f64> = limits.iter().map(|l| BENCH_AMPLITUDE_FRACTION * (l.upper_rad - l.lower_rad)).collect();
