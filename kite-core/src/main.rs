@@ -156,7 +156,8 @@ enum Cmd {
         /// The body's YAML.
         #[arg(long)]
         body: PathBuf,
-        #[arg(long, default_value_t = 10)]
+        /// Pairs to decode, in [1, 100000].
+        #[arg(long, default_value_t = 10, value_parser = decode_examples)]
         examples: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -455,7 +456,8 @@ enum PluginCmd {
         /// The body being driven (the plugin must be built for it).
         #[arg(long)]
         body: PathBuf,
-        #[arg(long, default_value_t = 10)]
+        /// Pairs to decode, in [1, 100000].
+        #[arg(long, default_value_t = 10, value_parser = decode_examples)]
         examples: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -1698,6 +1700,9 @@ fn cli_template(yaml: &PathBuf, out: Option<PathBuf>, points: Option<usize>, see
 fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, preview: Option<usize>) -> Result<()> {
     use kite_core::geometry::{default_cache_dir, Template};
     use kite_core::synth::store::{synthesize, SynthOptions};
+    if let Some(k) = preview {
+        kite_core::synth::preview::check_preview_count(k)?;
+    }
     let body = Embodiment::load(yaml)?;
     let (template, _) = Template::load_or_build(&body, &default_cache_dir())?;
     let pb = progress_bar(n, "synthesize");
@@ -2024,6 +2029,17 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
     print_eval(std::slice::from_ref(&report.eval));
     println!("\nplugin: {}\nreport: {}", report.plugin.display(), opts.out.join("report.md").display());
     Ok(())
+}
+
+/// Most pairs `kite plugin decode` decodes in one call.
+const MAX_DECODE_EXAMPLES: usize = 100_000;
+
+/// `kite plugin decode --examples`: a count in [1, MAX_DECODE_EXAMPLES].
+fn decode_examples(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(v) if (1..=MAX_DECODE_EXAMPLES).contains(&v) => Ok(v),
+        _ => Err(format!("expected a number of pairs in [1, {MAX_DECODE_EXAMPLES}], got `{s}`")),
+    }
 }
 
 /// A `kite hand` duration: a finite number of seconds in (0, 3600], refused at

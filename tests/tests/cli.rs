@@ -175,3 +175,30 @@ fn hand_durations_rates_and_body_are_validated() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("rate 200 Hz"), "{}", stdout(&o));
 }
+
+/// Sizes and counts are bounded before anything is allocated or written: a
+/// template of 1e14 points, a preview of 100000 examples, a decode of 1e9 pairs
+/// are refused with the allowed range, and `synth` writes nothing.
+#[test]
+fn sizes_and_counts_are_bounded_before_allocation() {
+    let o = kite(&["template", "embodiments/robotiq_2f85.yaml", "--points", "100000000000000", "--no-cache"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("100000000000000 template points") && e.contains("65536"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shards");
+    let o = kite(&["synth", "embodiments/robotiq_2f85.yaml", "-n", "100", "-o", out.to_str().unwrap(), "--preview", "100000"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("--preview 100000") && e.contains("64"), "{e}");
+    assert!(!out.exists(), "a refused synth wrote {}", out.display());
+    for cmd in [
+        &["plugin", "decode", "x.so", "--body", "embodiments/wuji.yaml", "--examples", "1000000000"][..],
+        &["decode", "--latent", "x", "--body", "embodiments/wuji.yaml", "--examples", "0"][..],
+    ] {
+        let o = kite(cmd);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {e}");
+        assert!(e.contains("--examples") && e.contains("[1, 100000]"), "{cmd:?}: {e}");
+    }
+}

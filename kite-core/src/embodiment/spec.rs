@@ -362,8 +362,9 @@ impl EmbodimentSpec {
             }
         }
         // Synthesis draws up to K_MAX = 6 distinct template points per example (appendix A.1.1).
-        if self.template.points < crate::synth::K_MAX {
-            return Err(err("template.points", format!("{} template points; expected at least {}", self.template.points, crate::synth::K_MAX)));
+        let max_points = crate::geometry::template::MAX_TEMPLATE_POINTS;
+        if !(crate::synth::K_MAX..=max_points).contains(&self.template.points) {
+            return Err(err("template.points", format!("{} template points; expected between {} and {max_points}", self.template.points, crate::synth::K_MAX)));
         }
         if self.tokens.count == 0 || self.tokens.count > self.template.points {
             return Err(err("tokens.count", format!("{} body tokens; expected between 1 and template.points ({})", self.tokens.count, self.template.points)));

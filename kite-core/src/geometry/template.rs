@@ -59,6 +59,10 @@ pub struct TemplatePoint {
     pub skin: Option<SkinBinding>,
 }
 
+/// Most template points a body may ask for: 64 times the paper's R_e = 1024
+/// (appendix A.1.1); refused before anything is allocated.
+pub const MAX_TEMPLATE_POINTS: usize = 65_536;
+
 #[derive(Debug, Clone)]
 pub struct Template {
     pub body: String,
@@ -101,8 +105,8 @@ impl Template {
     pub fn build(body: &Embodiment, n_points: usize, seed: u64) -> Result<Template, GeometryError> {
         let model = &body.model;
         // Synthesis draws up to K_MAX = 6 distinct points per example (appendix A.1.1).
-        if n_points < crate::synth::K_MAX {
-            return Err(GeometryError::Invalid(format!("{} template points; expected at least {}", n_points, crate::synth::K_MAX)));
+        if !(crate::synth::K_MAX..=MAX_TEMPLATE_POINTS).contains(&n_points) {
+            return Err(GeometryError::Invalid(format!("{n_points} template points; expected between {} and {MAX_TEMPLATE_POINTS}", crate::synth::K_MAX)));
         }
         let q0 = model.neutral_configuration();
         let poses = model.fk_plan::<f64>().poses(&q0);

@@ -16,7 +16,20 @@ use crate::viz::png::{render, Scene, ScenePoint, Segment, View};
 
 pub const CONTACT_NORMAL_M: f64 = 0.02;
 
+/// Most examples one preview picture draws.
+pub const MAX_PREVIEW_EXAMPLES: usize = 64;
+
+/// Refuses a preview of `k` examples outside [1, [`MAX_PREVIEW_EXAMPLES`]].
+pub fn check_preview_count(k: usize) -> Result<(), SynthError> {
+    if (1..=MAX_PREVIEW_EXAMPLES).contains(&k) {
+        Ok(())
+    } else {
+        Err(SynthError::Invalid(format!("--preview {k}: a preview draws between 1 and {MAX_PREVIEW_EXAMPLES} examples")))
+    }
+}
+
 pub fn preview_png(body: &Embodiment, template: &Template, seed: u64, k: usize, path: &Path) -> Result<PathBuf, SynthError> {
+    check_preview_count(k)?;
     let model = &body.model;
     let sampler = Sampler::new(model, template);
     let plan = model.fk_plan::<f64>();
