@@ -10,6 +10,71 @@ use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
+/// Largest YAML input KITE reads (bodies, tasks, recipes): real ones are a few KiB.
+pub const MAX_YAML_BYTES: u64 = 1 << 20;
+/// Largest URDF (or MJCF scene) KITE reads.
+pub const MAX_MODEL_FILE_BYTES: u64 = 64 << 20;
+/// Deepest nesting of YAML flow collections (`[` / `{`) KITE parses: the YAML
+/// parser's time grows faster than the input with the depth.
+pub const MAX_YAML_FLOW_DEPTH: usize = 64;
+
+/// Reads an input file after checking, without opening it, that it is a
+/// regular file (a FIFO or a device would block or never end) of at most
+/// `max_bytes`. The error is an `InvalidInput` io::Error saying which check failed.
+pub fn read_input_file(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a regular file (a directory, FIFO or device)"));
+    }
+    if meta.len() > max_bytes {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{} bytes; at most {max_bytes} are read", meta.len())));
+    }
+    std::fs::read(path)
+}
+
+/// [`read_input_file`] for YAML text ([`MAX_YAML_BYTES`], UTF-8, flow
+/// collections nested at most [`MAX_YAML_FLOW_DEPTH`] deep, outside quotes and comments).
+pub fn read_yaml_input(path: &Path) -> std::io::Result<String> {
+    let bytes = read_input_file(path, MAX_YAML_BYTES)?;
+    let text = String::from_utf8(bytes).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))?;
+    if let Some(line) = flow_depth_exceeded(&text, MAX_YAML_FLOW_DEPTH) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("line {line}: flow collections nested more than {MAX_YAML_FLOW_DEPTH} deep"),
+        ));
+    }
+    Ok(text)
+}
+
+/// The 1-based line where `[` / `{` nesting (outside quotes and `#` comments) first passes `max`.
+fn flow_depth_exceeded(text: &str, max: usize) -> Option<usize> {
+    let (mut depth, mut line) = (0usize, 1usize);
+    let mut quote: Option<char> = None;
+    let mut comment = false;
+    for c in text.chars() {
+        match (c, quote) {
+            ('\n', _) => {
+                line += 1;
+                comment = false;
+            }
+            _ if comment => {}
+            (q, Some(open)) if q == open => quote = None,
+            (_, Some(_)) => {}
+            ('"' | '\'', None) => quote = Some(c),
+            ('#', None) => comment = true,
+            ('[' | '{', None) => {
+                depth += 1;
+                if depth > max {
+                    return Some(line);
+                }
+            }
+            (']' | '}', None) => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    None
+}
+
 /// A temp path beside `path` (same directory, so the rename is atomic).
 pub fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -131,5 +196,31 @@ impl TensorFile {
     }
     pub fn u8(&self, name: &str) -> Result<(Vec<usize>, Vec<u8>), String> {
         self.raw(name, Dtype::U8)
+    }
+}
+
+#[cfg(test)]
+mod input_tests {
+    use super::*;
+
+    #[test]
+    fn flow_depth_counts_brackets_outside_quotes_and_comments() {
+        assert_eq!(flow_depth_exceeded("a: [[1, 2], {b: [3]}]\n", 3), None);
+        assert_eq!(flow_depth_exceeded("a: [[[[1]]]]\n", 3), Some(1));
+        assert_eq!(flow_depth_exceeded("a: 1\nb: {c: {d: {e: 1}}}\n", 2), Some(2));
+        // Brackets in quoted scalars and comments do not count.
+        assert_eq!(flow_depth_exceeded("a: \"[[[[\"\nb: '{{{{'\n# [[[[\n", 3), None);
+    }
+
+    #[test]
+    fn input_files_are_checked_for_kind_and_size_before_reading() {
+        let dir = tempfile::tempdir().unwrap();
+        let big = dir.path().join("big.yaml");
+        std::fs::write(&big, vec![b'a'; 2048]).unwrap();
+        let e = read_input_file(&big, 1024).unwrap_err();
+        assert!(e.to_string().contains("2048 bytes; at most 1024"), "{e}");
+        assert_eq!(read_input_file(&big, 4096).unwrap().len(), 2048);
+        let e = read_input_file(dir.path(), 1024).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
     }
 }

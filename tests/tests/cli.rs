@@ -202,3 +202,34 @@ fn sizes_and_counts_are_bounded_before_allocation() {
         assert!(e.contains("--examples") && e.contains("[1, 100000]"), "{cmd:?}: {e}");
     }
 }
+
+/// Inputs that would block or stall the parser are refused at once, the file
+/// named: a FIFO given as the body YAML or as its URDF, and a YAML of 200000
+/// nested flow sequences.
+#[test]
+fn fifos_and_deeply_nested_yaml_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("body.yaml");
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo runs");
+    assert!(made.success());
+    let o = kite(&["inspect", fifo.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("body.yaml") && e.contains("not a regular file"), "{e}");
+    // A body whose URDF is a FIFO.
+    let body = dir.path().join("b.yaml");
+    let urdf = dir.path().join("r.urdf");
+    assert!(Command::new("mkfifo").arg(&urdf).status().unwrap().success());
+    std::fs::write(&body, "name: r\nkind: urdf\nurdf:\n  path: r.urdf\n").unwrap();
+    let o = kite(&["inspect", body.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("r.urdf") && e.contains("not a regular file"), "{e}");
+    // 200000 nested brackets.
+    let nested = dir.path().join("nested.yaml");
+    std::fs::write(&nested, format!("name: {}{}\n", "[".repeat(200_000), "]".repeat(200_000))).unwrap();
+    let o = kite(&["inspect", nested.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("nested.yaml") && e.contains("line 1") && e.contains("nested more than 64 deep"), "{e}");
+}

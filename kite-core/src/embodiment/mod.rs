@@ -107,7 +107,7 @@ impl Embodiment {
 }
 
 fn read_spec(path: &Path) -> Result<EmbodimentSpec> {
-    let text = std::fs::read_to_string(path).map_err(|e| EmbodimentError::io(path, "the embodiment YAML", &e))?;
+    let text = crate::io::read_yaml_input(path).map_err(|e| EmbodimentError::io(path, "the embodiment YAML", &e))?;
     EmbodimentSpec::from_yaml(path, &text)
 }
 

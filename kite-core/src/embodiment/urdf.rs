@@ -210,7 +210,7 @@ fn write_clean(node: roxmltree::Node, out: &mut String, known: &dyn Fn(&roxmltre
 }
 
 pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Result<UrdfTree> {
-    let raw = std::fs::read(path).map_err(|e| EmbodimentError::io(path, "the URDF file", &e))?;
+    let raw = crate::io::read_input_file(path, crate::io::MAX_MODEL_FILE_BYTES).map_err(|e| EmbodimentError::io(path, "the URDF file", &e))?;
     let text = String::from_utf8(raw).map_err(|e| EmbodimentError::new(path, format!("not UTF-8 text: {e}")))?;
     let (text, declared) = parse_lenient(path, &text)?;
     let doc = roxmltree::Document::parse(&text).expect("checked by parse_lenient");

@@ -143,7 +143,7 @@ impl Recipe {
     }
 
     pub fn load(path: &Path) -> Result<(Recipe, PathBuf), LatentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| LatentError::Recipe(format!("{}: cannot read the recipe: {e}", path.display())))?;
+        let text = crate::io::read_yaml_input(path).map_err(|e| LatentError::Recipe(format!("{}: cannot read the recipe: {e}", path.display())))?;
         Ok((Self::from_yaml(path, &text)?, path.parent().unwrap_or(Path::new(".")).to_path_buf()))
     }
 

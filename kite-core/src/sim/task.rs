@@ -212,7 +212,7 @@ impl Task {
     /// Loads `tasks/<name>.yaml` and its scene.
     pub fn load(path: impl AsRef<Path>) -> Result<Task> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, "the task YAML", &e))?;
+        let text = crate::io::read_yaml_input(path).map_err(|e| SimError::io(path, "the task YAML", &e))?;
         let spec: TaskSpec = serde_yaml::from_str(&text).map_err(|e| SimError::in_file(path, format!("not a valid task file: {e}")))?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let scene_path = dir.join(&spec.scene);
