@@ -20,6 +20,17 @@ fn tiny() -> Recipe {
     Recipe::load(&root().join("recipes/tiny.yaml")).unwrap().0
 }
 
+/// The tiny recipe with sorted-contact anchors (8 slots, so every contact has one).
+fn tiny_sorted() -> Recipe {
+    use kite_core::latent::model::{AnchorMode, ANCHOR_FEATURES};
+    let mut r = tiny();
+    r.model.anchors = AnchorMode::SortedContacts;
+    r.model.anchors_per_query = 2;
+    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
+    r.model.validate().unwrap();
+    r
+}
+
 struct Fam {
     bodies: Vec<Embodiment>,
     templates: Vec<Template>,
@@ -291,12 +302,8 @@ fn same_seed_gives_the_same_model_while_other_threads_initialise_models() {
 /// ascending world x, cycled over the slots, whatever the order they came in.
 #[test]
 fn sorted_contact_anchors_are_the_exact_contacts_in_a_canonical_order() {
-    use kite_core::latent::model::{AnchorMode, ANCHOR_FEATURES, POSITION_SCALE_M};
-    let mut r = tiny();
-    r.model.anchors = AnchorMode::SortedContacts;
-    r.model.anchors_per_query = 2;
-    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
-    r.model.validate().unwrap();
+    use kite_core::latent::model::{ANCHOR_FEATURES, POSITION_SCALE_M};
+    let mut r = tiny_sorted();
     let f = fam(&["robotiq_2f85", "barrett"]);
     let d = data(&f, &r);
     let dev = train::device(r.device).unwrap();
@@ -587,11 +594,7 @@ fn assignment_targets_name_the_picked_points_tokens_in_anchor_order() {
 fn assignment_supervision_teaches_the_assignment_the_picked_points() {
     use burn::tensor::{Tensor, TensorData};
     use kite_core::latent::data::AssignmentTargets;
-    use kite_core::latent::model::{AnchorMode, ANCHOR_FEATURES};
-    let mut r = tiny();
-    r.model.anchors = AnchorMode::SortedContacts;
-    r.model.anchors_per_query = 2;
-    r.model.z_dim = r.model.anchor_count() * ANCHOR_FEATURES + 4 * r.model.readout_tokens;
+    let mut r = tiny_sorted();
     r.model.anchor_assignment_weight = 1.0;
     r.model.anchor_assignment_sigma_m = 0.01;
     r.model.assignment_scorer_hidden = 8;
