@@ -81,6 +81,35 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
+/// Whether process `pid` is alive (signal 0 reaches it, or exists but is not ours).
+fn process_alive(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 sends nothing; it only checks that the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Removes the [`temp_path`] leftovers in `dir` of processes that no longer
+/// run (a run killed mid-write), and returns what it removed. A temp file of a
+/// live process (another run writing now, or this one) is kept.
+pub fn remove_stale_temps(dir: &Path) -> Vec<PathBuf> {
+    let mut removed = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else { return removed };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp-")).and_then(|(_, pid)| pid.parse::<i32>().ok()) else { continue };
+        if pid > 0
+            && pid != std::process::id() as i32
+            && !process_alive(pid)
+            && e.file_type().is_ok_and(|t| t.is_file())
+            && std::fs::remove_file(e.path()).is_ok()
+        {
+            removed.push(e.path());
+        }
+    }
+    removed.sort();
+    removed
+}
+
 /// Writes `bytes` to `path` atomically. On failure nothing is left behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = temp_path(path);
@@ -210,6 +239,24 @@ mod input_tests {
         assert_eq!(flow_depth_exceeded("a: 1\nb: {c: {d: {e: 1}}}\n", 2), Some(2));
         // Brackets in quoted scalars and comments do not count.
         assert_eq!(flow_depth_exceeded("a: \"[[[[\"\nb: '{{{{'\n# [[[[\n", 3), None);
+    }
+
+    #[test]
+    fn stale_temps_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        // A process that has exited: a child we waited for.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let stale = dir.path().join(format!(".shard-00000.safetensors.tmp-{dead}"));
+        let ours = temp_path(&dir.path().join("shard-00001.safetensors"));
+        let parent = dir.path().join(format!(".manifest.json.tmp-{}", std::os::unix::process::parent_id()));
+        let other = dir.path().join("shard-00000.safetensors");
+        for p in [&stale, &ours, &parent, &other] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        assert_eq!(remove_stale_temps(dir.path()), vec![stale.clone()]);
+        assert!(!stale.exists() && ours.exists() && parent.exists() && other.exists());
     }
 
     #[test]

@@ -233,3 +233,23 @@ fn fifos_and_deeply_nested_yaml_are_refused() {
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("nested.yaml") && e.contains("line 1") && e.contains("nested more than 64 deep"), "{e}");
 }
+
+/// A shard temp file left by a killed `kite synth` (its process gone) is removed
+/// by the next run into that directory, which says so.
+#[test]
+fn synth_removes_the_leftovers_of_a_killed_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shards");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut child = Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    let stale = out.join(format!(".shard-00000.safetensors.tmp-{dead}"));
+    std::fs::write(&stale, vec![0u8; 4096]).unwrap();
+    let o = kite(&["synth", "embodiments/robotiq_2f85.yaml", "-n", "20", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stale.exists(), "the leftover is still there");
+    let e = stderr(&o);
+    assert!(e.contains(&format!(".shard-00000.safetensors.tmp-{dead}")) && e.contains("interrupted run"), "{e}");
+    assert!(out.join("manifest.json").exists());
+}

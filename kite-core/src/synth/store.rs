@@ -373,6 +373,9 @@ pub fn synthesize(body: &Embodiment, template: &Template, opts: &SynthOptions, p
         return Err(io_err(dir, "the output path exists and is a file, not a directory"));
     }
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, format!("cannot create the output directory: {e}")))?;
+    for p in crate::io::remove_stale_temps(dir) {
+        tracing::warn!("removed {}, left by an interrupted run whose process no longer runs", p.display());
+    }
     let sampler = Sampler::new(&body.model, template);
     let n_shards = opts.n.div_ceil(opts.shard_size as u64) as usize;
     // A pipeline of two stages: while the writer thread writes and hashes shard
