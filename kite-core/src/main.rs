@@ -69,15 +69,20 @@ enum Cmd {
     },
     /// Synthesize intent/configuration pairs from kinematics alone (appendix A.1.1).
     Synth {
-        yaml: PathBuf,
+        #[arg(required_unless_present = "verify")]
+        yaml: Option<PathBuf>,
         /// Number of pairs.
-        #[arg(short = 'n', long)]
-        n: u64,
+        #[arg(short = 'n', long, required_unless_present = "verify")]
+        n: Option<u64>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Output directory (shards + manifest.json).
-        #[arg(short, long)]
-        out: PathBuf,
+        #[arg(short, long, required_unless_present = "verify")]
+        out: Option<PathBuf>,
+        /// Instead: check a dataset directory (every shard's SHA-256 and size
+        /// against manifest.json); the first bad shard is named, exit 2.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["yaml", "n", "out", "preview"])]
+        verify: Option<PathBuf>,
         /// Examples per shard.
         #[arg(long, default_value_t = kite_core::synth::store::DEFAULT_SHARD_SIZE)]
         shard_size: usize,
@@ -594,7 +599,11 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Inspect { yaml, json } => inspect(&yaml, json),
         Cmd::Fk { yaml, q, joint, base, link, json } => fk(&yaml, q, &joint, base, &link, json),
         Cmd::Template { yaml, out, points, seed, no_cache, json } => cli_template(&yaml, out, points, seed, no_cache, json),
-        Cmd::Synth { yaml, n, seed, out, shard_size, preview } => cli_synth(&yaml, n, seed, &out, shard_size, preview),
+        Cmd::Synth { verify: Some(dir), .. } => cli_verify_dataset(&dir),
+        Cmd::Synth { yaml: Some(yaml), n: Some(n), seed, out: Some(out), shard_size, preview, verify: None } => {
+            cli_synth(&yaml, n, seed, &out, shard_size, preview)
+        }
+        Cmd::Synth { .. } => unreachable!("clap requires YAML, -n and -o without --verify"),
         Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
         Cmd::EvalDecoder { checkpoint, examples, ik_examples, iterations, json } => cli_eval(&checkpoint, examples, ik_examples, iterations, json),
         Cmd::Demo { task, source, episodes, seed, out, end } => {
@@ -1694,6 +1703,14 @@ fn cli_template(yaml: &PathBuf, out: Option<PathBuf>, points: Option<usize>, see
     for p in &pictures {
         println!("  wrote {}", p.display());
     }
+    Ok(())
+}
+
+fn cli_verify_dataset(dir: &Path) -> Result<()> {
+    let d = kite_core::synth::store::Dataset::open(dir)?;
+    d.verify()?;
+    let m = &d.manifest;
+    println!("{}: {} pairs of `{}` in {} shard(s); every shard matches its SHA-256 and the manifest", dir.display(), m.n, m.body, m.shards.len());
     Ok(())
 }
 

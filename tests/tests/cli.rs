@@ -253,3 +253,44 @@ fn synth_removes_the_leftovers_of_a_killed_run() {
     assert!(e.contains(&format!(".shard-00000.safetensors.tmp-{dead}")) && e.contains("interrupted run"), "{e}");
     assert!(out.join("manifest.json").exists());
 }
+
+/// `kite synth --verify DIR` passes an intact dataset and names the first bad
+/// shard (exit 2) after a flipped byte, a deleted shard or an edited count.
+#[test]
+fn synth_verify_names_the_first_bad_shard() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    let o = kite(&["synth", "embodiments/robotiq_2f85.yaml", "-n", "30", "--shard-size", "10", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let verify = || kite(&["synth", "--verify", out.to_str().unwrap()]);
+    let o = verify();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("30 pairs") && stdout(&o).contains("3 shard(s)"), "{}", stdout(&o));
+    // A flipped byte in the second shard.
+    let shard = out.join("shard-00001.safetensors");
+    let good = std::fs::read(&shard).unwrap();
+    let mut bad = good.clone();
+    let last = bad.len() - 1;
+    bad[last] ^= 0x40;
+    std::fs::write(&shard, &bad).unwrap();
+    let o = verify();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("shard-00001.safetensors") && stderr(&o).contains("SHA-256 mismatch"), "{}", stderr(&o));
+    // Deleted.
+    std::fs::remove_file(&shard).unwrap();
+    let o = verify();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("shard-00001.safetensors") && stderr(&o).contains("shard 1 of the manifest"), "{}", stderr(&o));
+    // Restored, then the manifest's count edited.
+    std::fs::write(&shard, &good).unwrap();
+    assert!(verify().status.success());
+    let manifest = out.join("manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(&manifest, text.replacen("\"n\": 30", "\"n\": 25", 1)).unwrap();
+    let o = verify();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("manifest.json") && stderr(&o).contains("edited"), "{}", stderr(&o));
+    // --verify with synthesis arguments is a usage error.
+    let o = kite(&["synth", "embodiments/robotiq_2f85.yaml", "--verify", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -494,14 +494,27 @@ impl Dataset {
         Ok(s)
     }
 
-    /// Checks every shard's SHA-256 against the manifest.
+    /// Checks every shard against the manifest, in order, and names the first
+    /// that fails: its SHA-256, that it parses with the manifest's DOF and holds
+    /// the number of examples the manifest gives it; then that the shards add up
+    /// to the manifest's `n` in `ceil(n / shard_size)` shards (an edited count).
     pub fn verify(&self) -> Result<(), SynthError> {
-        for s in &self.manifest.shards {
+        let m = &self.manifest;
+        for (i, s) in m.shards.iter().enumerate() {
             let p = self.dir.join(&s.file);
-            let bytes = std::fs::read(&p).map_err(|e| io_err(&p, e))?;
+            let bytes = std::fs::read(&p).map_err(|e| io_err(&p, format!("shard {i} of the manifest: {e}")))?;
             if sha256_hex(&bytes) != s.sha256 {
-                return Err(io_err(&p, "SHA-256 mismatch: the shard is corrupt or was changed"));
+                return Err(io_err(&p, format!("shard {i}: SHA-256 mismatch: the shard is corrupt or was changed")));
             }
+            self.shard(i)?;
+        }
+        let total: u64 = m.shards.iter().map(|s| s.n).sum();
+        let expected_shards = if m.shard_size == 0 { 0 } else { m.n.div_ceil(m.shard_size) as usize };
+        if total != m.n || m.shards.len() != expected_shards {
+            return Err(io_err(
+                &self.dir.join(MANIFEST),
+                format!("the manifest says {} pairs in shards of {}, but lists {} shard(s) of {total} pairs: it was edited", m.n, m.shard_size, m.shards.len()),
+            ));
         }
         Ok(())
     }
