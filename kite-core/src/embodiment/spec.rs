@@ -439,6 +439,10 @@ pub(crate) fn check_limits(what: &str, lo: f64, hi: f64) -> std::result::Result<
     if lo > hi {
         return Err(format!("{what}: lower limit {lo} is above upper limit {hi}"));
     }
+    let max = super::urdf::MAX_ANGLE_RAD;
+    if lo.abs() > max || hi.abs() > max {
+        return Err(format!("{what}: limits [{lo}, {hi}] are beyond any joint; expected at most {max} rad (or m) in magnitude"));
+    }
     Ok(())
 }
 
@@ -446,24 +450,29 @@ fn check_origin(o: &OriginSpec) -> std::result::Result<(), String> {
     if o.xyz.iter().chain(o.rpy.iter()).any(|v| !v.is_finite()) {
         return Err(format!("xyz {:?} / rpy {:?} must be finite numbers", o.xyz, o.rpy));
     }
+    let (max_len, max_ang) = (super::urdf::MAX_LENGTH_M, super::urdf::MAX_ANGLE_RAD);
+    if o.xyz.iter().any(|v| v.abs() > max_len) || o.rpy.iter().any(|v| v.abs() > max_ang) {
+        return Err(format!("xyz {:?} / rpy {:?} are beyond any robot; expected at most {max_len} m and {max_ang} rad in magnitude", o.xyz, o.rpy));
+    }
     Ok(())
 }
 
 fn check_shape(s: &ShapeSpec) -> std::result::Result<(), String> {
-    let positive = |name: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
+    let bounded = |name: &str, v: f64, max: f64, unit: &str| {
+        if v.is_finite() && v > 0.0 && v <= max {
             Ok(())
         } else {
-            Err(format!("{name} = {v}; expected a positive finite number (metres)"))
+            Err(format!("{name} = {v}; expected a positive number of at most {max}{unit}"))
         }
     };
+    let length = |name: &str, v: f64| bounded(name, v, super::urdf::MAX_LENGTH_M, " m");
     match s {
-        ShapeSpec::Box { size } => size.iter().try_for_each(|v| positive("box size", *v)),
-        ShapeSpec::Cylinder { radius, length } | ShapeSpec::Capsule { radius, length } => {
-            positive("radius", *radius)?;
-            positive("length", *length)
+        ShapeSpec::Box { size } => size.iter().try_for_each(|v| length("box size", *v)),
+        ShapeSpec::Cylinder { radius, length: l } | ShapeSpec::Capsule { radius, length: l } => {
+            length("radius", *radius)?;
+            length("length", *l)
         }
-        ShapeSpec::Sphere { radius } => positive("radius", *radius),
-        ShapeSpec::Mesh { scale, .. } => scale.iter().try_for_each(|v| positive("mesh scale", *v)),
+        ShapeSpec::Sphere { radius } => length("radius", *radius),
+        ShapeSpec::Mesh { scale, .. } => scale.iter().try_for_each(|v| bounded("mesh scale", *v, super::urdf::MAX_FACTOR, "")),
     }
 }

@@ -44,6 +44,23 @@ const JOINT_CHILDREN: &[&str] = &["origin", "parent", "child", "axis", "calibrat
 const SHAPES: &[&str] = &["box", "cylinder", "sphere", "capsule", "mesh"];
 
 /// RPY (URDF convention, fixed axes X then Y then Z) to a rotation.
+/// Largest length (link offset, geometry size) a body may have, metres.
+pub const MAX_LENGTH_M: f64 = 10.0;
+/// Largest angle (an origin's rpy, a joint limit), radians.
+pub const MAX_ANGLE_RAD: f64 = 100.0;
+/// Largest mesh scale factor and mimic multiplier.
+pub const MAX_FACTOR: f64 = 1000.0;
+
+/// The magnitude bound of a URDF number: (largest absolute value, unit), by element and attribute.
+fn magnitude_bound(tag: &str, attr: &str) -> Option<(f64, &'static str)> {
+    match (tag, attr) {
+        ("origin", "xyz") | (_, "size" | "radius" | "length") => Some((MAX_LENGTH_M, "m")),
+        ("origin", "rpy") | ("limit", "lower" | "upper") | ("mimic", "offset") => Some((MAX_ANGLE_RAD, "rad (or m)")),
+        (_, "scale" | "multiplier") | ("axis", "xyz") => Some((MAX_FACTOR, "")),
+        _ => None,
+    }
+}
+
 pub fn rpy_to_rotation(rpy: [f64; 3]) -> Rotation3<f64> {
     Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2])
 }
@@ -82,10 +99,22 @@ impl<'a> Checker<'a> {
             return Err(bad());
         }
         let mut out = Vec::with_capacity(n);
+        let limit = magnitude_bound(node.tag_name().name(), attr);
         for v in vals {
             let x: f64 = v.parse().map_err(|_| bad())?;
             if !x.is_finite() {
                 return Err(bad());
+            }
+            if let Some((max, unit)) = limit {
+                if x.abs() > max {
+                    return Err(self.err(
+                        node,
+                        format!(
+                            "<{}> attribute {attr}=\"{text}\": {x} is beyond any robot; expected at most {max} {unit} in magnitude",
+                            node.tag_name().name()
+                        ),
+                    ));
+                }
             }
             out.push(x);
         }
