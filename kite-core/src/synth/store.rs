@@ -263,8 +263,23 @@ impl Shard {
             .collect()
     }
 
+    /// The shard's file bytes; a shard holding a non-finite value is refused
+    /// (never committed), with the first such example named.
     fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let (n, d) = (self.n, self.dof);
+        for (name, values, per) in [
+            ("contacts", &self.contacts[..], K_MAX * CONTACT_FEATURES),
+            ("q_contact", &self.q_contact[..], d),
+            ("q_init", &self.q_init[..], d),
+            ("q_goal", &self.q_goal[..], d),
+        ] {
+            if let Some(i) = values.iter().take(n * per).position(|v| !v.is_finite()) {
+                return Err(format!(
+                    "example {} of the shard has a non-finite {name} value; the body's limits or geometry hold values no robot has (see `kite inspect`)",
+                    i / per.max(1)
+                ));
+            }
+        }
         safetensors_bytes(
             vec![
                 ("contacts", Tensor::f32(vec![n, K_MAX, CONTACT_FEATURES], &self.contacts)),
@@ -523,6 +538,22 @@ impl Dataset {
 #[cfg(test)]
 mod tests {
     use super::LineBuf;
+
+    /// A shard holding a non-finite value is never turned into file bytes.
+    #[test]
+    fn a_shard_with_a_non_finite_value_is_refused() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        let body = crate::embodiment::Embodiment::load(root.join("embodiments/robotiq_2f85.yaml")).unwrap();
+        let template = crate::geometry::Template::build(&body, 64, 0).unwrap();
+        let sampler = crate::synth::Sampler::new(&body.model, &template);
+        let mut shard = super::Shard::empty(sampler.dof());
+        shard.generate_into(&sampler, 0, 0, 4);
+        assert!(shard.to_bytes().is_ok());
+        let d = sampler.dof();
+        shard.q_init[2 * d + 1] = f32::NAN;
+        let e = shard.to_bytes().unwrap_err();
+        assert!(e.contains("example 2") && e.contains("q_init"), "{e}");
+    }
 
     #[test]
     fn line_buffers_start_on_a_cache_line_and_resize_like_a_vec() {
