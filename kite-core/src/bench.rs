@@ -217,7 +217,8 @@ pub fn synth(opts: &SynthBenchOptions) -> anyhow::Result<SynthBenchReport> {
     let tmp = std::env::temp_dir().join(format!("kite-bench-synth-{}", std::process::id()));
     let out = opts.out.clone().unwrap_or_else(|| tmp.clone());
     let t = Instant::now();
-    let manifest = synthesize(&body, &template, &SynthOptions { n: opts.n, seed: opts.seed, shard_size: DEFAULT_SHARD_SIZE, out_dir: out.clone() }, &|_| {})?;
+    let manifest =
+        synthesize(&body, &template, &SynthOptions { n: opts.n, seed: opts.seed, shard_size: DEFAULT_SHARD_SIZE, out_dir: out.clone(), force: true }, &|_| {})?;
     let write_s = t.elapsed().as_secs_f64();
     let bytes: u64 = manifest.shards.iter().filter_map(|s| std::fs::metadata(out.join(&s.file)).ok()).map(|m| m.len()).sum();
     if opts.out.is_none() {
@@ -529,7 +530,15 @@ pub struct PluginBenchReport {
     pub body: String,
     pub dof: usize,
     pub calls: usize,
+    /// Through the signed plugin (what the runtime loads).
     pub plugin_us: f64,
+    /// Through the same library and payload sealed without a signature, loaded in the same run
+    /// (the decode path does not depend on the signature: the ratio shows it costs nothing).
+    pub unsigned_plugin_us: f64,
+    /// Reading the signed file and verifying its checksum and signature at load time, ms.
+    pub signed_verify_ms: f64,
+    /// The same for the unsigned copy (checksum only), ms.
+    pub unsigned_verify_ms: f64,
     /// The runtime decoder in this process (the single-example decoder, no C ABI).
     pub in_process_us: f64,
     /// The same decoder through burn's forward for a batch of one (the reference).
@@ -570,10 +579,17 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
     use crate::plugin::runtime::RuntimeDecoder;
     pin_to_one_core();
     let b = Embodiment::load(body)?;
-    let p = Plugin::load(file)?;
+    let policy = crate::plugin::trust::TrustPolicy::from_config()?;
+    let p = Plugin::load(file, &policy)?;
     p.expect_body(&b)?;
     let bytes = std::fs::read(file)?;
-    let (_, payload) = unseal(file, &bytes)?;
+    let (library, payload) = unseal(file, &bytes)?;
+    // The same plugin without a signature, for the comparison (loaded with unsigned plugins allowed).
+    let unsigned_dir = tempfile::tempdir()?;
+    let unsigned_file = unsigned_dir.path().join("unsigned.so");
+    std::fs::write(&unsigned_file, crate::plugin::bundle::seal(library, payload))?;
+    eprintln!("bench plugin: an unsigned copy of the plugin is loaded for the signed / unsigned comparison");
+    let unsigned = Plugin::load(&unsigned_file, &crate::plugin::trust::TrustPolicy { allow_unsigned: true, ..policy })?;
     let local = RuntimeDecoder::from_bundle(Bundle::from_bytes(payload)?)?;
     let (template, _) = crate::geometry::Template::load_or_build(&b, &crate::geometry::default_cache_dir())?;
     let sampler = crate::synth::Sampler::new(&b.model, &template);
@@ -596,6 +612,7 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
         Ok(best)
     };
     let plugin_us = time(&|z, q| Ok(p.decode(z, q)?))?;
+    let unsigned_plugin_us = time(&|z, q| Ok(unsigned.decode(z, q)?))?;
     let in_process_us = time(&|z, q| Ok(local.decode(z, q)?))?;
     let burn_us = time(&|z, q| Ok(local.decode_reference(z, q)?))?;
     let mut max_abs_diff = 0.0f64;
@@ -622,6 +639,9 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
         dof: b.model.dof(),
         calls: cases.len(),
         plugin_us,
+        unsigned_plugin_us,
+        signed_verify_ms: 1e3 * p.verify_seconds,
+        unsigned_verify_ms: 1e3 * unsigned.verify_seconds,
         in_process_us,
         burn_us,
         max_abs_diff,

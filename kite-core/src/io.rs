@@ -110,6 +110,71 @@ pub fn remove_stale_temps(dir: &Path) -> Vec<PathBuf> {
     removed
 }
 
+/// An exclusive advisory lock (`flock`) on an output directory, held until the
+/// value is dropped or the process ends (the kernel releases it even after a
+/// kill, so a crashed run never leaves a stale lock). The directory itself is
+/// locked: no lock file is added to it. Two writers into one directory (two
+/// `kite synth`, two trainings) would otherwise interleave their files; the
+/// second is refused with [`LockError::Busy`], naming the holder.
+#[derive(Debug)]
+pub struct DirLock {
+    _handle: std::fs::File,
+    pub dir: PathBuf,
+}
+
+/// Why an output directory could not be locked.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    /// Another process (or another handle of this one) holds the directory.
+    #[error("{}: the output directory is in use by {holder}; wait for it to finish or choose another output directory", dir.display())]
+    Busy { dir: PathBuf, holder: String },
+    #[error("{}: cannot lock the output directory: {message}", dir.display())]
+    Io { dir: PathBuf, message: String },
+}
+
+impl DirLock {
+    /// Creates `dir` if needed and locks it, without waiting.
+    pub fn acquire(dir: &Path) -> Result<DirLock, LockError> {
+        let io = |e: std::io::Error| LockError::Io { dir: dir.to_path_buf(), message: e.to_string() };
+        if dir.exists() && !dir.is_dir() {
+            return Err(LockError::Io { dir: dir.to_path_buf(), message: "the output path exists and is not a directory".into() });
+        }
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let handle = std::fs::File::open(dir).map_err(io)?;
+        match handle.try_lock() {
+            Ok(()) => Ok(DirLock { _handle: handle, dir: dir.to_path_buf() }),
+            Err(std::fs::TryLockError::WouldBlock) => Err(LockError::Busy { dir: dir.to_path_buf(), holder: lock_holder(&handle) }),
+            Err(std::fs::TryLockError::Error(e)) => Err(io(e)),
+        }
+    }
+}
+
+/// Who holds the `flock` on the file behind `handle`, from `/proc/locks` (Linux:
+/// the holder's PID by inode) and the holder's command line; "another process"
+/// where that cannot be read.
+fn lock_holder(handle: &std::fs::File) -> String {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(inode) = handle.metadata().map(|m| m.ino()) else { return "another process".into() };
+    let locks = std::fs::read_to_string("/proc/locks").unwrap_or_default();
+    // "1: FLOCK  ADVISORY  WRITE 4242 08:01:1234567 0 EOF"
+    let pid = locks.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let at = f.iter().position(|w| *w == "FLOCK")?;
+        let (pid, id) = (f.get(at + 3)?, f.get(at + 4)?);
+        (id.rsplit(':').next()?.parse::<u64>().ok()? == inode).then(|| pid.parse::<u32>().ok()).flatten()
+    });
+    let Some(pid) = pid else { return "another process".into() };
+    let cmd = std::fs::read(format!("/proc/{pid}/cmdline"))
+        .map(|b| b.split(|&c| c == 0).filter(|a| !a.is_empty()).map(|a| String::from_utf8_lossy(a).into_owned()).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default();
+    let own = if pid == std::process::id() { ", this process" } else { "" };
+    if cmd.is_empty() {
+        format!("process {pid}{own}")
+    } else {
+        format!("process {pid}{own} (`{}`)", cmd.chars().take(160).collect::<String>())
+    }
+}
+
 /// Writes `bytes` to `path` atomically. On failure nothing is left behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = temp_path(path);
@@ -239,6 +304,35 @@ mod input_tests {
         assert_eq!(flow_depth_exceeded("a: 1\nb: {c: {d: {e: 1}}}\n", 2), Some(2));
         // Brackets in quoted scalars and comments do not count.
         assert_eq!(flow_depth_exceeded("a: \"[[[[\"\nb: '{{{{'\n# [[[[\n", 3), None);
+    }
+
+    #[test]
+    fn a_locked_directory_is_refused_naming_its_holder_and_free_after_the_drop() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let first = DirLock::acquire(&out).unwrap();
+        assert!(out.is_dir(), "acquire creates the directory");
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 0, "no lock file is added");
+        match DirLock::acquire(&out) {
+            Err(LockError::Busy { dir, holder }) => {
+                assert_eq!(dir, out);
+                assert!(holder.contains(&std::process::id().to_string()), "{holder}");
+            }
+            other => panic!("expected Busy, got {other:?}"),
+        }
+        drop(first);
+        // Free again once dropped (a child another test forks in this process shares the
+        // descriptor until it execs, so allow a moment).
+        let again = (0..200).find_map(|_| {
+            DirLock::acquire(&out).ok().or_else(|| {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+                None
+            })
+        });
+        assert!(again.is_some(), "the directory stayed locked after the lock was dropped");
+        let file = dir.path().join("f");
+        std::fs::write(&file, "x").unwrap();
+        assert!(matches!(DirLock::acquire(&file), Err(LockError::Io { .. })));
     }
 
     #[test]

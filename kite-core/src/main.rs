@@ -89,6 +89,9 @@ enum Cmd {
         /// Also write preview.png with the first K examples.
         #[arg(long, value_name = "K")]
         preview: Option<usize>,
+        /// Replace a dataset already in --out (refused otherwise).
+        #[arg(long)]
+        force: bool,
     },
     /// Train the shared latent space (psi and every body's decoder) on a family of bodies.
     TrainLatent {
@@ -101,6 +104,10 @@ enum Cmd {
         /// Continue an interrupted run in --out from its last checkpoint.
         #[arg(long, conflicts_with = "extend")]
         resume: bool,
+        /// Replace a training run already in --out (its checkpoint, metrics and
+        /// curves); without it, or --resume, such a directory is refused.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
         /// Warm-start from this checkpoint directory and add --add bodies to its family.
         #[arg(long, requires = "add")]
         extend: Option<PathBuf>,
@@ -392,6 +399,10 @@ enum Cmd {
         /// Wuji: a recorded object-only point cloud (JSON or .xyz, camera frame) standing in for the camera.
         #[arg(long)]
         cloud: Option<PathBuf>,
+        /// Development only: also load a plugin that is unsigned or signed by a key
+        /// outside the trust store (a loud warning is printed).
+        #[arg(long)]
+        allow_unsigned: bool,
     },
     /// Bring-up of the physical Wuji hand (or its simulated device with --fake).
     Hand {
@@ -406,6 +417,12 @@ enum Cmd {
         /// The body whose joint limits the safety layer intersects with the device's.
         #[arg(long, global = true, default_value = "embodiments/wuji.yaml")]
         body: PathBuf,
+        /// With --fake: inject a fault at a time after the start, to rehearse it
+        /// without hardware: disconnect@2s, silent@1s (the device stops answering),
+        /// error-bit@1.5s[:JOINT:BIT] (default joint 0, bit 7: transmission slip),
+        /// late@1s (the control loop stops commanding; `bench` only). Repeatable.
+        #[arg(long, global = true, value_name = "KIND@TIME")]
+        fault: Vec<kite_wuji::fake::TimedFault>,
     },
     /// Benchmarks, each beside a reference measured in the same run.
     Bench {
@@ -454,6 +471,10 @@ enum PluginCmd {
         body: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+        /// Development only: also load a plugin that is unsigned or signed by a key
+        /// outside the trust store (a loud warning is printed).
+        #[arg(long)]
+        allow_unsigned: bool,
     },
     /// Decode held-out synthesized pairs of the body through the plugin (JSON: z and q per pair).
     Decode {
@@ -466,7 +487,33 @@ enum PluginCmd {
         examples: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Development only: also load a plugin that is unsigned or signed by a key
+        /// outside the trust store (a loud warning is printed).
+        #[arg(long)]
+        allow_unsigned: bool,
     },
+    /// The trust store: the public keys whose plugins `kite` loads (KITE_CONFIG_DIR,
+    /// else ~/.config/kite: `trusted-keys`; this machine's key is added when created).
+    Trust {
+        #[command(subcommand)]
+        which: TrustCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum TrustCmd {
+    /// Trust a public key (64 hex digits), or the key that signed a plugin file.
+    Add {
+        /// A public key, or a plugin file whose signer to trust.
+        key_or_plugin: String,
+        /// What to call the key in `trust list` (default: the plugin's body and file, or "added by hand").
+        #[arg(long)]
+        label: Option<String>,
+    },
+    /// List the trusted keys, this machine's own marked.
+    List,
+    /// Stop trusting a key (64 hex digits).
+    Remove { key: String },
 }
 
 #[derive(Subcommand)]
@@ -600,11 +647,11 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Fk { yaml, q, joint, base, link, json } => fk(&yaml, q, &joint, base, &link, json),
         Cmd::Template { yaml, out, points, seed, no_cache, json } => cli_template(&yaml, out, points, seed, no_cache, json),
         Cmd::Synth { verify: Some(dir), .. } => cli_verify_dataset(&dir),
-        Cmd::Synth { yaml: Some(yaml), n: Some(n), seed, out: Some(out), shard_size, preview, verify: None } => {
-            cli_synth(&yaml, n, seed, &out, shard_size, preview)
+        Cmd::Synth { yaml: Some(yaml), n: Some(n), seed, out: Some(out), shard_size, preview, verify: None, force } => {
+            cli_synth(&yaml, n, seed, &out, shard_size, preview, force)
         }
         Cmd::Synth { .. } => unreachable!("clap requires YAML, -n and -o without --verify"),
-        Cmd::TrainLatent { recipe, out, resume, extend, add, steps, no_eval } => cli_train(recipe, out, resume, extend, add, steps, no_eval),
+        Cmd::TrainLatent { recipe, out, resume, force, extend, add, steps, no_eval } => cli_train(recipe, out, resume, force, extend, add, steps, no_eval),
         Cmd::EvalDecoder { checkpoint, examples, ik_examples, iterations, json } => cli_eval(&checkpoint, examples, ik_examples, iterations, json),
         Cmd::Demo { task, source, episodes, seed, out, end } => {
             let pb = progress_bar(episodes as u64, "episodes");
@@ -901,7 +948,7 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Hand { which, fake, serial, body } => cli_hand(which, fake, serial, &body),
+        Cmd::Hand { which, fake, serial, body, fault } => cli_hand(which, fake, serial, &body, &fault),
         Cmd::Run {
             backend,
             plugin,
@@ -921,8 +968,9 @@ fn run(cmd: Cmd) -> Result<()> {
             calibration,
             cloud,
             press,
+            allow_unsigned,
         } => {
-            let press = press.settings(press_readable_by_plugin(&plugin))?;
+            let press = press.settings(press_readable_by_plugin(&plugin, allow_unsigned))?;
             use kite_core::runtime::run::{BackendKind, IntentSpec, RunArgs};
             let intents = match (policy, intents, dev_zero_intent) {
                 (Some(p), _, _) => IntentSpec::Policy {
@@ -953,6 +1001,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 cloud,
                 decoder_iterations,
                 press,
+                trust: trust_policy(allow_unsigned)?,
             };
             let report = kite_core::runtime::run::run_command(&args, &mut |e| {
                 let ok = match e.success {
@@ -980,9 +1029,10 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Onboard { yaml, recipe, out, latent_root, json } => cli_onboard(&yaml, recipe, out, latent_root, json),
-        Cmd::Plugin { which: PluginCmd::Info { file, body, json } } => cli_plugin_info(&file, body, json),
-        Cmd::Plugin { which: PluginCmd::Decode { file, body, examples, seed } } => {
-            let plugin = kite_core::plugin::loader::Plugin::load(&file)?;
+        Cmd::Plugin { which: PluginCmd::Info { file, body, json, allow_unsigned } } => cli_plugin_info(&file, body, json, allow_unsigned),
+        Cmd::Plugin { which: PluginCmd::Trust { which } } => cli_trust(which),
+        Cmd::Plugin { which: PluginCmd::Decode { file, body, examples, seed, allow_unsigned } } => {
+            let plugin = kite_core::plugin::loader::Plugin::load(&file, &trust_policy(allow_unsigned)?)?;
             let b = Embodiment::load(&body)?;
             plugin.expect_body(&b)?;
             let out = decode_pairs(&b, examples, seed, |c| Ok(plugin.encode(c)?), |z, q| Ok(plugin.decode(z, q)?))?;
@@ -1003,6 +1053,13 @@ fn run(cmd: Cmd) -> Result<()> {
             } else {
                 println!("plugin decode latency, {} ({} DOF), one core, {} calls (best of 3 rounds):", r.body, r.dof, r.calls);
                 println!("  through the plugin (C ABI): {:>8.1} us per call (target: under 500 us)", r.plugin_us);
+                println!(
+                    "  the same plugin unsigned:   {:>8.1} us per call (ratio signed / unsigned {:.2}); load-time read and check: signed {:.1} ms, unsigned {:.1} ms",
+                    r.unsigned_plugin_us,
+                    r.plugin_us / r.unsigned_plugin_us,
+                    r.signed_verify_ms,
+                    r.unsigned_verify_ms
+                );
                 println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
                 println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
                 println!(
@@ -1432,8 +1489,10 @@ fn press_readable_by_checkpoint(latent: &Path) -> Option<bool> {
 }
 
 /// [`press_readable_by_checkpoint`] for a decoder plugin's latent space.
-fn press_readable_by_plugin(plugin: &Path) -> Option<bool> {
-    kite_core::plugin::loader::Plugin::load(plugin).ok().map(|p| kite_core::runtime::press::ContactPress::reads_anchors(&p.meta().model))
+fn press_readable_by_plugin(plugin: &Path, allow_unsigned: bool) -> Option<bool> {
+    kite_core::plugin::loader::Plugin::load(plugin, &trust_policy(allow_unsigned).ok()?)
+        .ok()
+        .map(|p| kite_core::runtime::press::ContactPress::reads_anchors(&p.meta().model))
 }
 
 impl PressArgs {
@@ -1714,7 +1773,7 @@ fn cli_verify_dataset(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, preview: Option<usize>) -> Result<()> {
+fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, preview: Option<usize>, force: bool) -> Result<()> {
     use kite_core::geometry::{default_cache_dir, Template};
     use kite_core::synth::store::{synthesize, SynthOptions};
     if let Some(k) = preview {
@@ -1724,7 +1783,7 @@ fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, prev
     let (template, _) = Template::load_or_build(&body, &default_cache_dir())?;
     let pb = progress_bar(n, "synthesize");
     let t0 = std::time::Instant::now();
-    let manifest = synthesize(&body, &template, &SynthOptions { n, seed, shard_size, out_dir: out.to_path_buf() }, &|done| pb.set_position(done))?;
+    let manifest = synthesize(&body, &template, &SynthOptions { n, seed, shard_size, out_dir: out.to_path_buf(), force }, &|done| pb.set_position(done))?;
     pb.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     println!(
@@ -1818,10 +1877,12 @@ fn load_family(paths: &[PathBuf]) -> Result<Family> {
     Ok(Family { bodies, templates })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cli_train(
     recipe: Option<PathBuf>,
     out: Option<PathBuf>,
     resume: bool,
+    force: bool,
     extend: Option<PathBuf>,
     add: Vec<PathBuf>,
     steps: Option<u64>,
@@ -1856,9 +1917,10 @@ fn cli_train(
                 }
                 paths.push(a.clone());
             }
-            train::Start::Extend(ck.clone())
+            train::Start::Extend { from: ck.clone(), replace: force }
         }
         (None, true) => train::Start::Resume,
+        (None, false) if force => train::Start::Replace,
         (None, false) => train::Start::Fresh,
     };
     let fam = load_family(&paths)?;
@@ -1969,9 +2031,66 @@ fn decode_pairs(
         .collect()
 }
 
-fn cli_plugin_info(file: &Path, body: Option<PathBuf>, json: bool) -> Result<()> {
+/// The trust store of the configuration directory, with `--allow-unsigned`.
+fn trust_policy(allow_unsigned: bool) -> Result<kite_core::plugin::trust::TrustPolicy> {
+    Ok(kite_core::plugin::trust::TrustPolicy { allow_unsigned, ..kite_core::plugin::trust::TrustPolicy::from_config()? })
+}
+
+fn cli_trust(which: TrustCmd) -> Result<()> {
+    use kite_core::plugin::trust::*;
+    let dir = config_dir()?;
+    let mut store = TrustStore::load(&dir)?;
+    match which {
+        TrustCmd::Add { key_or_plugin, label } => {
+            let path = Path::new(&key_or_plugin);
+            let (key, default_label) = if path.is_file() {
+                let bytes = kite_core::io::read_input_file(path, kite_core::plugin::loader::MAX_PLUGIN_BYTES)
+                    .with_context(|| format!("{}: cannot read", path.display()))?;
+                let u = kite_core::plugin::bundle::unseal_signed(path, &bytes)?;
+                let key = u.signer.ok_or_else(|| anyhow::anyhow!("{}: the plugin is not signed: there is no key to trust", path.display()))?;
+                let body = kite_core::plugin::bundle::Bundle::from_bytes(u.payload).map(|b| b.meta.body).unwrap_or_else(|_| "?".into());
+                (key, format!("signer of {} (body {body})", path.file_name().unwrap_or_default().to_string_lossy()))
+            } else {
+                (parse_key(&key_or_plugin)?, "added by hand".to_string())
+            };
+            let label = label.unwrap_or(default_label);
+            let new = store.add(key, &label);
+            store.save()?;
+            println!("{} key {} ({label}) in {}", if new { "trusted" } else { "relabelled" }, key_hex(&key), store.path.display());
+        }
+        TrustCmd::List => {
+            let own = own_public_key(&dir);
+            if store.keys.is_empty() {
+                println!("no trusted keys in {} (`kite onboard` creates this machine's key and trusts it)", store.path.display());
+            }
+            for (k, label) in &store.keys {
+                let mine = if own.as_ref() == Some(k) { "  [this machine's signing key]" } else { "" };
+                println!("{} {label}{mine}", key_hex(k));
+            }
+        }
+        TrustCmd::Remove { key } => {
+            let key = parse_key(&key)?;
+            if !store.remove(&key) {
+                bail!("key {} is not in the trust store {}", key_hex(&key), store.path.display());
+            }
+            store.save()?;
+            println!("no longer trusted: {} (in {})", key_hex(&key), store.path.display());
+        }
+    }
+    Ok(())
+}
+
+/// This machine's public key, when its signing key exists (never created here).
+fn own_public_key(dir: &Path) -> Option<ed25519_dalek::VerifyingKey> {
+    dir.join(kite_core::plugin::trust::SIGNING_KEY_FILE)
+        .exists()
+        .then(|| kite_core::plugin::trust::signing_key(dir, "").ok().map(|(k, _)| k.verifying_key()))
+        .flatten()
+}
+
+fn cli_plugin_info(file: &Path, body: Option<PathBuf>, json: bool, allow_unsigned: bool) -> Result<()> {
     use kite_core::plugin::abi::*;
-    let p = kite_core::plugin::loader::Plugin::load(file)?;
+    let p = kite_core::plugin::loader::Plugin::load(file, &trust_policy(allow_unsigned)?)?;
     if let Some(b) = &body {
         p.expect_body(&Embodiment::load(b)?)?;
     }
@@ -1983,6 +2102,13 @@ fn cli_plugin_info(file: &Path, body: Option<PathBuf>, json: bool) -> Result<()>
     println!("plugin {}", file.display());
     println!("  ABI version {}, KITE {}", p.info.abi_version, p.string(KEY_KITE_VERSION)?);
     println!("  body `{}`, content hash {}", p.string(KEY_BODY_NAME)?, p.string(KEY_CONTENT_HASH)?);
+    match (&p.signer, &p.signer_label) {
+        (Some(k), Some(l)) => {
+            println!("  signed by key {} (trusted: {l}); read and verified in {:.1} ms", kite_core::plugin::trust::key_hex(k), 1e3 * p.verify_seconds)
+        }
+        (Some(k), None) => println!("  signed by key {} (NOT trusted; loaded because of --allow-unsigned)", kite_core::plugin::trust::key_hex(k)),
+        (None, _) => println!("  UNSIGNED (loaded because of --allow-unsigned)"),
+    }
     println!("  latent space: dim(Z) = {}, recipe `{}`, family {} (step {})", p.info.z_dim, p.string(KEY_RECIPE)?, m.family.join(", "), m.latent_step);
     println!("  psi: up to {} contacts of {} values (world position m, unit normal)", p.info.max_contacts, p.info.contact_features);
     println!(
@@ -2080,15 +2206,29 @@ fn hand_rate_hz(s: &str) -> std::result::Result<f64, String> {
     Ok(v)
 }
 
-fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf) -> Result<()> {
-    use kite_wuji::backend::{control_loop_timing, BackendConfig, HandBackend};
-    use kite_wuji::fake::{FakeConfig, FakeHand};
+fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf, faults: &[kite_wuji::fake::TimedFault]) -> Result<()> {
+    use kite_wuji::backend::{control_loop_timing_with, BackendConfig, HandBackend};
+    use kite_wuji::fake::{FakeConfig, FakeHand, TimedFaultKind};
     use kite_wuji::safety::BodyLimits;
+    if !faults.is_empty() && !fake {
+        bail!("--fault injects faults into the simulated hand: it needs --fake");
+    }
+    let stall = faults.iter().filter(|f| f.kind == TimedFaultKind::Late).map(|f| f.at).min();
+    if stall.is_some() && !matches!(which, HandCmd::Bench { .. }) {
+        bail!("--fault late@T stalls the control loop of `kite hand bench`; the other hand commands send no stream of commands to stall");
+    }
     let b = Embodiment::load(body)?;
     let limits = BodyLimits::new(b.model.layout.slots.iter().filter(|s| s.joint.is_some()).map(|s| (s.name.clone(), [s.lower, s.upper])));
-    fn go<T: kite_wuji::transport::Transport>(which: HandCmd, t: T, limits: &BodyLimits) -> Result<()> {
+    fn go<T: kite_wuji::transport::Transport + 'static>(
+        which: HandCmd,
+        t: T,
+        limits: &BodyLimits,
+        stall: Option<std::time::Duration>,
+        start: &dyn Fn(),
+    ) -> Result<()> {
+        start();
         if let HandCmd::Bench { rate_hz, seconds } = which {
-            let r = control_loop_timing(t, limits, rate_hz, seconds)?;
+            let r = control_loop_timing_with(t, limits, rate_hz, seconds, stall)?;
             println!("{r}");
             return Ok(());
         }
@@ -2108,10 +2248,10 @@ fn cli_hand(which: HandCmd, fake: bool, serial: Option<String>, body: &PathBuf) 
     }
     if fake {
         let f = FakeHand::new(FakeConfig::default());
-        go(which, f.transport(), &limits)
+        go(which, f.transport(), &limits, stall, &|| f.schedule(faults))
     } else {
         let t = kite_wuji::usb::UsbTransport::open(&kite_wuji::usb::UsbFilter { serial, ..Default::default() })
             .context("opening the Wuji hand over USB (see plugins/wuji-hand/README.md for the udev rule); use --fake for the simulated hand")?;
-        go(which, t, &limits)
+        go(which, t, &limits, None, &|| {})
     }
 }

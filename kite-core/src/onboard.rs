@@ -83,10 +83,25 @@ pub struct OnboardReport {
     /// Largest |q_plugin - q_in_process| over the checked pairs.
     pub plugin_max_abs_diff: f64,
     pub plugin_checked_examples: usize,
+    /// The ed25519 public key (hex) that signed the plugin: this machine's ([`crate::plugin::trust`]).
+    pub plugin_signing_key: String,
 }
 
 fn same_body(a: &Embodiment, b: &Embodiment) -> bool {
     a.model.name == b.model.name && a.content_hash == b.content_hash
+}
+
+/// This machine's host name (the label of its signing key), or "unknown host".
+fn host_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most buf.len() bytes into buf.
+    let r = unsafe { libc::gethostname(buf.as_mut_ptr() as *mut libc::c_char, buf.len()) };
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    if r == 0 && end > 0 {
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        "unknown host".into()
+    }
 }
 
 pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Result<OnboardReport> {
@@ -99,9 +114,12 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         stages.push(StageTime { stage: name.to_string(), seconds: s, note });
     };
 
+    let body = Embodiment::load(&opts.yaml)?;
+    // Held to the end: a second onboarding into this directory is refused, not interleaved.
+    let _lock = crate::io::DirLock::acquire(&opts.out)?;
+
     // 1. Templates.
     let t = Instant::now();
-    let body = Embodiment::load(&opts.yaml)?;
     let family_paths: Vec<PathBuf> = r.family.iter().map(|f| opts.recipe_dir.join(f)).collect();
     progress(Event::StageStart { stage: "template", total: family_paths.len() as u64 + 1 });
     let mut family: Vec<(PathBuf, Embodiment)> = Vec::new();
@@ -136,9 +154,12 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         if heldout.exists() {
             std::fs::remove_dir_all(&heldout).with_context(|| format!("{}: cannot replace the old held-out set", heldout.display()))?;
         }
-        synthesize(&body, &template, &SynthOptions { n: n_eval, seed: eval_seed, shard_size: n_eval as usize, out_dir: heldout.clone() }, &|d| {
-            progress(Event::Progress { done: d, message: String::new() })
-        })?;
+        synthesize(
+            &body,
+            &template,
+            &SynthOptions { n: n_eval, seed: eval_seed, shard_size: n_eval as usize, out_dir: heldout.clone(), force: false },
+            &|d| progress(Event::Progress { done: d, message: String::new() }),
+        )?;
     }
     let ds = Dataset::open(&heldout)?;
     let mut examples = Vec::new();
@@ -214,7 +235,7 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
                 compatible(&i, &ext_ck)?;
                 (i.step < r.train.steps).then_some(Start::Resume)
             }
-            None => Some(Start::Extend(base_ck.clone())),
+            None => Some(Start::Extend { from: base_ck.clone(), replace: false }),
         };
         mode = "extended".into();
         members = m;
@@ -300,8 +321,12 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
     progress(Event::StageStart { stage: "plugin", total: 1 });
     let decoder = RuntimeDecoder::from_checkpoint(&ck, &opts.yaml)?;
     let plugin_path = opts.out.join(format!("kite_decoder_{}.so", body.model.name));
-    let bytes = emit(&decoder, &opts.library, &plugin_path)?;
-    let plugin = Plugin::load(&plugin_path)?;
+    // Signed with this machine's key (created and trusted on first use).
+    let config = crate::plugin::trust::config_dir()?;
+    let (key, key_created) = crate::plugin::trust::signing_key(&config, &format!("this machine ({})", host_name()))?;
+    let signing_key = crate::plugin::trust::key_hex(&key.verifying_key());
+    let bytes = emit(&decoder, &opts.library, &plugin_path, &key)?;
+    let plugin = Plugin::load(&plugin_path, &crate::plugin::trust::TrustPolicy::from_config()?)?;
     plugin.expect_body(&body)?;
     let mut max_diff: f64 = 0.0;
     let n_check = PLUGIN_CHECK_EXAMPLES.min(examples.len());
@@ -315,7 +340,18 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         }
     }
     drop(plugin);
-    stage("plugin", t, format!("{} ({:.1} MB), checked on {n_check} pairs: max |dq| {max_diff:.1e}", plugin_path.display(), bytes as f64 / 1e6), &mut stages);
+    let created = if key_created { format!(", created now in {} and trusted here", config.display()) } else { String::new() };
+    stage(
+        "plugin",
+        t,
+        format!(
+            "{} ({:.1} MB), signed by key {}{created}, checked on {n_check} pairs: max |dq| {max_diff:.1e}",
+            plugin_path.display(),
+            bytes as f64 / 1e6,
+            &signing_key[..16]
+        ),
+        &mut stages,
+    );
 
     let report = OnboardReport {
         body: body.model.name.clone(),
@@ -331,6 +367,7 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         plugin_bytes: bytes,
         plugin_max_abs_diff: max_diff,
         plugin_checked_examples: n_check,
+        plugin_signing_key: signing_key,
     };
     write_report(&opts.out, &report, &dir)?;
     Ok(report)

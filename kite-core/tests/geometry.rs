@@ -190,6 +190,15 @@ fn templates_are_deterministic_and_cache_round_trips() {
     let file = std::fs::read_dir(dir.path().join("templates")).unwrap().next().unwrap().unwrap().path();
     let e = Template::load(&file, &w).unwrap_err().to_string();
     assert!(e.contains("made for body") && e.contains("allegro"), "{e}");
+    // A template with a non-finite point is never saved (so never cached) and is named.
+    let mut bad = t1.clone();
+    bad.points[3].local_position.x = f64::NAN;
+    let e = bad.check_finite().unwrap_err();
+    assert!(e.contains("template point 3") && e.contains("non-finite"), "{e}");
+    let out = dir.path().join("bad.safetensors");
+    let e = bad.save(&out).unwrap_err().to_string();
+    assert!(e.contains("not written") && e.contains("template point 3"), "{e}");
+    assert!(!out.exists(), "a non-finite template was written");
 }
 
 #[test]

@@ -147,7 +147,7 @@ fn extension_adds_a_body_and_bad_checkpoints_are_refused() {
     let f3 = fam(&["robotiq_2f85", "barrett", "allegro"]);
     let d3 = data(&f3, &r);
     let ext = tempfile::tempdir().unwrap();
-    let (_, s) = train::train(&d3, &r, ext.path(), Start::Extend(ck.clone()), &|_| {}).unwrap();
+    let (_, s) = train::train(&d3, &r, ext.path(), Start::Extend { from: ck.clone(), replace: false }, &|_| {}).unwrap();
     assert_eq!(s.final_loss.len(), 3);
     let info = Checkpoint::read_info(&Checkpoint::dir(ext.path())).unwrap();
     assert_eq!(info.family.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["robotiq_2f85", "barrett", "allegro"]);
@@ -157,7 +157,7 @@ fn extension_adds_a_body_and_bad_checkpoints_are_refused() {
     r0.train.steps = 1;
     r0.train.lr = 1e-12;
     let z = tempfile::tempdir().unwrap();
-    train::train(&d3, &r0, z.path(), Start::Extend(ck.clone()), &|_| {}).unwrap();
+    train::train(&d3, &r0, z.path(), Start::Extend { from: ck.clone(), replace: false }, &|_| {}).unwrap();
     let wb = weights(base.path());
     let wz = weights(z.path());
     for (name, v) in &wb {

@@ -21,7 +21,7 @@ fn load(name: &str) -> (Embodiment, Template) {
 }
 
 fn synth(b: &Embodiment, t: &Template, n: u64, seed: u64, shard: usize, dir: &Path) -> kite_core::synth::store::Manifest {
-    synthesize(b, t, &SynthOptions { n, seed, shard_size: shard, out_dir: dir.to_path_buf() }, &|_| {}).unwrap()
+    synthesize(b, t, &SynthOptions { n, seed, shard_size: shard, out_dir: dir.to_path_buf(), force: false }, &|_| {}).unwrap()
 }
 
 #[test]
@@ -271,7 +271,7 @@ fn same_seed_same_bytes_with_one_and_two_threads() {
 fn bad_output_and_counts_are_refused_without_leftovers() {
     let (b, t) = load("robotiq_2f85");
     let dir = tempfile::tempdir().unwrap();
-    let opts = |n: u64, out: PathBuf| SynthOptions { n, seed: 0, shard_size: 100, out_dir: out };
+    let opts = |n: u64, out: PathBuf| SynthOptions { n, seed: 0, shard_size: 100, out_dir: out, force: true };
     let e = synthesize(&b, &t, &opts(0, dir.path().join("d")), &|_| {}).unwrap_err().to_string();
     assert!(e.contains("N = 0"), "{e}");
     let file = dir.path().join("a_file");

@@ -254,6 +254,74 @@ fn synth_removes_the_leftovers_of_a_killed_run() {
     assert!(out.join("manifest.json").exists());
 }
 
+/// Each fault of the simulated hand can be rehearsed from the command line, and
+/// the safety layer's reaction is reported: the watchdog after a stalled loop, a
+/// disconnect, a device that stops answering, a critical error bit.
+#[test]
+fn hand_faults_are_injected_on_the_simulated_device() {
+    let bench = |fault: &str, seconds: &str| kite(&["hand", "--fake", "bench", "--seconds", seconds, "--fault", fault]);
+    let o = bench("late@0.3s", "1");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = stdout(&o);
+    assert!(s.contains("stopped: no command for") && s.contains("the watchdog disabled the joints"), "{s}");
+    assert!(s.contains("watchdog: joints disabled") && s.contains("ms after the deadline"), "{s}");
+    let o = bench("disconnect@0.3s", "1");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("stopped: device disconnected"), "{}", stdout(&o));
+    let o = bench("silent@0.3s", "2");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("stopped: device disconnected (no answer"), "{}", stdout(&o));
+    let o = bench("error-bit@0.3s:4:7", "1");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("stopped: critical error on") && stdout(&o).contains("transmission slip"), "{}", stdout(&o));
+    // Bad specifications and misuse are refused before the hand is touched.
+    for (args, expect) in [
+        (&["hand", "--fake", "bench", "--fault", "melt@1s"][..], "expected KIND@TIME"),
+        (&["hand", "--fake", "bench", "--fault", "late@-1s"][..], "expected KIND@TIME"),
+        (&["hand", "--fake", "bench", "--fault", "error-bit@1s:20:7"][..], "expected 0 to 19"),
+        (&["hand", "bench", "--fault", "late@1s"][..], "needs --fake"),
+        (&["hand", "--fake", "home", "--fault", "late@1s"][..], "bench"),
+    ] {
+        let o = kite(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
+    }
+}
+
+/// Two writers never share a dataset directory: a second `kite synth` into a
+/// finished dataset is refused unless `--force`, and one into a directory that
+/// another process holds is refused naming it, with nothing written.
+#[test]
+fn synth_outputs_are_locked_and_never_replaced_by_accident() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    let synth = |extra: &[&str]| {
+        let mut args = vec!["synth", "embodiments/robotiq_2f85.yaml", "-n", "20", "-o", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        kite(&args)
+    };
+    let o = synth(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let manifest = std::fs::read(out.join("manifest.json")).unwrap();
+    let o = synth(&["--seed", "5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("holds a dataset already (20 pairs of `robotiq_2f85`)") && stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), manifest, "a refused synth rewrote the manifest");
+    // Another process (here: this test) holds the directory.
+    let held = kite_core::io::DirLock::acquire(&out).unwrap();
+    let o = synth(&["--seed", "5", "--force"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("in use by process") && e.contains(&std::process::id().to_string()), "{e}");
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), manifest, "a refused synth rewrote the manifest");
+    let names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(names.len(), 2, "a refused synth left files: {names:?}");
+    drop(held);
+    let o = synth(&["--seed", "5", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ne!(std::fs::read(out.join("manifest.json")).unwrap(), manifest, "--force replaced the dataset");
+}
+
 /// `kite synth --verify DIR` passes an intact dataset and names the first bad
 /// shard (exit 2) after a flipped byte, a deleted shard or an edited count.
 #[test]

@@ -32,6 +32,24 @@ fn train_then_evaluate_and_resume() {
     let o = run(&["train-latent", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--resume", "--no-eval"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("resumed at step 12"), "{}", stdout(&o));
+    // A fresh run over the finished one is refused (nothing removed); --force replaces it.
+    let metrics = std::fs::read(out.join("metrics.jsonl")).unwrap();
+    let o = run(&["train-latent", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--no-eval"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("holds a training run already (checkpoint at step 12)") && stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), metrics, "a refused run touched metrics.jsonl");
+    assert!(out.join("eval.json").exists());
+    // While another process holds the directory, every training into it is refused and names that process.
+    let held = kite_core::io::DirLock::acquire(&out).unwrap();
+    let o = run(&["train-latent", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--force", "--no-eval"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("in use by process") && stderr(&o).contains(&std::process::id().to_string()), "{}", stderr(&o));
+    assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), metrics, "a refused run touched metrics.jsonl");
+    drop(held);
+    let o = run(&["train-latent", "--recipe", "recipes/tiny.yaml", "-o", out.to_str().unwrap(), "--force", "--no-eval"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!out.join("eval.json").exists(), "--force removes the old run's evaluation");
+    assert!(stdout(&o).contains("trained 12 steps"), "{}", stdout(&o));
     // A missing checkpoint is a clear error.
     let o = run(&["eval-decoder", dir.path().join("nowhere").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use kite_core::plugin::bundle::{seal, unseal};
+use kite_core::plugin::bundle::{seal, seal_signed, unseal, SIGNED_TRAILER_LEN};
+use kite_core::plugin::loader::Plugin;
+use kite_core::plugin::trust::{key_hex, signing_key, TrustPolicy, TrustStore};
 use kite_tests::{kite_bin, root, stderr, stdout};
 
 struct Onboarded {
@@ -15,7 +17,13 @@ struct Onboarded {
 }
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    Command::new(kite_bin()).args(args).env("KITE_CACHE_DIR", dir.join("cache")).current_dir(root()).output().unwrap()
+    Command::new(kite_bin())
+        .args(args)
+        .env("KITE_CACHE_DIR", dir.join("cache"))
+        .env("KITE_CONFIG_DIR", dir.join("config"))
+        .current_dir(root())
+        .output()
+        .unwrap()
 }
 
 fn onboard_robotiq() -> Onboarded {
@@ -101,7 +109,10 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     assert!(moved > 1e-6, "the decoder should move q away from q_init (max move {moved})");
     println!("plugin vs in-process: max |difference| {max_dq:e} over 12 pairs");
 
-    // Bad plugin files.
+    // Bad plugin files (re-sealed ones signed with this machine's key, which onboard created and trusted, so
+    // that the checks after the signature's are reached).
+    let (key, created) = signing_key(&d.join("config"), "unused").unwrap();
+    assert!(!created, "onboard created the signing key");
     let bytes = std::fs::read(&ob.plugin).unwrap();
     let (lib, payload) = unseal(&ob.plugin, &bytes).unwrap();
     let bad = |name: &str, content: &[u8]| {
@@ -126,13 +137,13 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     assert_eq!(hits.len(), 1, "the ABI table's header should appear once in the library");
     let at = hits[0];
     other_abi[at + 8..at + 12].copy_from_slice(&99u32.to_le_bytes());
-    refused(d, &bad("abi99.so", &seal(&other_abi, payload)), None, "plugin ABI version 99");
+    refused(d, &bad("abi99.so", &seal_signed(&other_abi, payload, &key)), None, "plugin ABI version 99");
     // 5. A real shared library without the entry symbol (the C maths library), sealed like a plugin.
     let libm = ["/lib/x86_64-linux-gnu/libm.so.6", "/usr/lib/x86_64-linux-gnu/libm.so.6", "/lib64/libm.so.6"]
         .into_iter()
         .find(|p| Path::new(p).exists())
         .expect("libm");
-    refused(d, &bad("libm.so", &seal(&std::fs::read(libm).unwrap(), payload)), None, "missing symbol `kite_plugin_entry`");
+    refused(d, &bad("libm.so", &seal_signed(&std::fs::read(libm).unwrap(), payload, &key)), None, "missing symbol `kite_plugin_entry`");
     // 6. A plugin for another body than the one being driven.
     refused(d, &ob.plugin, Some("embodiments/barrett.yaml"), "decodes for body `robotiq_2f85`, but the runtime drives `barrett`");
     // 7. A damaged payload under a valid checksum: the plugin itself refuses to open.
@@ -140,10 +151,109 @@ fn onboard_emit_load_and_refuse_bad_plugins() {
     for b in junk.iter_mut().skip(64).step_by(7) {
         *b = 0xff;
     }
-    refused(d, &bad("junk-payload.so", &seal(lib, &junk)), None, "refused to open (bad payload)");
+    refused(d, &bad("junk-payload.so", &seal_signed(lib, &junk, &key)), None, "refused to open (bad payload)");
     // 8. A missing file.
     refused(d, &d.join("nowhere.so"), None, "cannot read");
-    // The good plugin still loads after all that.
+    // The good plugin still loads after all that, and says who signed it.
     let o = run(d, &["plugin", "info", ob.plugin.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains(&format!("signed by key {} (trusted: this machine", key_hex(&key.verifying_key()))), "{}", stdout(&o));
+
+    hostile_plugins(&ob, &key);
+}
+
+/// A shared library whose constructor creates the file `marker`: foreign code
+/// that announces it ran, in whichever process loads it.
+fn foreign_library(dir: &Path, marker: &Path) -> Vec<u8> {
+    let src = dir.join("foreign.c");
+    let so = dir.join("libforeign.so");
+    std::fs::write(
+        &src,
+        format!(
+            "#include <stdio.h>\n__attribute__((constructor)) static void ran(void) {{\n  FILE *f = fopen({:?}, \"w\");\n  if (f) fclose(f);\n}}\n",
+            marker.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let st = Command::new("cc")
+        .args(["-shared", "-fPIC", "-o"])
+        .arg(&so)
+        .arg(&src)
+        .status()
+        .expect("a C compiler (`cc`, which Rust links with) builds the foreign library");
+    assert!(st.success(), "cc failed");
+    std::fs::read(so).unwrap()
+}
+
+/// Trust: a plugin's code runs inside kite only when a trusted key signed exactly
+/// the bytes that are loaded.
+fn hostile_plugins(ob: &Onboarded, trusted: &ed25519_dalek::SigningKey) {
+    let d = ob.dir.path();
+    let marker = d.join("foreign-code-ran");
+    let bytes = std::fs::read(&ob.plugin).unwrap();
+    let (lib, payload) = unseal(&ob.plugin, &bytes).unwrap();
+    let foreign = foreign_library(d, &marker);
+    let untrusted = ed25519_dalek::SigningKey::from_bytes(&[42u8; 32]);
+    let untrusted_hex = key_hex(&untrusted.verifying_key());
+    let write = |name: &str, content: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, content).unwrap();
+        p
+    };
+    // The positive control: signed by the trusted key, the foreign library's constructor does run
+    // (then kite refuses it for its missing entry symbol) - so the marker below can fail.
+    refused(d, &write("foreign-trusted.so", &seal_signed(&foreign, payload, trusted)), None, "missing symbol `kite_plugin_entry`");
+    assert!(marker.exists(), "the foreign constructor did not run even when trusted: the marker test proves nothing");
+    std::fs::remove_file(&marker).unwrap();
+    // 1. A foreign library with a valid-looking (recomputed) unsigned trailer.
+    refused(d, &write("foreign-unsigned.so", &seal(&foreign, payload)), None, "is not signed");
+    // 2. The same, signed by a key outside the trust store: refused, with the command that would trust it.
+    let f2 = write("foreign-untrusted.so", &seal_signed(&foreign, payload, &untrusted));
+    refused(d, &f2, None, &format!("signed by key {untrusted_hex}, which is not in the trust store"));
+    refused(d, &f2, None, &format!("kite plugin trust add {untrusted_hex}"));
+    assert!(!marker.exists(), "foreign code ran inside kite");
+    // 3. The real plugin, unsigned: refused; with --allow-unsigned it loads, loudly.
+    let unsigned = write("unsigned.so", &seal(lib, payload));
+    refused(d, &unsigned, None, "--allow-unsigned");
+    let o = run(d, &["plugin", "info", unsigned.to_str().unwrap(), "--allow-unsigned"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("WARNING") && stderr(&o).contains("UNSIGNED"), "{}", stderr(&o));
+    assert!(stdout(&o).contains("UNSIGNED"), "{}", stdout(&o));
+    // 4. Re-sealed after an edit of its metadata (the body's name in the payload's header): the
+    //    checksum is recomputed, the signature cannot be.
+    let at = bytes.windows(14).position(|w| w == b"\"robotiq_2f85\"").expect("the body's name in the payload");
+    assert!(at > lib.len(), "the name is found in the payload");
+    let mut edited = bytes.clone();
+    edited[at + 12] = b'6';
+    let t = edited.len() - SIGNED_TRAILER_LEN;
+    let digest = <sha2::Sha256 as sha2::Digest>::digest(&edited[..t]);
+    edited[t + 8..t + 40].copy_from_slice(&digest);
+    refused(d, &write("edited-meta.so", &edited), None, "signature mismatch");
+    // 5. The real plugin signed by the untrusted key: refused until its signer is trusted, again after removal.
+    let other = write("other-signer.so", &seal_signed(lib, payload, &untrusted));
+    refused(d, &other, None, "not in the trust store");
+    let o = run(d, &["plugin", "trust", "add", other.to_str().unwrap(), "--label", "a colleague"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(d, &["plugin", "info", other.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("(trusted: a colleague)"), "{}", stdout(&o));
+    let o = run(d, &["plugin", "trust", "list"]);
+    assert!(stdout(&o).contains(&format!("{untrusted_hex} a colleague")), "{}", stdout(&o));
+    assert!(stdout(&o).contains("[this machine's signing key]"), "{}", stdout(&o));
+    let o = run(d, &["plugin", "trust", "remove", &untrusted_hex]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    refused(d, &other, None, "not in the trust store");
+    let o = run(d, &["plugin", "trust", "add", "not-a-key"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("64 hex digits"), "{}", stderr(&o));
+    // 6. A file swapped between the check and the load (in this process): the loader maps the bytes it
+    //    checked, never the path again, so the plugin that loads is the checked one and no foreign code runs.
+    let swap = write("swap.so", &bytes);
+    let policy = TrustPolicy { store: TrustStore::load(&d.join("config")).unwrap(), allow_unsigned: false };
+    let swapped_in = seal_signed(&foreign, payload, trusted);
+    let p = Plugin::load_checked_then(&swap, &policy, &|| std::fs::write(&swap, &swapped_in).unwrap()).expect("the checked plugin loads");
+    assert_eq!(p.meta().body, "robotiq_2f85");
+    assert_eq!(std::fs::read(&swap).unwrap(), swapped_in, "the file was swapped before the load");
+    drop(p);
+    assert!(!marker.exists(), "the swapped-in foreign code ran in this process");
 }

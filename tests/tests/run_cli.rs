@@ -9,7 +9,13 @@ use std::process::{Command, Output};
 use kite_tests::{kite_bin, root, stderr, stdout};
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    Command::new(kite_bin()).args(args).env("KITE_CACHE_DIR", dir.join("cache")).current_dir(root()).output().unwrap()
+    Command::new(kite_bin())
+        .args(args)
+        .env("KITE_CACHE_DIR", dir.join("cache"))
+        .env("KITE_CONFIG_DIR", dir.join("config"))
+        .current_dir(root())
+        .output()
+        .unwrap()
 }
 
 #[test]

@@ -235,7 +235,7 @@ pub fn run(opts: &SufficiencyOptions<'_>, progress: &mut dyn FnMut(Stage<'_>)) -
         let summary = {
             // the trainer's callback is Fn; `progress` is FnMut
             let report = std::cell::RefCell::new(&mut *progress);
-            train(&data, &recipe, &run_dir, Start::Extend(opts.latent.to_path_buf()), &|p| {
+            train(&data, &recipe, &run_dir, Start::Extend { from: opts.latent.to_path_buf(), replace: true }, &|p| {
                 (report.borrow_mut())(Stage::Training { n_demo: n, step: p.step, steps: p.steps })
             })
             .map_err(input)?

@@ -159,7 +159,25 @@ impl Template {
                 TemplatePoint { link: c.link, local_position: c.local_position, local_normal: c.local_normal, skin: c.skin }
             })
             .collect();
-        Ok(Self::from_points(body, seed, points))
+        let t = Self::from_points(body, seed, points);
+        t.check_finite().map_err(GeometryError::Invalid)?;
+        Ok(t)
+    }
+
+    /// Refuses a template with a non-finite position or normal (a degenerate
+    /// body's geometry): such a template is never returned, saved or cached.
+    pub fn check_finite(&self) -> Result<(), String> {
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        for (i, p) in self.points.iter().enumerate() {
+            if !finite(&p.local_position) || !finite(&p.local_normal) || !self.canonical_positions.get(i).is_none_or(|x| x.coords.iter().all(|c| c.is_finite()))
+            {
+                return Err(format!(
+                    "template point {i} of body `{}` (link {}) has a non-finite position or normal: the body's geometry is degenerate",
+                    self.body, p.link
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Completes a template from its points (derived fields are recomputed, never stored).
@@ -276,6 +294,7 @@ impl Template {
 
     /// Writes the template as safetensors (atomically).
     pub fn save(&self, path: &Path) -> Result<(), GeometryError> {
+        self.check_finite().map_err(|m| GeometryError::Io { path: path.to_path_buf(), message: format!("not written: {m}") })?;
         let r = self.len();
         let link: Vec<i32> = self.points.iter().map(|p| p.link as i32).collect();
         let pos: Vec<f64> = self.points.iter().flat_map(|p| p.local_position.iter().copied().collect::<Vec<_>>()).collect();
@@ -341,7 +360,9 @@ impl Template {
             })
             .collect::<Result<Vec<_>, _>>()?;
         let seed = meta["seed"].as_u64().unwrap_or(0);
-        Ok(Self::from_points(body, seed, points))
+        let t = Self::from_points(body, seed, points);
+        t.check_finite().map_err(io)?;
+        Ok(t)
     }
 
     /// The template of `body` with its YAML's `template.points` and `template.seed`,

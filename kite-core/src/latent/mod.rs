@@ -23,4 +23,10 @@ pub enum LatentError {
     Embodiment(#[from] crate::embodiment::EmbodimentError),
     #[error(transparent)]
     Geometry(#[from] crate::geometry::GeometryError),
+    /// Another process trains into the output directory now.
+    #[error(transparent)]
+    Locked(#[from] crate::io::LockError),
+    /// The output directory holds a training run and the start neither resumes nor replaces it.
+    #[error("{}: holds a training run already (checkpoint at step {step}); pass --resume to continue it or --force to replace it, or choose another output directory", dir.display())]
+    Exists { dir: std::path::PathBuf, step: u64 },
 }

@@ -152,12 +152,21 @@ impl Checkpoint {
 
 /// How training starts.
 pub enum Start {
+    /// A new run; an output directory that holds a checkpoint already is refused
+    /// ([`LatentError::Exists`]).
     Fresh,
+    /// A new run over the one in the output directory: its checkpoint, metrics,
+    /// curves and evaluation are removed first (`kite train-latent --force`).
+    Replace,
     /// Continue an interrupted run in the same output directory.
     Resume,
-    /// Warm-start the shared weights (and the projectors of bodies it has) from another checkpoint.
-    Extend(PathBuf),
+    /// Warm-start the shared weights (and the projectors of bodies it has) from
+    /// the checkpoint `from`; `replace` as [`Start::Replace`], else as [`Start::Fresh`].
+    Extend { from: PathBuf, replace: bool },
 }
+
+/// The files of a training run in its output directory, removed by [`Start::Replace`].
+const RUN_FILES: [&str; 3] = ["metrics.jsonl", "curves.png", "eval.json"];
 
 pub struct TrainSummary {
     pub steps: u64,
@@ -258,10 +267,31 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
     let mut first_step = 0u64;
     let mut resumed_from = None;
     std::fs::create_dir_all(out).map_err(|e| LatentError::Checkpoint(format!("{}: cannot create: {e}", out.display())))?;
-    match start {
-        Start::Fresh => {
-            let _ = std::fs::remove_file(out.join("metrics.jsonl"));
+    // Held to the end: a second training into this directory is refused, not interleaved.
+    let _lock = crate::io::DirLock::acquire(out)?;
+    let replace = match &start {
+        Start::Fresh | Start::Extend { replace: false, .. } => {
+            if let Ok(info) = Checkpoint::read_info(&Checkpoint::dir(out)) {
+                return Err(LatentError::Exists { dir: out.to_path_buf(), step: info.step });
+            }
+            true
         }
+        Start::Replace | Start::Extend { replace: true, .. } => {
+            let ck = Checkpoint::dir(out);
+            if ck.exists() {
+                std::fs::remove_dir_all(&ck).map_err(|e| LatentError::Checkpoint(format!("{}: cannot remove the old checkpoint: {e}", ck.display())))?;
+            }
+            true
+        }
+        Start::Resume => false,
+    };
+    if replace {
+        for f in RUN_FILES {
+            let _ = std::fs::remove_file(out.join(f));
+        }
+    }
+    match start {
+        Start::Fresh | Start::Replace => {}
         Start::Resume => {
             let dir = Checkpoint::dir(out);
             let info = Checkpoint::read_info(&dir)?;
@@ -278,7 +308,7 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
             resumed_from = Some(info.step);
             truncate_metrics(&out.join("metrics.jsonl"), info.step);
         }
-        Start::Extend(dir) => {
+        Start::Extend { from: dir, .. } => {
             let info = Checkpoint::read_info(&dir)?;
             check_family(&dir, &info, &family, true)?;
             if info.model != recipe.model {
@@ -296,7 +326,6 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
                 }
             }
             model = Checkpoint::load_model(&dir, model, true)?.with_stable_ids();
-            let _ = std::fs::remove_file(out.join("metrics.jsonl"));
         }
     }
 

@@ -8,9 +8,13 @@
 //!   directory), `template` (the body's surface template), `model` (the
 //!   latent checkpoint's encoder, shared decoder and this body's projectors,
 //!   burn safetensors), and the metadata ([`BundleMeta`], JSON) in the header.
-//! - The trailer ([`TRAILER_LEN`] bytes): payload length (u64 LE), SHA-256 of
-//!   everything before the trailer, and [`TRAILER_MAGIC`]. A truncated or
-//!   altered file fails the check before anything is loaded.
+//! - The trailer ([`SIGNED_TRAILER_LEN`] bytes): payload length (u64 LE),
+//!   SHA-256 of everything before the trailer, the signer's ed25519 public key,
+//!   its signature of that digest ([`super::trust`]), and [`SIGNED_MAGIC`]. A
+//!   truncated or altered file fails the checksum, and a re-sealed one the
+//!   signature, before anything is loaded. The unsigned trailer of earlier
+//!   plugins ([`TRAILER_LEN`] bytes: length, SHA-256, [`TRAILER_MAGIC`]) is
+//!   still read; the loader runs such plugins only when told to allow unsigned ones.
 
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
@@ -25,9 +29,14 @@ use crate::latent::model::ModelConfig;
 /// A body's YAML name and its files: (name in the bundle, bytes) for the YAML and every file it references.
 pub type BodyFiles = (String, Vec<(String, Vec<u8>)>);
 
+/// Magic of the unsigned trailer.
 pub const TRAILER_MAGIC: [u8; 8] = *b"KITEPLG1";
-/// Payload length (8) + SHA-256 (32) + magic (8).
+/// Unsigned trailer: payload length (8) + SHA-256 (32) + magic (8).
 pub const TRAILER_LEN: usize = 48;
+/// Magic of the signed trailer.
+pub const SIGNED_MAGIC: [u8; 8] = *b"KITEPLG2";
+/// Signed trailer: payload length (8) + SHA-256 (32) + public key (32) + signature (64) + magic (8).
+pub const SIGNED_TRAILER_LEN: usize = 144;
 /// Version of the payload layout.
 pub const BUNDLE_FORMAT: u32 = 1;
 
@@ -65,7 +74,8 @@ pub struct BundleMeta {
     pub latent_step: u64,
 }
 
-/// `library` with `payload` and the trailer appended.
+/// `library` with `payload` and the unsigned trailer appended (a plugin the
+/// loader refuses unless unsigned plugins are allowed; tests and tools).
 pub fn seal(library: &[u8], payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(library.len() + payload.len() + TRAILER_LEN);
     out.extend_from_slice(library);
@@ -77,30 +87,76 @@ pub fn seal(library: &[u8], payload: &[u8]) -> Vec<u8> {
     out
 }
 
+/// `library` with `payload` and the signed trailer appended, signed by `key`.
+pub fn seal_signed(library: &[u8], payload: &[u8], key: &ed25519_dalek::SigningKey) -> Vec<u8> {
+    let mut out = Vec::with_capacity(library.len() + payload.len() + SIGNED_TRAILER_LEN);
+    out.extend_from_slice(library);
+    out.extend_from_slice(payload);
+    let digest: [u8; 32] = Sha256::digest(&out).into();
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&digest);
+    out.extend_from_slice(key.verifying_key().as_bytes());
+    out.extend_from_slice(&super::trust::sign_digest(key, &digest));
+    out.extend_from_slice(&SIGNED_MAGIC);
+    out
+}
+
 /// Whether `bytes` start like an ELF shared object.
 pub fn is_elf(bytes: &[u8]) -> bool {
     bytes.len() >= 64 && bytes[..4] == *b"\x7fELF"
 }
 
-/// Splits a plugin file into (library, payload) after checking its trailer and checksum.
+/// Whether `bytes` end with a KITE trailer (signed or not).
+pub fn has_trailer(bytes: &[u8]) -> bool {
+    bytes.len() >= TRAILER_LEN && (bytes[bytes.len() - 8..] == TRAILER_MAGIC || bytes[bytes.len() - 8..] == SIGNED_MAGIC)
+}
+
+/// A plugin file split after its checks ([`unseal_signed`]).
+pub struct Unsealed<'a> {
+    pub library: &'a [u8],
+    pub payload: &'a [u8],
+    /// The key whose signature over the file's digest verified; None for an unsigned file.
+    pub signer: Option<ed25519_dalek::VerifyingKey>,
+}
+
+/// Splits a plugin file into (library, payload) after checking its trailer,
+/// checksum and, when it is signed, its signature.
 pub fn unseal<'a>(file: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], &'a [u8]), PluginError> {
+    unseal_signed(file, bytes).map(|u| (u.library, u.payload))
+}
+
+/// [`unseal`], also naming the key that signed the file.
+pub fn unseal_signed<'a>(file: &Path, bytes: &'a [u8]) -> Result<Unsealed<'a>, PluginError> {
     let bad = |m: String| PluginError::Invalid(format!("{}: {m}", file.display()));
     if !is_elf(bytes) {
         return Err(bad("not a shared library (no ELF header); expected a plugin written by `kite onboard`".into()));
     }
-    if bytes.len() < TRAILER_LEN || bytes[bytes.len() - 8..] != TRAILER_MAGIC {
+    let signed = bytes.len() >= SIGNED_TRAILER_LEN && bytes[bytes.len() - 8..] == SIGNED_MAGIC;
+    if !signed && (bytes.len() < TRAILER_LEN || bytes[bytes.len() - 8..] != TRAILER_MAGIC) {
         return Err(bad("no KITE payload at the end of the file: truncated, or a library that `kite onboard` did not write".into()));
     }
-    let t = bytes.len() - TRAILER_LEN;
-    let plen = u64::from_le_bytes(bytes[t..t + 8].try_into().expect("8 bytes")) as usize;
-    if plen > t {
+    let t = bytes.len() - if signed { SIGNED_TRAILER_LEN } else { TRAILER_LEN };
+    let plen = u64::from_le_bytes(bytes[t..t + 8].try_into().expect("8 bytes"));
+    if plen > t as u64 {
         return Err(bad(format!("payload length {plen} exceeds the file ({} bytes): truncated or corrupted", bytes.len())));
     }
-    let digest = Sha256::digest(&bytes[..t]);
+    let plen = plen as usize;
+    let digest: [u8; 32] = Sha256::digest(&bytes[..t]).into();
     if digest.as_slice() != &bytes[t + 8..t + 40] {
         return Err(bad("checksum mismatch: the file was altered or corrupted after `kite onboard` wrote it".into()));
     }
-    Ok((&bytes[..t - plen], &bytes[t - plen..t]))
+    let signer = if signed {
+        let key = ed25519_dalek::VerifyingKey::from_bytes(bytes[t + 40..t + 72].try_into().expect("32 bytes"))
+            .map_err(|_| bad("the signer's public key is not a valid ed25519 key: the file was forged or corrupted".into()))?;
+        let signature: [u8; 64] = bytes[t + 72..t + 136].try_into().expect("64 bytes");
+        if !super::trust::verify_digest(&key, &digest, &signature) {
+            return Err(bad(format!("signature mismatch: the file was altered and re-sealed after key {} signed it", super::trust::key_hex(&key))));
+        }
+        Some(key)
+    } else {
+        None
+    };
+    Ok(Unsealed { library: &bytes[..t - plen], payload: &bytes[t - plen..t], signer })
 }
 
 /// The payload's parts.

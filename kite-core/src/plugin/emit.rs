@@ -1,10 +1,10 @@
 //! Writing a plugin file: the generic decoder library (built from
-//! `plugins/decoder`) followed by one body's payload and the trailer,
+//! `plugins/decoder`) followed by one body's payload and the signed trailer,
 //! written atomically and made executable.
 
 use std::path::{Path, PathBuf};
 
-use super::bundle::{is_elf, seal, TRAILER_LEN, TRAILER_MAGIC};
+use super::bundle::{has_trailer, is_elf, seal_signed};
 use super::runtime::RuntimeDecoder;
 use super::PluginError;
 
@@ -27,17 +27,17 @@ pub fn generic_library() -> Result<PathBuf, PluginError> {
     Ok(p)
 }
 
-/// Writes the plugin of `decoder` to `out`.
-pub fn emit(decoder: &RuntimeDecoder, library: &Path, out: &Path) -> Result<u64, PluginError> {
+/// Writes the plugin of `decoder` to `out`, signed by `key` ([`super::trust`]).
+pub fn emit(decoder: &RuntimeDecoder, library: &Path, out: &Path, key: &ed25519_dalek::SigningKey) -> Result<u64, PluginError> {
     let lib = std::fs::read(library).map_err(|e| PluginError::Invalid(format!("{}: cannot read the generic plugin library: {e}", library.display())))?;
     if !is_elf(&lib) {
         return Err(PluginError::Invalid(format!("{}: not a shared library", library.display())));
     }
-    if lib.len() >= TRAILER_LEN && lib[lib.len() - 8..] == TRAILER_MAGIC {
+    if has_trailer(&lib) {
         return Err(PluginError::Invalid(format!("{}: already carries a payload; expected the generic library", library.display())));
     }
     let payload = decoder.to_bundle()?.to_bytes()?;
-    let file = seal(&lib, &payload);
+    let file = seal_signed(&lib, &payload, key);
     if let Some(d) = out.parent() {
         std::fs::create_dir_all(d).map_err(|e| PluginError::Invalid(format!("{}: {e}", d.display())))?;
     }

@@ -1,16 +1,28 @@
 //! The runtime's side of the plugin ABI: loads a plugin file with libloading
-//! after checking it (ELF header, trailer, checksum), checks the ABI table
-//! (magic, version, size) before using it, opens a decoder, and refuses a
-//! plugin built for another body than the one being driven. The library stays
-//! loaded as long as the [`Plugin`] lives; the decoder handle is closed first.
+//! after checking it (ELF header, trailer, checksum, signature by a trusted
+//! key: [`super::trust`]), checks the ABI table (magic, version, size) before
+//! using it, opens a decoder, and refuses a plugin built for another body than
+//! the one being driven. The library stays loaded as long as the [`Plugin`]
+//! lives; the decoder handle is closed first.
+//!
+//! The file is read once, through one descriptor; the checks run on those
+//! bytes, and the dynamic loader maps exactly them: a private copy written
+//! with O_EXCL into a fresh directory only this user can enter (mode 0700),
+//! removed when the plugin is dropped. The path given is never opened again,
+//! so a file swapped in after the check is never run.
 
 use std::ffi::c_void;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use super::abi::*;
-use super::bundle::{unseal, BundleMeta};
+use super::bundle::{unseal_signed, BundleMeta};
+use super::trust::{key_hex, TrustPolicy};
 use super::PluginError;
 use crate::embodiment::Embodiment;
+
+/// Largest plugin file the loader reads (real ones are tens of MB).
+pub const MAX_PLUGIN_BYTES: u64 = 1 << 30;
 
 /// A loaded, open decoder plugin.
 pub struct Plugin {
@@ -19,8 +31,16 @@ pub struct Plugin {
     pub info: KitePluginInfo,
     meta: Option<BundleMeta>,
     pub path: PathBuf,
-    // Last: unloaded after `Drop::drop` closed the handle.
+    /// The key whose signature verified (None: an unsigned plugin, loaded because unsigned ones were allowed).
+    pub signer: Option<ed25519_dalek::VerifyingKey>,
+    /// The signer's label in the trust store (None when it is not trusted).
+    pub signer_label: Option<String>,
+    /// Seconds spent reading and verifying the file (checksum and signature), before the dynamic loader ran.
+    pub verify_seconds: f64,
+    // Unloaded after `Drop::drop` closed the handle.
     _lib: libloading::Library,
+    // Last: the private copy the dynamic loader mapped, removed after the library is unloaded.
+    _private: tempfile::TempDir,
 }
 
 fn bad(path: &Path, m: impl std::fmt::Display) -> PluginError {
@@ -28,18 +48,85 @@ fn bad(path: &Path, m: impl std::fmt::Display) -> PluginError {
 }
 
 impl Plugin {
-    /// Loads and opens a plugin file.
-    pub fn load(path: &Path) -> Result<Plugin, PluginError> {
-        // An absolute path: dlopen would search the system's library paths for a bare name.
+    /// Loads and opens a plugin file that `policy` trusts.
+    pub fn load(path: &Path, policy: &TrustPolicy) -> Result<Plugin, PluginError> {
+        Self::load_checked_then(path, policy, &|| {})
+    }
+
+    /// [`Self::load`], calling `between` after the file was read and verified and
+    /// before anything is loaded (tests swap the file there to show it is never reopened).
+    #[doc(hidden)]
+    pub fn load_checked_then(path: &Path, policy: &TrustPolicy, between: &dyn Fn()) -> Result<Plugin, PluginError> {
+        let t0 = std::time::Instant::now();
         let path = &std::fs::canonicalize(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
-        let bytes = std::fs::read(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
-        // Checked before the dynamic loader sees the file: a truncated or altered
-        // plugin is refused without running any of its code.
-        unseal(path, &bytes)?;
+        // One descriptor: the bytes checked are the bytes loaded.
+        let mut file = std::fs::File::open(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
+        let meta = file.metadata().map_err(|e| bad(path, format!("cannot read: {e}")))?;
+        if !meta.is_file() {
+            return Err(bad(path, "not a regular file; expected a plugin written by `kite onboard`"));
+        }
+        if meta.len() > MAX_PLUGIN_BYTES {
+            return Err(bad(path, format!("{} bytes; a plugin is at most {MAX_PLUGIN_BYTES}", meta.len())));
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        Read::by_ref(&mut file).take(MAX_PLUGIN_BYTES + 1).read_to_end(&mut bytes).map_err(|e| bad(path, format!("cannot read: {e}")))?;
+        drop(file);
+        // Checked before the dynamic loader sees any byte: a truncated, altered,
+        // re-sealed, unsigned or untrusted plugin is refused without running its code.
+        let signer = unseal_signed(path, &bytes)?.signer;
+        let signer_label = signer.and_then(|k| policy.store.label(&k).map(str::to_string));
+        match (signer, &signer_label) {
+            (_, Some(_)) => {}
+            (None, None) if policy.allow_unsigned => {
+                eprintln!("WARNING: {}: an UNSIGNED plugin is loaded because unsigned plugins are allowed (--allow-unsigned); its code runs inside kite", path.display());
+            }
+            (Some(k), None) if policy.allow_unsigned => {
+                eprintln!(
+                    "WARNING: {}: a plugin signed by the UNTRUSTED key {} is loaded because --allow-unsigned was given; its code runs inside kite",
+                    path.display(),
+                    key_hex(&k)
+                );
+            }
+            (None, None) => {
+                return Err(PluginError::Trust(format!(
+                    "{}: the plugin is not signed, so its code is not run; emit it again with this KITE (`kite onboard` signs every plugin), or pass --allow-unsigned for development",
+                    path.display()
+                )))
+            }
+            (Some(k), None) => {
+                let hex = key_hex(&k);
+                return Err(PluginError::Trust(format!(
+                    "{}: signed by key {hex}, which is not in the trust store ({}), so its code is not run. If you trust whoever built it: `kite plugin trust add {hex} --label NAME` (or `kite plugin trust add {}`)",
+                    path.display(),
+                    policy.store.path.display(),
+                    path.display()
+                )));
+            }
+        }
+        let verify_seconds = t0.elapsed().as_secs_f64();
+        between();
+        let private = tempfile::Builder::new()
+            .prefix("kite-plugin-")
+            .tempdir()
+            .map_err(|e| bad(path, format!("cannot create a private directory to load it from: {e}")))?;
+        let copy = private.path().join(path.file_name().unwrap_or(std::ffi::OsStr::new("plugin.so")));
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            let mut f = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(0o500)
+                .open(&copy)
+                .map_err(|e| bad(&copy, format!("cannot write the private copy: {e}")))?;
+            f.write_all(&bytes).map_err(|e| bad(&copy, format!("cannot write the private copy: {e}")))?;
+        }
         drop(bytes);
-        // SAFETY: loading a library runs its initialisers; the file passed the
-        // checksum written by `kite onboard`, so it is the library it emitted.
-        let lib = unsafe { libloading::Library::new(path) }.map_err(|e| bad(path, format!("cannot be loaded as a shared library: {e}")))?;
+        // SAFETY: loading a library runs its initialisers; these are the bytes
+        // that passed the checksum and a trusted key's signature (or an explicit
+        // --allow-unsigned), in a private copy nobody else can replace.
+        let lib = unsafe { libloading::Library::new(&copy) }.map_err(|e| {
+            bad(path, format!("cannot be loaded as a shared library: {e} (loaded from a private copy in {}; if that file system is mounted noexec, set TMPDIR to one that is not)", private.path().display()))
+        })?;
         // SAFETY: the symbol's type is the ABI's entry function; checked by name only,
         // so the table's header is verified before any other field is read.
         let entry: EntryFn =
@@ -79,7 +166,18 @@ impl Plugin {
             return Err(bad(path, format!("the plugin refused to open ({}): {msg}", status_name(st))));
         }
         // From here on, a failure must close the handle: build the Plugin first.
-        let mut p = Plugin { api, handle, info: KitePluginInfo::default(), meta: None, path: path.to_path_buf(), _lib: lib };
+        let mut p = Plugin {
+            api,
+            handle,
+            info: KitePluginInfo::default(),
+            meta: None,
+            path: path.to_path_buf(),
+            signer,
+            signer_label,
+            verify_seconds,
+            _lib: lib,
+            _private: private,
+        };
         let mut info = KitePluginInfo { struct_size: std::mem::size_of::<KitePluginInfo>() as u32, ..Default::default() };
         // SAFETY: ABI call with a valid out pointer sized by struct_size.
         p.check(unsafe { (t.info)(handle, &mut info) }, "info")?;

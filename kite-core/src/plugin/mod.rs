@@ -4,7 +4,8 @@
 //! ([`loader`]) and refuses wrong, foreign or damaged files.
 //!
 //! - [`abi`]: the C ABI (tables, status codes).
-//! - [`bundle`]: the file layout (library + payload + checksummed trailer).
+//! - [`bundle`]: the file layout (library + payload + signed, checksummed trailer).
+//! - [`trust`]: plugin signatures, this machine's signing key and the trust store.
 //! - [`runtime`]: the decoder at run time (the same code in-process and inside a plugin).
 //! - [`loader`]: the runtime's loader.
 //! - [`emit`]: writing a plugin file.
@@ -14,9 +15,14 @@ pub mod bundle;
 pub mod emit;
 pub mod loader;
 pub mod runtime;
+pub mod trust;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PluginError {
     #[error("{0}")]
     Invalid(String),
+    /// A plugin that is unsigned, signed by a key not in the trust store, or a
+    /// signing key or trust store that cannot be used (names the file or key).
+    #[error("{0}")]
+    Trust(String),
 }

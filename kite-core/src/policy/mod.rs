@@ -91,6 +91,9 @@ pub enum PolicyError {
     /// A checkpoint that cannot be written, read, or is incompatible.
     #[error("{0}")]
     Checkpoint(String),
+    /// Another process trains into the output directory now.
+    #[error(transparent)]
+    Locked(#[from] crate::io::LockError),
 }
 
 impl PolicyMeta {

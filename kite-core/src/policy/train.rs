@@ -240,6 +240,8 @@ pub(crate) fn run(
         .init();
     let mut ema = Ema::new(&model, t.ema.clone());
     std::fs::create_dir_all(out_dir).map_err(|e| ck(out_dir, format!("cannot create: {e}")))?;
+    // Held to the end: a second training into this directory is refused, not interleaved.
+    let _lock = crate::io::DirLock::acquire(out_dir)?;
     let metrics_path = out_dir.join(METRICS_FILE);
     let mut first = 0u64;
     let mut resumed_from = None;

@@ -307,6 +307,8 @@ pub struct RunArgs {
     pub decoder_iterations: usize,
     /// The press after the decoder ([`super::press`]).
     pub press: PressSettings,
+    /// Which plugins may be loaded ([`crate::plugin::trust`]).
+    pub trust: crate::plugin::trust::TrustPolicy,
 }
 
 /// What the press stage of `kite run` needs: the driven body and its template
@@ -349,7 +351,7 @@ pub fn run_command(args: &RunArgs, progress: &mut dyn FnMut(&EpisodeSummary)) ->
     if args.episodes == 0 {
         return Err(RuntimeError::Config("--episodes 0: expected at least one episode".into()));
     }
-    let plugin = Plugin::load(&args.plugin)?;
+    let plugin = Plugin::load(&args.plugin, &args.trust)?;
     let task = match &args.task {
         Some(p) => Some(Task::load(p).map_err(|e| RuntimeError::Config(e.to_string()))?),
         None => None,

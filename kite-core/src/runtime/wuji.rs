@@ -362,7 +362,7 @@ pub fn body_limits(body: &Embodiment) -> BodyLimits {
 }
 
 /// The physical Wuji hand (through its safety layer) as a runtime [`Backend`].
-pub struct WujiBackend<T: Transport> {
+pub struct WujiBackend<T: Transport + 'static> {
     hand: HandBackend<T>,
     layout: ConfigLayout,
     body_name: String,
@@ -390,11 +390,12 @@ fn stopped_msg(r: &StopReason) -> String {
         StopReason::CriticalError { .. } => "the hand is disabled",
         StopReason::Disconnected { .. } => "a disable was attempted; otherwise the hand keeps its last safe target",
         StopReason::Stopped => "the hand is disabled",
+        StopReason::Watchdog { .. } => "the hand is disabled",
     };
     format!("Wuji hand stopped: {r}; {state} and refuses further commands")
 }
 
-impl<T: Transport> WujiBackend<T> {
+impl<T: Transport + 'static> WujiBackend<T> {
     /// Starts the cloud source (a missing camera fails here, before the hand is
     /// touched), then the hand's safety layer on `transport` (connect, limits =
     /// factory ∩ `body`'s, hold, enable), and maps the joints by name.
@@ -451,8 +452,8 @@ impl<T: Transport> WujiBackend<T> {
     }
 
     /// Why the hand stopped, once it has (fault or [`Self::shutdown`]).
-    pub fn fault(&self) -> Option<&StopReason> {
-        self.fault.as_ref().or(self.hand.stopped())
+    pub fn fault(&self) -> Option<StopReason> {
+        self.fault.clone().or_else(|| self.hand.stopped())
     }
     pub fn stats(&self) -> WujiStats {
         self.stats
@@ -485,7 +486,7 @@ impl<T: Transport> WujiBackend<T> {
             Err(kite_wuji::BackendError::Stopped(r)) => return Err(self.stopped(r)),
             Err(e) => return Err(sim_err(format!("reading the Wuji hand's joints: {e}"))),
         };
-        if let Some(r) = self.hand.stopped().cloned() {
+        if let Some(r) = self.hand.stopped() {
             return Err(self.stopped(r));
         }
         self.q[..self.base_q.len()].copy_from_slice(&self.base_q);
@@ -515,7 +516,7 @@ impl<T: Transport> WujiBackend<T> {
     }
 }
 
-impl<T: Transport> Backend for WujiBackend<T> {
+impl<T: Transport + 'static> Backend for WujiBackend<T> {
     fn layout(&self) -> &ConfigLayout {
         &self.layout
     }
@@ -527,7 +528,7 @@ impl<T: Transport> Backend for WujiBackend<T> {
     /// The seed is not used (the object is placed by hand); with `home_on_reset`
     /// the hand is driven to its home pose at the velocity limit first.
     fn reset(&mut self, _seed: u64) -> crate::sim::Result<()> {
-        if let Some(r) = self.fault().cloned() {
+        if let Some(r) = self.fault() {
             return Err(sim_err(stopped_msg(&r)));
         }
         if self.cfg.home_on_reset {

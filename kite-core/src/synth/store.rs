@@ -42,6 +42,12 @@ pub enum SynthError {
     Invalid(String),
     #[error("{}: {message}", path.display())]
     Io { path: PathBuf, message: String },
+    /// Another process writes into the output directory now.
+    #[error(transparent)]
+    Locked(#[from] crate::io::LockError),
+    /// The output directory holds a finished dataset and [`SynthOptions::force`] is off.
+    #[error("{}: holds a dataset already ({dataset}); pass --force to replace it, or choose another output directory", dir.display())]
+    Exists { dir: PathBuf, dataset: String },
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> SynthError {
@@ -86,6 +92,8 @@ pub struct SynthOptions {
     pub seed: u64,
     pub shard_size: usize,
     pub out_dir: PathBuf,
+    /// Replace a dataset already in `out_dir` (refused with [`SynthError::Exists`] otherwise).
+    pub force: bool,
 }
 
 /// One shard in memory.
@@ -388,6 +396,15 @@ pub fn synthesize(body: &Embodiment, template: &Template, opts: &SynthOptions, p
         return Err(io_err(dir, "the output path exists and is a file, not a directory"));
     }
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, format!("cannot create the output directory: {e}")))?;
+    // Held to the end: a second writer into this directory is refused, not interleaved.
+    let _lock = crate::io::DirLock::acquire(dir)?;
+    if !opts.force && dir.join(MANIFEST).exists() {
+        let dataset = match std::fs::read(dir.join(MANIFEST)).ok().and_then(|b| serde_json::from_slice::<Manifest>(&b).ok()) {
+            Some(m) => format!("{} pairs of `{}`", m.n, m.body),
+            None => format!("an unreadable {MANIFEST}"),
+        };
+        return Err(SynthError::Exists { dir: dir.clone(), dataset });
+    }
     for p in crate::io::remove_stale_temps(dir) {
         tracing::warn!("removed {}, left by an interrupted run whose process no longer runs", p.display());
     }

@@ -6,13 +6,20 @@
 //!   body limits, and each step is limited to `max_velocity_rad_s * dt`;
 //! * NaN/inf or wrong-length commands are rejected and the last safe target is held;
 //! * a watchdog: a command arriving later than `watchdog_timeout` after the
-//!   previous one is dropped and the position held;
+//!   previous one is dropped and the position held; and a watchdog **thread**,
+//!   independent of the control loop, acts when no command arrives at all:
+//!   after `watchdog_timeout` of silence it re-sends the hold, after a further
+//!   `watchdog_disable_after` it disables every joint and stops the backend
+//!   ([`StopReason::Watchdog`]), so a runtime that hangs or dies never leaves
+//!   the hand enabled;
 //! * error bits from the feedback (or SDO 0x3F on old firmware) are decoded:
 //!   critical bits disable the hand, others are reported as warnings;
 //! * a periodic non-blocking SDO probe (input voltage) detects a silent
 //!   disconnect; a disconnect disables (best effort) and stops the backend.
 
 use std::fmt;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, Weak};
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
@@ -43,6 +50,11 @@ pub const DEFAULT_MAX_VELOCITY_RAD_S: f64 = 2.0;
 pub const WATCHDOG_PERIODS: f64 = 5.0;
 /// ...but never sooner than this.
 pub const MIN_WATCHDOG_TIMEOUT: Duration = Duration::from_millis(10);
+/// After the watchdog's hold, this much more silence disables the joints
+/// (the target: disabled within 100 ms of the deadline).
+pub const DEFAULT_WATCHDOG_DISABLE_AFTER: Duration = Duration::from_millis(50);
+/// The watchdog thread looks at the time since the last command this often (at most).
+pub const WATCHDOG_TICK: Duration = Duration::from_millis(2);
 /// Default period of the disconnect probe (SDO read of the input voltage).
 pub const DEFAULT_PROBE_INTERVAL: Duration = Duration::from_millis(200);
 /// How long `read_state` waits for a feedback frame.
@@ -61,6 +73,8 @@ pub struct BackendConfig {
     pub max_velocity_rad_s: f64,
     /// `None`: `max(WATCHDOG_PERIODS / rate_hz, MIN_WATCHDOG_TIMEOUT)`.
     pub watchdog_timeout: Option<Duration>,
+    /// Silence after the watchdog's hold before it disables the joints.
+    pub watchdog_disable_after: Duration,
     pub probe_interval: Duration,
     pub feedback_timeout: Duration,
 }
@@ -72,6 +86,7 @@ impl Default for BackendConfig {
             rate_hz: DEFAULT_RATE_HZ,
             max_velocity_rad_s: DEFAULT_MAX_VELOCITY_RAD_S,
             watchdog_timeout: None,
+            watchdog_disable_after: DEFAULT_WATCHDOG_DISABLE_AFTER,
             probe_interval: DEFAULT_PROBE_INTERVAL,
             feedback_timeout: DEFAULT_FEEDBACK_TIMEOUT,
         }
@@ -113,6 +128,7 @@ impl fmt::Display for StopReason {
             ),
             StopReason::Disconnected { detail } => write!(f, "device disconnected ({detail})"),
             StopReason::Stopped => f.write_str("stopped by the runtime"),
+            StopReason::Watchdog { silent_ms } => write!(f, "no command for {silent_ms} ms: the watchdog disabled the joints"),
         }
     }
 }
@@ -168,14 +184,90 @@ pub struct HomeReport {
     pub last_outcome: SafetyOutcome,
 }
 
-/// The safety layer between a runtime and the hand.
-pub struct HandBackend<T: Transport> {
+/// What the control loop and the watchdog thread share (behind one mutex).
+struct Shared<T: Transport> {
     hand: Hand<T>,
+    stopped: Option<StopReason>,
+    last_command_at: Instant,
+    /// The last safe target: what a hold re-sends.
+    hold_rad: [f64; JOINT_COUNT],
+    /// The watchdog has sent its hold for the current silence.
+    watchdog_holding: bool,
+    /// When the watchdog disabled the joints.
+    watchdog_disabled_at: Option<Instant>,
+    /// The SDO settings to restore after the fail-safe's short-timeout disable.
+    sdo: crate::sdo::SdoConfig,
+}
+
+impl<T: Transport> Shared<T> {
+    fn fail_safe(&mut self, reason: StopReason) -> SafetyOutcome {
+        if self.stopped.is_none() {
+            let mut c = self.hand.link().config();
+            c.timeout = c.timeout.min(FAIL_SAFE_DISABLE_TIMEOUT);
+            self.hand.link_mut().set_config(c);
+            // Best effort; on a disconnect this fails, and the device keeps its last (safe) target.
+            let _ = self.hand.disable();
+            self.hand.link_mut().set_config(self.sdo);
+            self.stopped = Some(reason);
+        }
+        SafetyOutcome::Stopped(self.stopped.clone().expect("set above"))
+    }
+
+    fn send_hold(&mut self) -> Option<StopReason> {
+        let q = self.hold_rad;
+        self.hand.send_targets_rad(&q).err().map(|e| StopReason::Disconnected { detail: e.to_string() })
+    }
+}
+
+fn lock<T: Transport>(m: &Mutex<Shared<T>>) -> MutexGuard<'_, Shared<T>> {
+    // A panic while holding the lock leaves plain data; keep using it (the fail-safe must still run).
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The watchdog thread: holds after `deadline` without a command, disables
+/// after `deadline + disable_after`; ends with the backend.
+fn watchdog_loop<T: Transport>(shared: Weak<Mutex<Shared<T>>>, quit: Arc<AtomicBool>, deadline: Duration, disable_after: Duration) {
+    let tick = (deadline / 4).clamp(Duration::from_micros(500), WATCHDOG_TICK);
+    while !quit.load(Ordering::Relaxed) {
+        std::thread::sleep(tick);
+        let Some(shared) = shared.upgrade() else { return };
+        let mut s = lock(&shared);
+        if s.stopped.is_some() {
+            return;
+        }
+        let silent = s.last_command_at.elapsed();
+        if silent > deadline + disable_after {
+            s.fail_safe(StopReason::Watchdog { silent_ms: silent.as_millis() as u64 });
+            s.watchdog_disabled_at = Some(Instant::now());
+            return;
+        }
+        if silent > deadline && !s.watchdog_holding {
+            s.watchdog_holding = true;
+            if let Some(r) = s.send_hold() {
+                s.fail_safe(r);
+                return;
+            }
+        }
+    }
+}
+
+/// The driver inside a [`HandBackend`], borrowed (see [`HandBackend::hand`]).
+pub struct HandRef<'a, T: Transport>(MutexGuard<'a, Shared<T>>);
+
+impl<T: Transport> std::ops::Deref for HandRef<'_, T> {
+    type Target = Hand<T>;
+    fn deref(&self) -> &Hand<T> {
+        &self.0.hand
+    }
+}
+
+/// The safety layer between a runtime and the hand.
+pub struct HandBackend<T: Transport + 'static> {
+    shared: Arc<Mutex<Shared<T>>>,
+    watchdog: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
     cfg: BackendConfig,
     filter: SafetyFilter,
     joint_names: Vec<String>,
-    stopped: Option<StopReason>,
-    last_command_at: Instant,
     last_probe_at: Instant,
     probe_pending_since: Option<Instant>,
     last_voltage_v: Option<f32>,
@@ -183,7 +275,7 @@ pub struct HandBackend<T: Transport> {
     warning_joints: u32,
 }
 
-impl<T: Transport> HandBackend<T> {
+impl<T: Transport + 'static> HandBackend<T> {
     /// Connect, initialise, intersect the factory limits with `body` (joint
     /// names + [lower, upper] rad from the body's URDF/YAML), read the current
     /// position, hold it, then enable. The CLI calls this for every
@@ -195,6 +287,13 @@ impl<T: Transport> HandBackend<T> {
         if !(cfg.max_velocity_rad_s.is_finite() && cfg.max_velocity_rad_s > 0.0) {
             return Err(BackendError::Config(format!("max_velocity_rad_s must be positive, got {}", cfg.max_velocity_rad_s)));
         }
+        if cfg.watchdog().is_zero() || cfg.watchdog() > Duration::from_secs(10) || cfg.watchdog_disable_after > Duration::from_secs(10) {
+            return Err(BackendError::Config(format!(
+                "the watchdog's deadline ({} ms) must lie in (0, 10 s] and its disable delay ({} ms) in [0, 10 s]",
+                cfg.watchdog().as_millis(),
+                cfg.watchdog_disable_after.as_millis()
+            )));
+        }
         let mut hand = Hand::connect(transport, cfg.hand)?;
         let side = hand.info().handedness;
         let limits = intersect_limits(hand.factory_limits(), body, side)?;
@@ -205,13 +304,28 @@ impl<T: Transport> HandBackend<T> {
         hand.enable()?;
         hand.send_targets_rad(&hold)?;
         let now = Instant::now();
-        Ok(HandBackend {
+        let shared = Arc::new(Mutex::new(Shared {
             hand,
+            stopped: None,
+            last_command_at: now,
+            hold_rad: hold,
+            watchdog_holding: false,
+            watchdog_disabled_at: None,
+            sdo: cfg.hand.sdo,
+        }));
+        let quit = Arc::new(AtomicBool::new(false));
+        let (weak, q) = (Arc::downgrade(&shared), quit.clone());
+        let (deadline, disable_after) = (cfg.watchdog(), cfg.watchdog_disable_after);
+        let thread = std::thread::Builder::new()
+            .name("kite-wuji-watchdog".into())
+            .spawn(move || watchdog_loop(weak, q, deadline, disable_after))
+            .map_err(|e| BackendError::Config(format!("cannot start the watchdog thread: {e}")))?;
+        Ok(HandBackend {
+            shared,
+            watchdog: Some((quit, thread)),
             cfg,
             filter,
             joint_names: JointId::all().map(|j| j.urdf_name(side)).collect(),
-            stopped: None,
-            last_command_at: now,
             last_probe_at: now,
             probe_pending_since: None,
             last_voltage_v: None,
@@ -226,8 +340,8 @@ impl<T: Transport> HandBackend<T> {
         self.filter.limits()
     }
     /// Factory-calibrated limits read from the device, rad.
-    pub fn factory_limits(&self) -> &[JointLimit; JOINT_COUNT] {
-        self.hand.factory_limits()
+    pub fn factory_limits(&self) -> [JointLimit; JOINT_COUNT] {
+        *lock(&self.shared).hand.factory_limits()
     }
     /// URDF names of the joints in flat order.
     pub fn joint_names(&self) -> &[String] {
@@ -240,25 +354,21 @@ impl<T: Transport> HandBackend<T> {
     pub fn last_target_rad(&self) -> &[f64; JOINT_COUNT] {
         self.filter.last_safe_rad()
     }
-    /// `Some` once the backend has stopped (fault or `stop`).
-    pub fn stopped(&self) -> Option<&StopReason> {
-        self.stopped.as_ref()
+    /// `Some` once the backend has stopped (fault, watchdog or `stop`).
+    pub fn stopped(&self) -> Option<StopReason> {
+        lock(&self.shared).stopped.clone()
     }
-    pub fn hand(&self) -> &Hand<T> {
-        &self.hand
+    /// The driver (borrowed: the watchdog thread waits while this is held).
+    pub fn hand(&self) -> HandRef<'_, T> {
+        HandRef(lock(&self.shared))
     }
-
-    fn fail_safe(&mut self, reason: StopReason) -> SafetyOutcome {
-        if self.stopped.is_none() {
-            let mut c = self.hand.link().config();
-            c.timeout = c.timeout.min(FAIL_SAFE_DISABLE_TIMEOUT);
-            self.hand.link_mut().set_config(c);
-            // Best effort; on a disconnect this fails, and the device keeps its last (safe) target.
-            let _ = self.hand.disable();
-            self.hand.link_mut().set_config(self.cfg.hand.sdo);
-            self.stopped = Some(reason);
-        }
-        SafetyOutcome::Stopped(self.stopped.clone().expect("set above"))
+    /// When the watchdog disabled the joints (None: it has not).
+    pub fn watchdog_disabled_at(&self) -> Option<Instant> {
+        lock(&self.shared).watchdog_disabled_at
+    }
+    /// When the last command (or hold) arrived: the watchdog counts its silence from here.
+    pub fn last_command_at(&self) -> Instant {
+        lock(&self.shared).last_command_at
     }
 
     /// Check error codes; returns a stop reason for a critical bit.
@@ -278,11 +388,11 @@ impl<T: Transport> HandBackend<T> {
     }
 
     /// Process incoming frames, error bits and the disconnect probe.
-    fn service(&mut self) -> Option<StopReason> {
-        if !self.hand.link().is_connected() {
+    fn service(&mut self, g: &mut Shared<T>) -> Option<StopReason> {
+        if !g.hand.link().is_connected() {
             return Some(StopReason::Disconnected { detail: "transport reported disconnect".into() });
         }
-        let msgs = match self.hand.link_mut().drain_sdo() {
+        let msgs = match g.hand.link_mut().drain_sdo() {
             Ok(m) => m,
             Err(e) => return Some(StopReason::Disconnected { detail: e.to_string() }),
         };
@@ -297,7 +407,7 @@ impl<T: Transport> HandBackend<T> {
                 }
             }
         }
-        if let Ok(Some(f)) = self.hand.poll_feedback(Duration::ZERO) {
+        if let Ok(Some(f)) = g.hand.poll_feedback(Duration::ZERO) {
             if let Some(codes) = f.error_codes {
                 if let Some(r) = self.check_error_codes(&codes) {
                     return Some(r);
@@ -319,11 +429,11 @@ impl<T: Transport> HandBackend<T> {
         } else if now.duration_since(self.last_probe_at) >= self.cfg.probe_interval {
             self.last_probe_at = now;
             let mut req = vec![SdoMessage::ReadRequest { object: hand_od::INPUT_VOLTAGE_V.id }];
-            if !self.hand.info().features.exception_detect {
+            if !g.hand.info().features.exception_detect {
                 // Old firmware: no error codes in the feedback, poll them.
                 req.extend(JointId::all().map(|j| SdoMessage::ReadRequest { object: joint_od::ERROR_CODE.at(j) }));
             }
-            if let Err(e) = self.hand.link_mut().send_sdo_nowait(&req) {
+            if let Err(e) = g.hand.link_mut().send_sdo_nowait(&req) {
                 return Some(StopReason::Disconnected { detail: e.to_string() });
             }
             self.probe_pending_since = Some(now);
@@ -331,40 +441,39 @@ impl<T: Transport> HandBackend<T> {
         None
     }
 
-    fn send_hold(&mut self) -> Option<StopReason> {
-        let q = *self.filter.last_safe_rad();
-        self.hand.send_targets_rad(&q).err().map(|e| StopReason::Disconnected { detail: e.to_string() })
-    }
-
     /// Send one joint target (URDF order and names of [`HandBackend::joint_names`], rad)
     /// through the safety layer. Never panics; see [`SafetyOutcome`] for what happened.
     pub fn command(&mut self, q_target_rad: &[f64]) -> SafetyOutcome {
-        if let Some(r) = &self.stopped {
+        let shared = self.shared.clone();
+        let mut g = lock(&shared);
+        if let Some(r) = &g.stopped {
             return SafetyOutcome::Stopped(r.clone());
         }
-        if let Some(r) = self.service() {
-            return self.fail_safe(r);
+        if let Some(r) = self.service(&mut g) {
+            return g.fail_safe(r);
         }
         let now = Instant::now();
-        let gap = now.duration_since(self.last_command_at);
-        self.last_command_at = now;
+        let gap = now.duration_since(g.last_command_at);
+        g.last_command_at = now;
+        g.watchdog_holding = false;
         let watchdog = self.cfg.watchdog();
         if gap > watchdog {
-            if let Some(r) = self.send_hold() {
-                return self.fail_safe(r);
+            if let Some(r) = g.send_hold() {
+                return g.fail_safe(r);
             }
             return SafetyOutcome::Held(HoldReason::MissedDeadline { late_by_us: (gap - watchdog).as_micros() as u64 });
         }
         match self.filter.filter(q_target_rad, gap.as_secs_f64()) {
             Filtered::Target { q_rad, clamped_joints, rate_limited_joints } => {
-                if let Err(e) = self.hand.send_targets_rad(&q_rad) {
-                    return self.fail_safe(StopReason::Disconnected { detail: e.to_string() });
+                if let Err(e) = g.hand.send_targets_rad(&q_rad) {
+                    return g.fail_safe(StopReason::Disconnected { detail: e.to_string() });
                 }
+                g.hold_rad = q_rad;
                 SafetyOutcome::Applied { clamped_joints, rate_limited_joints, warning_joints: self.warning_joints }
             }
             Filtered::Hold(reason) => {
-                if let Some(r) = self.send_hold() {
-                    return self.fail_safe(r);
+                if let Some(r) = g.send_hold() {
+                    return g.fail_safe(r);
                 }
                 SafetyOutcome::Held(reason)
             }
@@ -373,45 +482,50 @@ impl<T: Transport> HandBackend<T> {
 
     /// Re-send the last safe target (and reset the watchdog).
     pub fn hold(&mut self) -> SafetyOutcome {
-        if let Some(r) = &self.stopped {
+        let shared = self.shared.clone();
+        let mut g = lock(&shared);
+        if let Some(r) = &g.stopped {
             return SafetyOutcome::Stopped(r.clone());
         }
-        if let Some(r) = self.service() {
-            return self.fail_safe(r);
+        if let Some(r) = self.service(&mut g) {
+            return g.fail_safe(r);
         }
-        self.last_command_at = Instant::now();
-        if let Some(r) = self.send_hold() {
-            return self.fail_safe(r);
+        g.last_command_at = Instant::now();
+        g.watchdog_holding = false;
+        if let Some(r) = g.send_hold() {
+            return g.fail_safe(r);
         }
         SafetyOutcome::Held(HoldReason::Requested)
     }
 
     /// Newest measured state (waits up to `feedback_timeout` for a fresh frame).
     pub fn read_state(&mut self) -> Result<HandState, BackendError> {
-        if let Some(r) = &self.stopped {
+        let shared = self.shared.clone();
+        let mut g = lock(&shared);
+        if let Some(r) = &g.stopped {
             if matches!(r, StopReason::Disconnected { .. }) {
                 return Err(BackendError::Stopped(r.clone()));
             }
         }
-        if self.stopped.is_none() {
-            if let Some(r) = self.service() {
-                self.fail_safe(r.clone());
+        if g.stopped.is_none() {
+            if let Some(r) = self.service(&mut g) {
+                g.fail_safe(r.clone());
                 return Err(BackendError::Stopped(r));
             }
         }
-        self.hand.request_feedback()?;
-        let before = self.hand.latest_feedback().map(|f| f.received_at);
+        g.hand.request_feedback()?;
+        let before = g.hand.latest_feedback().map(|f| f.received_at);
         let deadline = Instant::now() + self.cfg.feedback_timeout;
         loop {
-            let f = self.hand.poll_feedback(deadline.saturating_duration_since(Instant::now()))?.map(|f| f.received_at);
+            let f = g.hand.poll_feedback(deadline.saturating_duration_since(Instant::now()))?.map(|f| f.received_at);
             if f.is_some() && f != before || Instant::now() >= deadline {
                 break;
             }
         }
-        let f: Feedback = match self.hand.latest_feedback() {
+        let f: Feedback = match g.hand.latest_feedback() {
             Some(f) => f.clone(),
             None => {
-                let q = self.hand.read_positions_sdo()?;
+                let q = g.hand.read_positions_sdo()?;
                 Feedback { positions_rad: q, efforts: None, error_codes: None, received_at: Instant::now() }
             }
         };
@@ -423,7 +537,7 @@ impl<T: Transport> HandBackend<T> {
         }
         if let Some(codes) = f.error_codes {
             if let Some(r) = self.check_error_codes(&codes) {
-                self.fail_safe(r);
+                g.fail_safe(r);
             }
         }
         Ok(HandState {
@@ -438,30 +552,31 @@ impl<T: Transport> HandBackend<T> {
     /// Firmware, temperatures, voltage and decoded per-joint errors (blocking
     /// SDO reads; for `kite hand status`, not for the control loop).
     pub fn status(&mut self) -> Result<HandStatus, BackendError> {
-        let reachable = !matches!(self.stopped, Some(StopReason::Disconnected { .. }));
+        let mut g = lock(&self.shared);
+        let reachable = !matches!(g.stopped, Some(StopReason::Disconnected { .. }));
         let (mut v, mut t, mut jt, mut codes) = (self.last_voltage_v, None, None, self.last_error_codes);
         if reachable {
-            v = Some(self.hand.read_input_voltage_v()?);
-            t = Some(self.hand.read_hand_temperature_c()?);
-            jt = Some(self.hand.read_joint_temperatures_c()?);
-            codes = self.hand.read_error_codes_sdo()?;
+            v = Some(g.hand.read_input_voltage_v()?);
+            t = Some(g.hand.read_hand_temperature_c()?);
+            jt = Some(g.hand.read_joint_temperatures_c()?);
+            codes = g.hand.read_error_codes_sdo()?;
         }
-        let side = self.hand.info().handedness;
+        let side = g.hand.info().handedness;
         let joint_errors = JointId::all()
             .filter(|j| codes[j.flat()] != 0)
             .map(|j| JointErrorReport { joint: j, urdf_name: j.urdf_name(side), code: codes[j.flat()], bits: decode_error_code(codes[j.flat()]) })
             .collect();
         Ok(HandStatus {
-            info: self.hand.info().clone(),
-            stopped: self.stopped.clone(),
-            enabled: self.hand.is_enabled(),
+            info: g.hand.info().clone(),
+            stopped: g.stopped.clone(),
+            enabled: g.hand.is_enabled(),
             input_voltage_v: v,
             hand_temperature_c: t,
             joint_temperatures_c: jt,
             joint_errors,
             warning_joints: self.warning_joints,
-            link: self.hand.link_stats(),
-            effort_limit_a: self.hand.info().effort_limit_a,
+            link: g.hand.link_stats(),
+            effort_limit_a: g.hand.info().effort_limit_a,
         })
     }
 
@@ -511,12 +626,23 @@ impl<T: Transport> HandBackend<T> {
     /// Disable the joints, restore the default control mode, stop the PDO
     /// stream. Further commands return `Stopped(Stopped)`.
     pub fn stop(&mut self) -> Result<(), BackendError> {
-        if self.stopped.is_some() {
+        let mut g = lock(&self.shared);
+        if g.stopped.is_some() {
             return Ok(());
         }
-        self.stopped = Some(StopReason::Stopped);
-        self.hand.shutdown()?;
+        g.stopped = Some(StopReason::Stopped);
+        g.hand.shutdown()?;
         Ok(())
+    }
+}
+
+impl<T: Transport + 'static> Drop for HandBackend<T> {
+    /// Ends the watchdog thread; the driver then disables the joints as it drops.
+    fn drop(&mut self) {
+        if let Some((quit, thread)) = self.watchdog.take() {
+            quit.store(true, Ordering::Relaxed);
+            let _ = thread.join();
+        }
     }
 }
 
@@ -558,6 +684,10 @@ pub struct TimingReport {
     pub stopped: usize,
     pub feedback_frames: u64,
     pub malformed_frames: u64,
+    /// Why the backend stopped during the run (an injected fault, the watchdog), if it did.
+    pub stop_reason: Option<StopReason>,
+    /// With a stall: how long after the watchdog's deadline the joints were disabled, ms.
+    pub watchdog_disable_after_deadline_ms: Option<f64>,
 }
 
 impl fmt::Display for TimingReport {
@@ -569,7 +699,14 @@ impl fmt::Display for TimingReport {
             f,
             "outcomes: {} applied, {} held, {} stopped; {} feedback frames, {} malformed",
             self.applied, self.held, self.stopped, self.feedback_frames, self.malformed_frames
-        )
+        )?;
+        if let Some(r) = &self.stop_reason {
+            write!(f, "\nstopped: {r}")?;
+        }
+        if let Some(ms) = self.watchdog_disable_after_deadline_ms {
+            write!(f, "\nwatchdog: joints disabled {ms:.1} ms after the deadline")?;
+        }
+        Ok(())
     }
 }
 
@@ -602,7 +739,20 @@ pub fn wait_until(t: Instant) {
 /// tick, then stop. `kite hand bench` calls this (with `UsbTransport` or
 /// `FakeTransport`). The rate must lie in [`MIN_RATE_HZ`, `MAX_RATE_HZ`] and
 /// the duration in (0, [`MAX_BENCH_DURATION`]]; both are checked before the hand is touched.
-pub fn control_loop_timing<T: Transport>(transport: T, body: &BodyLimits, rate_hz: f64, duration: Duration) -> Result<TimingReport, BackendError> {
+pub fn control_loop_timing<T: Transport + 'static>(transport: T, body: &BodyLimits, rate_hz: f64, duration: Duration) -> Result<TimingReport, BackendError> {
+    control_loop_timing_with(transport, body, rate_hz, duration, None)
+}
+
+/// [`control_loop_timing`], the loop stalling (no more commands) after
+/// `stall_after`: the watchdog thread then holds and disables the hand, and the
+/// report gives how long after the deadline it did (`kite hand bench --fault late@T`).
+pub fn control_loop_timing_with<T: Transport + 'static>(
+    transport: T,
+    body: &BodyLimits,
+    rate_hz: f64,
+    duration: Duration,
+    stall_after: Option<Duration>,
+) -> Result<TimingReport, BackendError> {
     if duration.is_zero() || duration > MAX_BENCH_DURATION {
         return Err(BackendError::Config(format!(
             "the benchmark's duration must lie in (0, {}] s, got {} s",
@@ -624,6 +774,11 @@ pub fn control_loop_timing<T: Transport>(transport: T, body: &BodyLimits, rate_h
     let mut q = [0.0; JOINT_COUNT];
     for k in 0..ticks_wanted {
         let scheduled = t0 + period * k as u32;
+        if stall_after.is_some_and(|s| scheduled >= t0 + s) {
+            // The runtime hangs: nothing more is sent; only the watchdog thread acts.
+            wait_until(t0 + duration);
+            break;
+        }
         wait_until(scheduled);
         let woke = Instant::now();
         jitter.push(woke.duration_since(scheduled).as_secs_f64() * 1e6);
@@ -645,11 +800,14 @@ pub fn control_loop_timing<T: Transport>(transport: T, body: &BodyLimits, rate_h
         }
     }
     let stats1 = backend.hand().link_stats();
+    let stop_reason = backend.stopped();
+    let watchdog_disable_after_deadline_ms =
+        backend.watchdog_disabled_at().map(|t| 1e3 * t.saturating_duration_since(backend.last_command_at() + backend.config().watchdog()).as_secs_f64());
     backend.stop()?;
     Ok(TimingReport {
         rate_hz,
         duration_s: duration.as_secs_f64(),
-        ticks: ticks_wanted,
+        ticks: jitter.len(),
         missed_deadlines: missed,
         jitter: Percentiles::of(&mut jitter),
         command_time: Percentiles::of(&mut cmd_time),
@@ -658,5 +816,7 @@ pub fn control_loop_timing<T: Transport>(transport: T, body: &BodyLimits, rate_h
         stopped,
         feedback_frames: stats1.pdo_frames_received - stats0.pdo_frames_received,
         malformed_frames: stats1.malformed_frames - stats0.malformed_frames,
+        stop_reason,
+        watchdog_disable_after_deadline_ms,
     })
 }

@@ -112,6 +112,62 @@ pub enum Fault {
     PositionOffset { joint: usize, offset_rad: f64 },
 }
 
+/// What a timed fault does ([`TimedFault`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum TimedFaultKind {
+    /// The cable is pulled ([`Fault::Disconnect`]).
+    Disconnect,
+    /// The device stops answering ([`Fault::NoAnswer`]).
+    Silent,
+    /// Joint `joint` (flat index) reports error bit `bit` (7, transmission slip, is critical).
+    ErrorBit { joint: usize, bit: u8 },
+    /// The host's control loop stops commanding (not a device fault: the caller stalls).
+    Late,
+}
+
+/// A fault at a time after the start, for rehearsing faults without hardware:
+/// `kite hand bench --fake --fault disconnect@2s|silent@1s|error-bit@1.5s|late@1s`.
+/// `error-bit` takes an optional joint and bit: `error-bit@1.5s:3:7`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimedFault {
+    pub at: Duration,
+    pub kind: TimedFaultKind,
+}
+
+/// Default joint and bit of `error-bit@T`: joint 0, bit 7 (transmission slip, critical).
+pub const DEFAULT_ERROR_BIT: (usize, u8) = (0, 7);
+
+impl std::str::FromStr for TimedFault {
+    type Err = String;
+    fn from_str(spec: &str) -> Result<Self, String> {
+        let usage = "expected KIND@TIME with KIND disconnect, silent, error-bit[:JOINT:BIT] or late and TIME seconds like 2s or 0.5 (at most 3600)";
+        let (kind, rest) = spec.split_once('@').ok_or_else(|| format!("fault `{spec}`: {usage}"))?;
+        let (time, extra) = match rest.split_once(':') {
+            Some((t, e)) => (t, Some(e)),
+            None => (rest, None),
+        };
+        let secs: f64 = time.trim_end_matches('s').parse().map_err(|_| format!("fault `{spec}`: time `{time}`; {usage}"))?;
+        if !(secs.is_finite() && (0.0..=3600.0).contains(&secs)) {
+            return Err(format!("fault `{spec}`: time {secs} s; {usage}"));
+        }
+        let kind = match (kind, extra) {
+            ("disconnect", None) => TimedFaultKind::Disconnect,
+            ("silent", None) => TimedFaultKind::Silent,
+            ("late", None) => TimedFaultKind::Late,
+            ("error-bit", None) => TimedFaultKind::ErrorBit { joint: DEFAULT_ERROR_BIT.0, bit: DEFAULT_ERROR_BIT.1 },
+            ("error-bit", Some(e)) => {
+                let (j, b) = e.split_once(':').ok_or_else(|| format!("fault `{spec}`: error-bit takes JOINT:BIT after the time"))?;
+                let joint: usize =
+                    j.parse().ok().filter(|&j| j < JOINT_COUNT).ok_or_else(|| format!("fault `{spec}`: joint `{j}`; expected 0 to {}", JOINT_COUNT - 1))?;
+                let bit: u8 = b.parse().ok().filter(|&b| b < 32).ok_or_else(|| format!("fault `{spec}`: bit `{b}`; expected 0 to 31"))?;
+                TimedFaultKind::ErrorBit { joint, bit }
+            }
+            _ => return Err(format!("fault `{spec}`: {usage}")),
+        };
+        Ok(TimedFault { at: Duration::from_secs_f64(secs), kind })
+    }
+}
+
 /// Counters of the fake.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FakeStats {
@@ -252,6 +308,28 @@ impl FakeHand {
     }
     pub fn clear_faults(&self) {
         lock(&self.inner).faults.clear();
+    }
+    /// Injects the device faults of `faults` at their times after now, from a
+    /// thread of their own ([`TimedFaultKind::Late`] is the caller's to act on; ignored here).
+    pub fn schedule(&self, faults: &[TimedFault]) {
+        let mut faults: Vec<TimedFault> = faults.iter().filter(|f| f.kind != TimedFaultKind::Late).cloned().collect();
+        if faults.is_empty() {
+            return;
+        }
+        faults.sort_by_key(|f| f.at);
+        let me = self.clone();
+        let t0 = Instant::now();
+        std::thread::spawn(move || {
+            for f in faults {
+                std::thread::sleep((t0 + f.at).saturating_duration_since(Instant::now()));
+                match f.kind {
+                    TimedFaultKind::Disconnect => me.inject(Fault::Disconnect),
+                    TimedFaultKind::Silent => me.inject(Fault::NoAnswer),
+                    TimedFaultKind::ErrorBit { joint, bit } => me.set_error_code(joint, 1 << bit),
+                    TimedFaultKind::Late => {}
+                }
+            }
+        });
     }
     /// Set the error code of joint `joint` (flat index); reported in TPDO 0x02 and 0x3F.0.
     pub fn set_error_code(&self, joint: usize, code: u32) {

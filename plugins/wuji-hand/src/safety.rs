@@ -169,6 +169,8 @@ pub enum StopReason {
     Disconnected { detail: String },
     /// `stop()` was called.
     Stopped,
+    /// No command (or hold) arrived for `silent_ms`: the watchdog thread disabled the joints.
+    Watchdog { silent_ms: u64 },
 }
 
 /// What `HandBackend::command` did with one command.

@@ -18,7 +18,7 @@ fn all_joint_values(fake: &FakeHand, o: od::JointObject) -> Vec<u64> {
 }
 
 /// Command the current safe target until the outcome is `Stopped` or `limit` passes.
-fn run_until_stopped<T: kite_wuji::Transport>(b: &mut HandBackend<T>, limit: Duration) -> Option<StopReason> {
+fn run_until_stopped<T: kite_wuji::Transport + 'static>(b: &mut HandBackend<T>, limit: Duration) -> Option<StopReason> {
     let end = Instant::now() + limit;
     while Instant::now() < end {
         let q = *b.last_target_rad();
@@ -33,7 +33,7 @@ fn run_until_stopped<T: kite_wuji::Transport>(b: &mut HandBackend<T>, limit: Dur
 #[test]
 fn init_sequence_configures_the_device_with_all_features() {
     let (fake, b) = start();
-    let info = b.hand().info();
+    let info = b.hand().info().clone();
     assert_eq!(info.hand_firmware.to_string(), "3.2.0-B");
     assert_eq!(info.full_system_firmware, Some(FirmwareVersion::new(1, 2, 0, 0)));
     let f = info.features;
@@ -287,12 +287,57 @@ fn watchdog_holds_when_the_loop_misses_its_deadline() {
     cfg.watchdog_timeout = Some(Duration::from_millis(20));
     let (fake, mut b) = start_with(FakeConfig::default(), cfg);
     let held = *b.last_target_rad();
+    // (fast_config's disable delay is long: this test is about the late command, not the thread.)
     std::thread::sleep(Duration::from_millis(40));
     let out = b.command(&[1.0; JOINT_COUNT]);
     assert!(matches!(out, SafetyOutcome::Held(HoldReason::MissedDeadline { late_by_us }) if late_by_us > 0), "{out:?}");
     assert_eq!(*fake.received_targets_rad().last().unwrap(), held);
     // Back on time: commands apply again (velocity-limited from the held position).
     assert!(matches!(b.command(&[1.0; JOINT_COUNT]), SafetyOutcome::Applied { .. }));
+}
+
+/// The watchdog thread acts on its own when the runtime stops calling: after the
+/// deadline it re-sends the hold, after `watchdog_disable_after` more it disables
+/// every joint, and the backend refuses commands from then on.
+#[test]
+fn the_watchdog_thread_holds_then_disables_the_hand_when_commands_stop() {
+    let mut cfg = fast_config();
+    cfg.watchdog_timeout = Some(Duration::from_millis(50));
+    cfg.watchdog_disable_after = Duration::from_millis(50);
+    let (fake, mut b) = start_with(FakeConfig::default(), cfg);
+    for _ in 0..5 {
+        let q = *b.last_target_rad();
+        assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(fake.enabled_joints().iter().all(|&e| e), "enabled while commanded");
+    let last = b.last_command_at();
+    let sent = fake.received_targets_rad().len();
+    // The runtime goes silent; nobody calls the backend. Watch the device.
+    let disabled_at = loop {
+        if fake.enabled_joints().iter().all(|&e| !e) {
+            break Instant::now();
+        }
+        assert!(last.elapsed() < Duration::from_secs(5), "the watchdog never disabled the joints");
+        std::thread::sleep(Duration::from_micros(500));
+    };
+    let deadline = last + cfg.watchdog();
+    assert!(
+        disabled_at >= deadline + cfg.watchdog_disable_after,
+        "disabled {:?} after the last command, before the deadline plus the delay",
+        disabled_at - last
+    );
+    assert!(fake.received_targets_rad().len() > sent, "the watchdog re-sent the hold before disabling");
+    println!(
+        "watchdog: joints disabled {:.1} ms after the deadline (hold at the deadline, disable {} ms later)",
+        1e3 * (disabled_at - deadline).as_secs_f64(),
+        cfg.watchdog_disable_after.as_millis()
+    );
+    assert!(matches!(b.stopped(), Some(StopReason::Watchdog { silent_ms }) if silent_ms >= 100), "{:?}", b.stopped());
+    let q = *b.last_target_rad();
+    assert!(matches!(b.command(&q), SafetyOutcome::Stopped(StopReason::Watchdog { .. })));
+    let measured = 1e3 * (b.watchdog_disabled_at().expect("recorded") - deadline).as_secs_f64();
+    assert!(measured >= 50.0, "{measured} ms");
 }
 
 #[test]

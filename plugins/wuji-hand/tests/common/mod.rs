@@ -18,6 +18,7 @@ pub fn fast_config() -> BackendConfig {
         max_velocity_rad_s: 2.0,
         // Generous: tests must not trip the watchdog on a loaded machine unless they mean to.
         watchdog_timeout: Some(Duration::from_secs(5)),
+        watchdog_disable_after: Duration::from_secs(5),
         probe_interval: Duration::from_millis(5),
         feedback_timeout: Duration::from_millis(20),
     }
