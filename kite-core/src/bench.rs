@@ -539,6 +539,10 @@ pub struct PluginBenchReport {
     pub signed_verify_ms: f64,
     /// The same for the unsigned copy (checksum only), ms.
     pub unsigned_verify_ms: f64,
+    /// The checks alone on bytes in memory, best of 5: checksum and signature of the signed file, ms.
+    pub signed_check_ms: f64,
+    /// The same for the unsigned copy (checksum only), ms.
+    pub unsigned_check_ms: f64,
     /// The runtime decoder in this process (the single-example decoder, no C ABI).
     pub in_process_us: f64,
     /// The same decoder through burn's forward for a batch of one (the reference).
@@ -587,7 +591,18 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
     // The same plugin without a signature, for the comparison (loaded with unsigned plugins allowed).
     let unsigned_dir = tempfile::tempdir()?;
     let unsigned_file = unsigned_dir.path().join("unsigned.so");
-    std::fs::write(&unsigned_file, crate::plugin::bundle::seal(library, payload))?;
+    let unsigned_bytes = crate::plugin::bundle::seal(library, payload);
+    std::fs::write(&unsigned_file, &unsigned_bytes)?;
+    let check = |b: &[u8]| -> anyhow::Result<f64> {
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let t = Instant::now();
+            std::hint::black_box(crate::plugin::bundle::unseal_signed(file, b)?.signer);
+            best = best.min(1e3 * t.elapsed().as_secs_f64());
+        }
+        Ok(best)
+    };
+    let (signed_check_ms, unsigned_check_ms) = (check(&bytes)?, check(&unsigned_bytes)?);
     eprintln!("bench plugin: an unsigned copy of the plugin is loaded for the signed / unsigned comparison");
     let unsigned = Plugin::load(&unsigned_file, &crate::plugin::trust::TrustPolicy { allow_unsigned: true, ..policy })?;
     let local = RuntimeDecoder::from_bundle(Bundle::from_bytes(payload)?)?;
@@ -600,19 +615,30 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
             Ok((local.encode(&e.contacts[..e.k])?, e.q_init))
         })
         .collect::<anyhow::Result<_>>()?;
+    let round = |f: &DecodeFn<'_>| -> anyhow::Result<f64> {
+        let t = Instant::now();
+        for (z, q) in &cases {
+            std::hint::black_box(f(z, q)?);
+        }
+        Ok(t.elapsed().as_secs_f64() * 1e6 / cases.len() as f64)
+    };
     let time = |f: &DecodeFn<'_>| -> anyhow::Result<f64> {
         let mut best = f64::INFINITY;
         for _ in 0..3 {
-            let t = Instant::now();
-            for (z, q) in &cases {
-                std::hint::black_box(f(z, q)?);
-            }
-            best = best.min(t.elapsed().as_secs_f64() * 1e6 / cases.len() as f64);
+            best = best.min(round(f)?);
         }
         Ok(best)
     };
-    let plugin_us = time(&|z, q| Ok(p.decode(z, q)?))?;
-    let unsigned_plugin_us = time(&|z, q| Ok(unsigned.decode(z, q)?))?;
+    // The signed plugin and its unsigned copy: a warm-up round each, then their rounds
+    // interleaved, so that the host's slow phases fall on both alike.
+    let (signed_fn, unsigned_fn): (&DecodeFn<'_>, &DecodeFn<'_>) = (&|z, q| Ok(p.decode(z, q)?), &|z, q| Ok(unsigned.decode(z, q)?));
+    round(signed_fn)?;
+    round(unsigned_fn)?;
+    let (mut plugin_us, mut unsigned_plugin_us) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..3 {
+        plugin_us = plugin_us.min(round(signed_fn)?);
+        unsigned_plugin_us = unsigned_plugin_us.min(round(unsigned_fn)?);
+    }
     let in_process_us = time(&|z, q| Ok(local.decode(z, q)?))?;
     let burn_us = time(&|z, q| Ok(local.decode_reference(z, q)?))?;
     let mut max_abs_diff = 0.0f64;
@@ -642,6 +668,8 @@ pub fn plugin(file: &Path, body: &Path, calls: usize, torch: Option<(&Path, &Pat
         unsigned_plugin_us,
         signed_verify_ms: 1e3 * p.verify_seconds,
         unsigned_verify_ms: 1e3 * unsigned.verify_seconds,
+        signed_check_ms,
+        unsigned_check_ms,
         in_process_us,
         burn_us,
         max_abs_diff,

@@ -1054,11 +1054,13 @@ fn run(cmd: Cmd) -> Result<()> {
                 println!("plugin decode latency, {} ({} DOF), one core, {} calls (best of 3 rounds):", r.body, r.dof, r.calls);
                 println!("  through the plugin (C ABI): {:>8.1} us per call (target: under 500 us)", r.plugin_us);
                 println!(
-                    "  the same plugin unsigned:   {:>8.1} us per call (ratio signed / unsigned {:.2}); load-time read and check: signed {:.1} ms, unsigned {:.1} ms",
+                    "  the same plugin unsigned:   {:>8.1} us per call (ratio signed / unsigned {:.2})",
                     r.unsigned_plugin_us,
                     r.plugin_us / r.unsigned_plugin_us,
-                    r.signed_verify_ms,
-                    r.unsigned_verify_ms
+                );
+                println!(
+                    "  load time, reading and checking the file: signed {:.1} ms, unsigned {:.1} ms; the checks alone in memory: checksum + signature {:.2} ms, checksum {:.2} ms",
+                    r.signed_verify_ms, r.unsigned_verify_ms, r.signed_check_ms, r.unsigned_check_ms
                 );
                 println!("  in-process decoder:         {:>8.1} us per call", r.in_process_us);
                 println!("  ratio plugin / in-process:  {:>8.2}", r.plugin_us / r.in_process_us);
