@@ -59,6 +59,9 @@ pub const WATCHDOG_TICK: Duration = Duration::from_millis(2);
 pub const DEFAULT_PROBE_INTERVAL: Duration = Duration::from_millis(200);
 /// How long `read_state` waits for a feedback frame.
 pub const DEFAULT_FEEDBACK_TIMEOUT: Duration = Duration::from_millis(50);
+/// A measured joint counts as outside its limits beyond this margin, rad: a servo
+/// holding a target at its limit may overshoot it slightly.
+pub const MEASURED_LIMIT_TOLERANCE_RAD: f64 = 0.02;
 /// `home` counts as reached when every measured joint is this close to home, rad.
 pub const HOME_TOLERANCE_RAD: f64 = 0.05;
 /// SDO timeout used for the best-effort disable of the fail-safe path.
@@ -273,6 +276,8 @@ pub struct HandBackend<T: Transport + 'static> {
     last_voltage_v: Option<f32>,
     last_error_codes: [u32; JOINT_COUNT],
     warning_joints: u32,
+    /// Joints the last [`HandBackend::read_state`] measured outside their limits: not commanded.
+    outside_joints: u32,
 }
 
 impl<T: Transport + 'static> HandBackend<T> {
@@ -331,6 +336,7 @@ impl<T: Transport + 'static> HandBackend<T> {
             last_voltage_v: None,
             last_error_codes: [0; JOINT_COUNT],
             warning_joints: 0,
+            outside_joints: 0,
         })
     }
 
@@ -463,13 +469,13 @@ impl<T: Transport + 'static> HandBackend<T> {
             }
             return SafetyOutcome::Held(HoldReason::MissedDeadline { late_by_us: (gap - watchdog).as_micros() as u64 });
         }
-        match self.filter.filter(q_target_rad, gap.as_secs_f64()) {
+        match self.filter.filter_frozen(q_target_rad, gap.as_secs_f64(), self.outside_joints) {
             Filtered::Target { q_rad, clamped_joints, rate_limited_joints } => {
                 if let Err(e) = g.hand.send_targets_rad(&q_rad) {
                     return g.fail_safe(StopReason::Disconnected { detail: e.to_string() });
                 }
                 g.hold_rad = q_rad;
-                SafetyOutcome::Applied { clamped_joints, rate_limited_joints, warning_joints: self.warning_joints }
+                SafetyOutcome::Applied { clamped_joints, rate_limited_joints, warning_joints: self.warning_joints, frozen_joints: self.outside_joints }
             }
             Filtered::Hold(reason) => {
                 if let Some(r) = g.send_hold() {
@@ -531,10 +537,13 @@ impl<T: Transport + 'static> HandBackend<T> {
         };
         let mut outside = 0u32;
         for (i, l) in self.filter.limits().iter().enumerate() {
-            if !l.contains(f.positions_rad[i]) {
+            if !(l.lower_rad - MEASURED_LIMIT_TOLERANCE_RAD..=l.upper_rad + MEASURED_LIMIT_TOLERANCE_RAD).contains(&f.positions_rad[i]) {
                 outside |= 1 << i;
             }
         }
+        // A joint measured outside its limits is not commanded any further (its last
+        // safe target is held) until a reading finds it back inside.
+        self.outside_joints = outside;
         if let Some(codes) = f.error_codes {
             if let Some(r) = self.check_error_codes(&codes) {
                 g.fail_safe(r);

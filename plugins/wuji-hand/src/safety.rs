@@ -180,7 +180,9 @@ pub enum SafetyOutcome {
     /// over the flat joint index (bit i = joint i) of joints whose target was
     /// moved into the limits / shortened by the velocity limit.
     /// `warning_joints`: joints with non-critical error bits set.
-    Applied { clamped_joints: u32, rate_limited_joints: u32, warning_joints: u32 },
+    /// `frozen_joints`: joints last measured outside their limits, whose targets
+    /// were not moved (their last safe target was sent again).
+    Applied { clamped_joints: u32, rate_limited_joints: u32, warning_joints: u32, frozen_joints: u32 },
     /// The last safe target was re-sent; the command was not applied.
     Held(HoldReason),
     /// The hand is disabled; nothing was sent.
@@ -245,6 +247,12 @@ impl SafetyFilter {
     /// Filter a command issued `dt_s` after the previous one. The step is
     /// limited to `max_velocity_rad_s * min(dt_s, nominal_dt_s)`.
     pub fn filter(&mut self, q_rad: &[f64], dt_s: f64) -> Filtered {
+        self.filter_frozen(q_rad, dt_s, 0)
+    }
+
+    /// [`Self::filter`], the joints of the bit mask `frozen` kept at their last
+    /// safe target whatever the command asks (joints measured outside their limits).
+    pub fn filter_frozen(&mut self, q_rad: &[f64], dt_s: f64, frozen: u32) -> Filtered {
         if q_rad.len() != JOINT_COUNT {
             return Filtered::Hold(HoldReason::WrongLength { expected: JOINT_COUNT, got: q_rad.len() });
         }
@@ -262,6 +270,10 @@ impl SafetyFilter {
                 clamped |= 1 << i;
             }
             let prev = self.last_safe_rad[i];
+            if frozen & (1 << i) != 0 {
+                out[i] = prev;
+                continue;
+            }
             let step = (c - prev).clamp(-max_step, max_step);
             if (step - (c - prev)).abs() > GRID_TOLERANCE_RAD {
                 limited |= 1 << i;

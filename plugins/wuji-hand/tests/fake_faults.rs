@@ -249,16 +249,31 @@ fn out_of_limit_targets_never_reach_the_device() {
 }
 
 #[test]
-fn measured_position_outside_limits_is_flagged() {
+fn a_joint_measured_outside_its_limits_is_flagged_and_not_commanded() {
     let (fake, mut b) = start();
     fake.inject(Fault::PositionOffset { joint: 6, offset_rad: 3.0 });
     let s = b.read_state().unwrap();
     assert_ne!(s.outside_limits_joints & (1 << 6), 0);
-    // Targets stay inside the limits regardless of the bogus measurement.
-    let q = s.positions_rad;
-    assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+    // Targets stay inside the limits regardless of the bogus measurement, and the joint
+    // measured outside is not commanded: its last safe target is sent again.
+    let before = *b.last_target_rad();
+    let mut q = before;
+    for (i, v) in q.iter_mut().enumerate() {
+        *v = b.limits()[i].clamp(*v + 0.01);
+    }
+    let out = b.command(&q);
+    assert!(matches!(out, SafetyOutcome::Applied { frozen_joints, .. } if frozen_joints == 1 << 6), "{out:?}");
     let last = *fake.received_targets_rad().last().unwrap();
     assert!(b.limits()[6].contains(last[6]));
+    assert_eq!(last[6], before[6], "the joint measured outside its limits was commanded");
+    assert_ne!(last[5], before[5], "the other joints still follow their commands");
+    // Measured back inside: commanded again.
+    fake.clear_faults();
+    let s = b.read_state().unwrap();
+    assert_eq!(s.outside_limits_joints, 0);
+    let out = b.command(&q);
+    assert!(matches!(out, SafetyOutcome::Applied { frozen_joints: 0, .. }), "{out:?}");
+    assert_ne!(fake.received_targets_rad().last().unwrap()[6], before[6]);
 }
 
 #[test]
