@@ -296,6 +296,12 @@ fn bad_output_and_counts_are_refused_without_leftovers() {
     std::fs::write(&shard, bytes).unwrap();
     let e = Dataset::open(&out).unwrap().verify().unwrap_err().to_string();
     assert!(e.contains("SHA-256 mismatch"), "{e}");
+    // ... by every reader, not only --verify.
+    let e = match Dataset::open(&out).unwrap().shard(0) {
+        Ok(_) => panic!("a corrupt shard was read"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("shard 0: SHA-256 mismatch") && e.contains("--verify"), "{e}");
 }
 
 #[test]

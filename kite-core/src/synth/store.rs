@@ -303,7 +303,13 @@ impl Shard {
     }
 
     pub fn read(path: &Path, dof: usize) -> Result<Shard, SynthError> {
-        let f = TensorFile::read(path).map_err(|e| io_err(path, e))?;
+        let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+        Self::from_file_bytes(path, bytes, dof)
+    }
+
+    /// A shard from the bytes of its file `path` (named in errors).
+    pub fn from_file_bytes(path: &Path, bytes: Vec<u8>, dof: usize) -> Result<Shard, SynthError> {
+        let f = TensorFile::from_bytes(bytes).map_err(|e| io_err(path, e))?;
         let e = |m: String| io_err(path, m);
         let (ks, k) = f.u8("k").map_err(e)?;
         let n = ks[0];
@@ -517,9 +523,16 @@ impl Dataset {
         Ok(Dataset { dir: dir.to_path_buf(), manifest })
     }
 
+    /// Shard `i`, after checking its bytes against the manifest's SHA-256 (every
+    /// reader does: a flipped byte is never trained on).
     pub fn shard(&self, i: usize) -> Result<Shard, SynthError> {
         let info = self.manifest.shards.get(i).ok_or_else(|| SynthError::Invalid(format!("shard {i} out of range")))?;
-        let s = Shard::read(&self.dir.join(&info.file), self.manifest.dof)?;
+        let p = self.dir.join(&info.file);
+        let bytes = std::fs::read(&p).map_err(|e| io_err(&p, format!("shard {i} of the manifest: {e}")))?;
+        if sha256_hex(&bytes) != info.sha256 {
+            return Err(io_err(&p, format!("shard {i}: SHA-256 mismatch: the shard is corrupt or was changed (`kite synth --verify {}`)", self.dir.display())));
+        }
+        let s = Shard::from_file_bytes(&p, bytes, self.manifest.dof)?;
         if s.n as u64 != info.n {
             return Err(io_err(&self.dir.join(&info.file), format!("{} examples; the manifest says {}", s.n, info.n)));
         }
@@ -532,12 +545,7 @@ impl Dataset {
     /// to the manifest's `n` in `ceil(n / shard_size)` shards (an edited count).
     pub fn verify(&self) -> Result<(), SynthError> {
         let m = &self.manifest;
-        for (i, s) in m.shards.iter().enumerate() {
-            let p = self.dir.join(&s.file);
-            let bytes = std::fs::read(&p).map_err(|e| io_err(&p, format!("shard {i} of the manifest: {e}")))?;
-            if sha256_hex(&bytes) != s.sha256 {
-                return Err(io_err(&p, format!("shard {i}: SHA-256 mismatch: the shard is corrupt or was changed")));
-            }
+        for i in 0..m.shards.len() {
             self.shard(i)?;
         }
         let total: u64 = m.shards.iter().map(|s| s.n).sum();
