@@ -270,7 +270,7 @@ fn hand_faults_are_injected_on_the_simulated_device() {
     assert!(stdout(&o).contains("stopped: device disconnected"), "{}", stdout(&o));
     let o = bench("silent@0.3s", "2");
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("stopped: device disconnected (no answer"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("stopped: device disconnected (no feedback frame for"), "{}", stdout(&o));
     let o = bench("error-bit@0.3s:4:7", "1");
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("stopped: critical error on") && stdout(&o).contains("transmission slip"), "{}", stdout(&o));

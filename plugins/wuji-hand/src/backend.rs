@@ -55,6 +55,11 @@ pub const MIN_WATCHDOG_TIMEOUT: Duration = Duration::from_millis(10);
 pub const DEFAULT_WATCHDOG_DISABLE_AFTER: Duration = Duration::from_millis(50);
 /// The watchdog thread looks at the time since the last command this often (at most).
 pub const WATCHDOG_TICK: Duration = Duration::from_millis(2);
+/// With the device's proactive feedback stream (a frame every 1-2 ms), no
+/// feedback frame for this long means a silent link: the backend stops, so that
+/// at most this much time of commands is reported `Applied` without the device
+/// having been heard from.
+pub const DEFAULT_SILENT_LINK_TIMEOUT: Duration = Duration::from_millis(50);
 /// Default period of the disconnect probe (SDO read of the input voltage).
 pub const DEFAULT_PROBE_INTERVAL: Duration = Duration::from_millis(200);
 /// How long `read_state` waits for a feedback frame.
@@ -80,6 +85,8 @@ pub struct BackendConfig {
     pub watchdog_disable_after: Duration,
     pub probe_interval: Duration,
     pub feedback_timeout: Duration,
+    /// See [`DEFAULT_SILENT_LINK_TIMEOUT`] (used when the firmware streams feedback).
+    pub silent_link_timeout: Duration,
 }
 
 impl Default for BackendConfig {
@@ -92,6 +99,7 @@ impl Default for BackendConfig {
             watchdog_disable_after: DEFAULT_WATCHDOG_DISABLE_AFTER,
             probe_interval: DEFAULT_PROBE_INTERVAL,
             feedback_timeout: DEFAULT_FEEDBACK_TIMEOUT,
+            silent_link_timeout: DEFAULT_SILENT_LINK_TIMEOUT,
         }
     }
 }
@@ -278,6 +286,8 @@ pub struct HandBackend<T: Transport + 'static> {
     warning_joints: u32,
     /// Joints the last [`HandBackend::read_state`] measured outside their limits: not commanded.
     outside_joints: u32,
+    /// When the backend started (the silent-link check counts from here before the first feedback).
+    started_at: Instant,
 }
 
 impl<T: Transport + 'static> HandBackend<T> {
@@ -337,6 +347,7 @@ impl<T: Transport + 'static> HandBackend<T> {
             last_error_codes: [0; JOINT_COUNT],
             warning_joints: 0,
             outside_joints: 0,
+            started_at: now,
         })
     }
 
@@ -418,6 +429,15 @@ impl<T: Transport + 'static> HandBackend<T> {
                 if let Some(r) = self.check_error_codes(&codes) {
                     return Some(r);
                 }
+            }
+        }
+        if g.hand.info().features.tpdo_proactively_report {
+            // The device streams feedback: silence means the link is gone, whatever the probe says yet.
+            let heard = g.hand.latest_feedback().map(|f| f.received_at).unwrap_or(self.started_at).max(self.started_at);
+            if heard.elapsed() > self.cfg.silent_link_timeout {
+                return Some(StopReason::Disconnected {
+                    detail: format!("no feedback frame for {} ms; the device streams one every 1-2 ms", heard.elapsed().as_millis()),
+                });
             }
         }
         if let Some(codes) = sdo_codes {

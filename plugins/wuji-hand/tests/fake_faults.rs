@@ -129,6 +129,39 @@ fn no_answer_while_running_is_detected_by_the_probe_and_stops() {
     assert_eq!(fake.received_targets_rad().len(), sent, "nothing is sent after the stop");
 }
 
+/// A device that goes silent is detected from its missing feedback stream within
+/// `silent_link_timeout`, long before the probe would time out: only the commands of
+/// that window are reported `Applied` without the device having been heard from.
+#[test]
+fn a_silent_link_is_detected_from_the_feedback_stream() {
+    let mut cfg = fast_config();
+    cfg.silent_link_timeout = Duration::from_millis(50);
+    cfg.probe_interval = Duration::from_secs(3600); // the probe out of the way
+    let (fake, mut b) = start_with(FakeConfig::default(), cfg);
+    for _ in 0..5 {
+        let q = *b.last_target_rad();
+        assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    fake.inject(Fault::NoAnswer);
+    let t0 = Instant::now();
+    let mut applied = 0;
+    let reason = loop {
+        let q = *b.last_target_rad();
+        match b.command(&q) {
+            SafetyOutcome::Applied { .. } => applied += 1,
+            SafetyOutcome::Stopped(r) => break r,
+            SafetyOutcome::Held(_) => {}
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "the silent link was never detected");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let after = t0.elapsed();
+    assert!(matches!(reason, StopReason::Disconnected { ref detail } if detail.contains("no feedback frame")), "{reason:?}");
+    println!("silent link detected after {:.1} ms, {applied} commands applied meanwhile", 1e3 * after.as_secs_f64());
+    assert!(after >= Duration::from_millis(50), "detected before the timeout: {after:?}");
+}
+
 #[test]
 fn disconnect_is_reported_and_fails_safe() {
     let (fake, mut b) = start();

@@ -21,6 +21,8 @@ pub fn fast_config() -> BackendConfig {
         watchdog_disable_after: Duration::from_secs(5),
         probe_interval: Duration::from_millis(5),
         feedback_timeout: Duration::from_millis(20),
+        // Generous too: a loaded machine may not poll the link for a while.
+        silent_link_timeout: Duration::from_secs(5),
     }
 }
 
