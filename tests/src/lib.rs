@@ -29,6 +29,18 @@ pub fn kite(args: &[&str]) -> Output {
     Command::new(kite_bin()).args(args).current_dir(root()).output().expect("run kite")
 }
 
+/// Runs `kite ARGS` from the repository root with its template cache and its
+/// configuration (signing key, trust store) under `dir`, apart from the user's.
+pub fn kite_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(kite_bin())
+        .args(args)
+        .env("KITE_CACHE_DIR", dir.join("cache"))
+        .env("KITE_CONFIG_DIR", dir.join("config"))
+        .current_dir(root())
+        .output()
+        .expect("run kite")
+}
+
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 use kite_core::plugin::bundle::{seal, seal_signed, unseal, SIGNED_TRAILER_LEN};
 use kite_core::plugin::loader::Plugin;
 use kite_core::plugin::trust::{key_hex, signing_key, TrustPolicy, TrustStore};
-use kite_tests::{kite_bin, root, stderr, stdout};
+use kite_tests::{stderr, stdout};
 
 struct Onboarded {
     dir: tempfile::TempDir,
@@ -17,13 +17,7 @@ struct Onboarded {
 }
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    Command::new(kite_bin())
-        .args(args)
-        .env("KITE_CACHE_DIR", dir.join("cache"))
-        .env("KITE_CONFIG_DIR", dir.join("config"))
-        .current_dir(root())
-        .output()
-        .unwrap()
+    kite_tests::kite_in(dir, args)
 }
 
 fn onboard_robotiq() -> Onboarded {

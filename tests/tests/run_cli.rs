@@ -4,18 +4,12 @@
 //! missing mounting poses are refused with clear messages.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use kite_tests::{kite_bin, root, stderr, stdout};
+use kite_tests::{stderr, stdout};
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    Command::new(kite_bin())
-        .args(args)
-        .env("KITE_CACHE_DIR", dir.join("cache"))
-        .env("KITE_CONFIG_DIR", dir.join("config"))
-        .current_dir(root())
-        .output()
-        .unwrap()
+    kite_tests::kite_in(dir, args)
 }
 
 #[test]
