@@ -64,6 +64,14 @@ pub const DEFAULT_SILENT_LINK_TIMEOUT: Duration = Duration::from_millis(50);
 pub const DEFAULT_PROBE_INTERVAL: Duration = Duration::from_millis(200);
 /// How long `read_state` waits for a feedback frame.
 pub const DEFAULT_FEEDBACK_TIMEOUT: Duration = Duration::from_millis(50);
+/// Largest gap between a joint's target and its measured position, rad (about
+/// 20 degrees): the velocity limit also applies from the measured position, so a
+/// blocked or pushed joint is never commanded far from where it is. A grip's
+/// press (5 mm past the surface, docs/results/ladder.md) is 0.1-0.2 rad on the
+/// Wuji's 30-50 mm finger links, well inside it.
+pub const DEFAULT_MAX_TRACKING_GAP_RAD: f64 = 0.35;
+/// A measurement older than this many control periods is not used for the tracking bound.
+pub const TRACKING_FRESH_PERIODS: f64 = 2.0;
 /// A measured joint counts as outside its limits beyond this margin, rad: a servo
 /// holding a target at its limit may overshoot it slightly.
 pub const MEASURED_LIMIT_TOLERANCE_RAD: f64 = 0.02;
@@ -87,6 +95,8 @@ pub struct BackendConfig {
     pub feedback_timeout: Duration,
     /// See [`DEFAULT_SILENT_LINK_TIMEOUT`] (used when the firmware streams feedback).
     pub silent_link_timeout: Duration,
+    /// See [`DEFAULT_MAX_TRACKING_GAP_RAD`] (applied while the newest feedback is younger than [`TRACKING_FRESH_PERIODS`] periods).
+    pub max_tracking_gap_rad: f64,
 }
 
 impl Default for BackendConfig {
@@ -100,6 +110,7 @@ impl Default for BackendConfig {
             probe_interval: DEFAULT_PROBE_INTERVAL,
             feedback_timeout: DEFAULT_FEEDBACK_TIMEOUT,
             silent_link_timeout: DEFAULT_SILENT_LINK_TIMEOUT,
+            max_tracking_gap_rad: DEFAULT_MAX_TRACKING_GAP_RAD,
         }
     }
 }
@@ -302,6 +313,9 @@ impl<T: Transport + 'static> HandBackend<T> {
         if !(cfg.max_velocity_rad_s.is_finite() && cfg.max_velocity_rad_s > 0.0) {
             return Err(BackendError::Config(format!("max_velocity_rad_s must be positive, got {}", cfg.max_velocity_rad_s)));
         }
+        if !(cfg.max_tracking_gap_rad.is_finite() && cfg.max_tracking_gap_rad > 0.0) {
+            return Err(BackendError::Config(format!("max_tracking_gap_rad must be positive, got {}", cfg.max_tracking_gap_rad)));
+        }
         if cfg.watchdog().is_zero() || cfg.watchdog() > Duration::from_secs(10) || cfg.watchdog_disable_after > Duration::from_secs(10) {
             return Err(BackendError::Config(format!(
                 "the watchdog's deadline ({} ms) must lie in (0, 10 s] and its disable delay ({} ms) in [0, 10 s]",
@@ -489,7 +503,10 @@ impl<T: Transport + 'static> HandBackend<T> {
             }
             return SafetyOutcome::Held(HoldReason::MissedDeadline { late_by_us: (gap - watchdog).as_micros() as u64 });
         }
-        match self.filter.filter_frozen(q_target_rad, gap.as_secs_f64(), self.outside_joints) {
+        // The newest measured positions (the feedback stream, polled by `service`), when fresh.
+        let fresh = Duration::from_secs_f64(TRACKING_FRESH_PERIODS * self.cfg.dt_s());
+        let measured = g.hand.latest_feedback().filter(|f| f.received_at.elapsed() <= fresh).map(|f| f.positions_rad);
+        match self.filter.filter_tracking(q_target_rad, gap.as_secs_f64(), self.outside_joints, measured.as_ref().map(|q| (q, self.cfg.max_tracking_gap_rad))) {
             Filtered::Target { q_rad, clamped_joints, rate_limited_joints } => {
                 if let Err(e) = g.hand.send_targets_rad(&q_rad) {
                     return g.fail_safe(StopReason::Disconnected { detail: e.to_string() });

@@ -253,6 +253,17 @@ impl SafetyFilter {
     /// [`Self::filter`], the joints of the bit mask `frozen` kept at their last
     /// safe target whatever the command asks (joints measured outside their limits).
     pub fn filter_frozen(&mut self, q_rad: &[f64], dt_s: f64, frozen: u32) -> Filtered {
+        self.filter_tracking(q_rad, dt_s, frozen, None)
+    }
+
+    /// [`Self::filter_frozen`], the velocity limit also applied from the measured
+    /// position: with `measured = Some((q_measured_rad, max_gap_rad))` a target
+    /// lies within `max_gap_rad` of the joint's measured position. When the
+    /// last safe target is farther than that (the joint was blocked or pushed),
+    /// the target moves toward the measured position by at most one step: the
+    /// step from the last target stays bounded, and the gap (and with it the
+    /// force) only shrinks. A grip keeps a gap up to `max_gap_rad`.
+    pub fn filter_tracking(&mut self, q_rad: &[f64], dt_s: f64, frozen: u32, measured: Option<(&[f64; JOINT_COUNT], f64)>) -> Filtered {
         if q_rad.len() != JOINT_COUNT {
             return Filtered::Hold(HoldReason::WrongLength { expected: JOINT_COUNT, got: q_rad.len() });
         }
@@ -274,7 +285,20 @@ impl SafetyFilter {
                 out[i] = prev;
                 continue;
             }
-            let step = (c - prev).clamp(-max_step, max_step);
+            let mut step = (c - prev).clamp(-max_step, max_step);
+            if let Some((m, gap)) = measured.filter(|(m, _)| m[i].is_finite()) {
+                // Keep prev + step within [m - gap, m + gap], never stepping more than max_step.
+                let (lo, hi) = (m[i] - gap - prev, m[i] + gap - prev);
+                step = if lo > hi {
+                    step
+                } else if lo > max_step {
+                    max_step
+                } else if hi < -max_step {
+                    -max_step
+                } else {
+                    step.clamp(lo.max(-max_step), hi.min(max_step))
+                };
+            }
             if (step - (c - prev)).abs() > GRID_TOLERANCE_RAD {
                 limited |= 1 << i;
             }

@@ -309,6 +309,42 @@ fn a_joint_measured_outside_its_limits_is_flagged_and_not_commanded() {
     assert_ne!(fake.received_targets_rad().last().unwrap()[6], before[6]);
 }
 
+/// The velocity limit also applies from the measured position: a joint measured
+/// far from its target (pushed, or blocked) is never commanded farther from where
+/// it is; its target steps toward it, one velocity-limited step at a time.
+#[test]
+fn the_velocity_limit_also_applies_from_the_measured_position() {
+    let (fake, mut b) = start();
+    let cfg = *b.config();
+    let max_step = cfg.max_velocity_rad_s * cfg.dt_s();
+    let t0 = *b.last_target_rad();
+    let j = (0..JOINT_COUNT).find(|&i| b.limits()[i].upper_rad - t0[i] > 0.6).expect("a joint with room above its target");
+    // The joint reads 0.5 rad above its target (pushed), more than the allowed gap.
+    fake.inject(Fault::PositionOffset { joint: j, offset_rad: 0.5 });
+    let s = b.read_state().unwrap();
+    assert_eq!(s.outside_limits_joints, 0, "still inside its limits: tracked, not frozen");
+    let measured = s.positions_rad[j];
+    assert!(measured - t0[j] > cfg.max_tracking_gap_rad);
+    // A command that holds the joint where it is told to be, or pushes it further down.
+    let mut q = t0;
+    q[j] = b.limits()[j].lower_rad;
+    let mut prev = t0[j];
+    for _ in 0..5 {
+        std::thread::sleep(Duration::from_millis(10));
+        assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+        let now = b.last_target_rad()[j];
+        assert!(now > prev, "the target moved away from the measured position: {prev} -> {now}");
+        assert!(now - prev <= max_step + 1e-9, "a step of {} rad, more than the velocity limit", now - prev);
+        prev = now;
+    }
+    // Without the offset the measurement agrees with the target: the command is followed again.
+    fake.clear_faults();
+    b.read_state().unwrap();
+    std::thread::sleep(Duration::from_millis(10));
+    b.command(&q);
+    assert!(b.last_target_rad()[j] < prev, "the command is followed once the joint is where it is told");
+}
+
 #[test]
 fn bad_input_holds_the_last_safe_position() {
     let (fake, mut b) = start();

@@ -23,6 +23,7 @@ pub fn fast_config() -> BackendConfig {
         feedback_timeout: Duration::from_millis(20),
         // Generous too: a loaded machine may not poll the link for a while.
         silent_link_timeout: Duration::from_secs(5),
+        max_tracking_gap_rad: kite_wuji::backend::DEFAULT_MAX_TRACKING_GAP_RAD,
     }
 }
 
