@@ -1019,8 +1019,15 @@ fn run(cmd: Cmd) -> Result<()> {
             }
             if let Some(w) = report.wuji {
                 println!(
-                    "wuji: {} steps, {} missed deadlines (max {:.1} ms late), {} commands applied, {} held by the safety layer; base commanded up to {:.3} m / {:.3} rad from the mount (not driven)",
-                    w.steps, w.missed_deadlines, 1e3 * w.max_late_s, w.applied, w.held, w.max_base_deviation_m, w.max_base_deviation_rad
+                    "wuji: {} steps, {} missed deadlines (max {:.1} ms late), {} commands applied (at most {} earlier ones unacknowledged), {} held by the safety layer; base commanded up to {:.3} m / {:.3} rad from the mount (not driven)",
+                    w.steps,
+                    w.missed_deadlines,
+                    1e3 * w.max_late_s,
+                    w.applied,
+                    w.max_unacknowledged,
+                    w.held,
+                    w.max_base_deviation_m,
+                    w.max_base_deviation_rad
                 );
             }
             if let Some(r) = record {

@@ -323,6 +323,9 @@ pub struct WujiStats {
     pub max_late_s: f64,
     /// Commands the safety layer applied (possibly clamped or rate limited) and held.
     pub applied: usize,
+    /// The most earlier commands an applied command found unacknowledged by the
+    /// device (no feedback frame since they were sent; 0 on a live link).
+    pub max_unacknowledged: u32,
     pub held: usize,
     /// Largest distance of a commanded base translation from the mount (metres)
     /// and of a commanded base rotation (radians): the part the arm would have had to do.
@@ -581,7 +584,10 @@ impl<T: Transport + 'static> Backend for WujiBackend<T> {
             joints[i] = q_target[slot];
         }
         match self.hand.command(&joints) {
-            SafetyOutcome::Applied { .. } => self.stats.applied += 1,
+            SafetyOutcome::Applied { unacknowledged, .. } => {
+                self.stats.applied += 1;
+                self.stats.max_unacknowledged = self.stats.max_unacknowledged.max(unacknowledged);
+            }
             SafetyOutcome::Held(reason) => {
                 self.stats.held += 1;
                 tracing::debug!("Wuji safety layer held: {reason:?}");

@@ -297,6 +297,10 @@ pub struct HandBackend<T: Transport + 'static> {
     warning_joints: u32,
     /// Joints the last [`HandBackend::read_state`] measured outside their limits: not commanded.
     outside_joints: u32,
+    /// When the last command was sent, and how many commands have been sent since
+    /// the newest feedback frame ([`SafetyOutcome::Applied`]'s `unacknowledged`).
+    last_sent_at: Option<Instant>,
+    unacknowledged: u32,
     /// When the backend started (the silent-link check counts from here before the first feedback).
     started_at: Instant,
 }
@@ -361,6 +365,8 @@ impl<T: Transport + 'static> HandBackend<T> {
             last_error_codes: [0; JOINT_COUNT],
             warning_joints: 0,
             outside_joints: 0,
+            last_sent_at: None,
+            unacknowledged: 0,
             started_at: now,
         })
     }
@@ -506,13 +512,30 @@ impl<T: Transport + 'static> HandBackend<T> {
         // The newest measured positions (the feedback stream, polled by `service`), when fresh.
         let fresh = Duration::from_secs_f64(TRACKING_FRESH_PERIODS * self.cfg.dt_s());
         let measured = g.hand.latest_feedback().filter(|f| f.received_at.elapsed() <= fresh).map(|f| f.positions_rad);
+        // A feedback frame received after the last command acknowledges every command before it.
+        if let (Some(heard), Some(sent)) = (g.hand.latest_feedback().map(|f| f.received_at), self.last_sent_at) {
+            if heard >= sent {
+                self.unacknowledged = 0;
+            }
+        }
         match self.filter.filter_tracking(q_target_rad, gap.as_secs_f64(), self.outside_joints, measured.as_ref().map(|q| (q, self.cfg.max_tracking_gap_rad))) {
             Filtered::Target { q_rad, clamped_joints, rate_limited_joints } => {
                 if let Err(e) = g.hand.send_targets_rad(&q_rad) {
                     return g.fail_safe(StopReason::Disconnected { detail: e.to_string() });
                 }
                 g.hold_rad = q_rad;
-                SafetyOutcome::Applied { clamped_joints, rate_limited_joints, warning_joints: self.warning_joints, frozen_joints: self.outside_joints }
+                self.last_sent_at = Some(Instant::now());
+                let unacknowledged = self.unacknowledged;
+                self.unacknowledged = self.unacknowledged.saturating_add(1);
+                let recovering_joints = self.filter.recovering_joints();
+                SafetyOutcome::Applied {
+                    clamped_joints,
+                    rate_limited_joints,
+                    warning_joints: self.warning_joints,
+                    frozen_joints: self.outside_joints & !recovering_joints,
+                    recovering_joints,
+                    unacknowledged,
+                }
             }
             Filtered::Hold(reason) => {
                 if let Some(r) = g.send_hold() {
@@ -726,6 +749,8 @@ pub struct TimingReport {
     /// Time spent in `command` (safety layer + send + frame processing), us.
     pub command_time: Percentiles,
     pub applied: usize,
+    /// The most earlier commands an `Applied` outcome reported unacknowledged (0 on a live link).
+    pub max_unacknowledged: u32,
     pub held: usize,
     pub stopped: usize,
     pub feedback_frames: u64,
@@ -743,8 +768,8 @@ impl fmt::Display for TimingReport {
         writeln!(f, "command time p50 {:.1} us, p99 {:.1} us, max {:.1} us", self.command_time.p50_us, self.command_time.p99_us, self.command_time.max_us)?;
         write!(
             f,
-            "outcomes: {} applied, {} held, {} stopped; {} feedback frames, {} malformed",
-            self.applied, self.held, self.stopped, self.feedback_frames, self.malformed_frames
+            "outcomes: {} applied (at most {} earlier commands unacknowledged), {} held, {} stopped; {} feedback frames, {} malformed",
+            self.applied, self.max_unacknowledged, self.held, self.stopped, self.feedback_frames, self.malformed_frames
         )?;
         if let Some(r) = &self.stop_reason {
             write!(f, "\nstopped: {r}")?;
@@ -815,7 +840,7 @@ pub fn control_loop_timing_with<T: Transport + 'static>(
     let ticks_wanted = (duration.as_secs_f64() * rate_hz).round().max(1.0) as usize;
     let stats0 = backend.hand().link_stats();
     let (mut jitter, mut cmd_time) = (Vec::with_capacity(ticks_wanted), Vec::with_capacity(ticks_wanted));
-    let (mut missed, mut applied, mut held, mut stopped) = (0, 0, 0, 0);
+    let (mut missed, mut applied, mut held, mut stopped, mut max_unacknowledged) = (0, 0, 0, 0, 0);
     let t0 = Instant::now() + period;
     let mut q = [0.0; JOINT_COUNT];
     for k in 0..ticks_wanted {
@@ -840,7 +865,10 @@ pub fn control_loop_timing_with<T: Transport + 'static>(
             missed += 1;
         }
         match outcome {
-            SafetyOutcome::Applied { .. } => applied += 1,
+            SafetyOutcome::Applied { unacknowledged, .. } => {
+                applied += 1;
+                max_unacknowledged = max_unacknowledged.max(unacknowledged);
+            }
             SafetyOutcome::Held(_) => held += 1,
             SafetyOutcome::Stopped(_) => stopped += 1,
         }
@@ -858,6 +886,7 @@ pub fn control_loop_timing_with<T: Transport + 'static>(
         jitter: Percentiles::of(&mut jitter),
         command_time: Percentiles::of(&mut cmd_time),
         applied,
+        max_unacknowledged,
         held,
         stopped,
         feedback_frames: stats1.pdo_frames_received - stats0.pdo_frames_received,

@@ -182,7 +182,13 @@ pub enum SafetyOutcome {
     /// `warning_joints`: joints with non-critical error bits set.
     /// `frozen_joints`: joints last measured outside their limits, whose targets
     /// were not moved (their last safe target was sent again).
-    Applied { clamped_joints: u32, rate_limited_joints: u32, warning_joints: u32, frozen_joints: u32 },
+    /// `recovering_joints`: joints that started outside their limits and are
+    /// being brought back at the velocity limit ([`SafetyFilter`]).
+    /// `unacknowledged`: earlier commands the device has not acknowledged yet:
+    /// those sent since its newest feedback frame (every command asks for one,
+    /// and the protocol has no other acknowledgement). 0 on a live link; it grows
+    /// while the device is silent, until the backend stops on the silence.
+    Applied { clamped_joints: u32, rate_limited_joints: u32, warning_joints: u32, frozen_joints: u32, recovering_joints: u32, unacknowledged: u32 },
     /// The last safe target was re-sent; the command was not applied.
     Held(HoldReason),
     /// The hand is disabled; nothing was sent.
@@ -205,12 +211,21 @@ pub fn snap_to_device_grid(q_rad: f64, lim: JointLimit) -> f64 {
 }
 
 /// Limits plus velocity limiting plus the last safe target.
+///
+/// A joint that starts outside its limits (the hand was moved by hand, or the
+/// limits are narrower than where it rests) is *recovering*: its first target is
+/// where it is, and each later target steps at most the velocity limit toward
+/// the range, never away from it, until it is inside; from then on it is
+/// limited like every other joint. Jumping to the nearest limit at once would
+/// command a step of the full distance at the servo's gain.
 #[derive(Clone, Debug)]
 pub struct SafetyFilter {
     limits: [JointLimit; JOINT_COUNT],
     max_velocity_rad_s: f64,
     nominal_dt_s: f64,
     last_safe_rad: [f64; JOINT_COUNT],
+    /// Bit i: joint i started outside its limits and has not reached them yet.
+    recovering: u32,
 }
 
 /// Result of filtering one command.
@@ -221,16 +236,31 @@ pub enum Filtered {
 }
 
 impl SafetyFilter {
-    /// `start_rad` is clamped into the limits and becomes the first safe target.
-    /// `max_velocity_rad_s` (> 0) times the step's dt (at most `nominal_dt_s`)
-    /// bounds each step.
+    /// `start_rad` (the measured position) becomes the first safe target. A
+    /// joint whose start lies outside its limits keeps it and is brought back at
+    /// the velocity limit ([`Self::recovering_joints`]); a non-finite start is
+    /// replaced by the lower limit. `max_velocity_rad_s` (> 0) times the step's
+    /// dt (at most `nominal_dt_s`) bounds each step.
     pub fn new(limits: [JointLimit; JOINT_COUNT], max_velocity_rad_s: f64, nominal_dt_s: f64, start_rad: &[f64; JOINT_COUNT]) -> Self {
         let mut last = [0.0; JOINT_COUNT];
+        let mut recovering = 0u32;
         for i in 0..JOINT_COUNT {
             let s = if start_rad[i].is_finite() { start_rad[i] } else { limits[i].lower_rad };
-            last[i] = snap_to_device_grid(limits[i].clamp(s), limits[i]);
+            if limits[i].contains(s) {
+                last[i] = snap_to_device_grid(s, limits[i]);
+            } else {
+                last[i] = raw_to_rad(rad_to_raw(s, false), false);
+                recovering |= 1 << i;
+            }
         }
-        SafetyFilter { limits, max_velocity_rad_s: max_velocity_rad_s.max(0.0), nominal_dt_s: nominal_dt_s.max(0.0), last_safe_rad: last }
+        SafetyFilter { limits, max_velocity_rad_s: max_velocity_rad_s.max(0.0), nominal_dt_s: nominal_dt_s.max(0.0), last_safe_rad: last, recovering }
+    }
+
+    /// Bit mask of the joints that started outside their limits and are still
+    /// being brought back (their targets lie between where they started and the
+    /// range, each step toward it).
+    pub fn recovering_joints(&self) -> u32 {
+        self.recovering
     }
 
     pub fn limits(&self) -> &[JointLimit; JOINT_COUNT] {
@@ -270,6 +300,8 @@ impl SafetyFilter {
         if let Some(joint) = q_rad.iter().position(|v| !v.is_finite()) {
             return Filtered::Hold(HoldReason::NonFinite { joint });
         }
+        // A recovering joint is outside its limits on purpose: it is brought back, not frozen.
+        let frozen = frozen & !self.recovering;
         let dt = if dt_s.is_finite() { dt_s.clamp(0.0, self.nominal_dt_s) } else { self.nominal_dt_s };
         let max_step = self.max_velocity_rad_s * dt;
         let mut out = [0.0; JOINT_COUNT];
@@ -301,6 +333,19 @@ impl SafetyFilter {
             }
             if (step - (c - prev)).abs() > GRID_TOLERANCE_RAD {
                 limited |= 1 << i;
+            }
+            if self.recovering & (1 << i) != 0 {
+                // prev lies outside the range and c inside it: step toward the range
+                // only (the tracking bound may shorten the step, never reverse it).
+                let toward = if prev < lim.lower_rad { step.max(0.0) } else { step.min(0.0) };
+                let next = prev + toward;
+                if lim.contains(next) {
+                    self.recovering &= !(1 << i);
+                    out[i] = snap_to_device_grid(next, lim);
+                } else {
+                    out[i] = raw_to_rad(rad_to_raw(next, false), false);
+                }
+                continue;
             }
             // prev is inside the limits and the step moves toward c (inside too),
             // but clamp again so rounding can never leave the range.
@@ -421,5 +466,37 @@ mod tests {
         assert!((f.last_safe_rad()[0] - 0.02).abs() < 1e-8);
         assert_eq!(clamp_effort_limit_a(9.0), MAX_EFFORT_LIMIT_A);
         assert_eq!(clamp_effort_limit_a(f64::NAN), DEFAULT_EFFORT_LIMIT_A);
+    }
+
+    #[test]
+    fn a_joint_starting_outside_its_limits_is_brought_back_at_the_rate_limit() {
+        let lim = [JointLimit { lower_rad: 0.0, upper_rad: 1.0 }; JOINT_COUNT];
+        let mut start = [0.5; JOINT_COUNT];
+        start[2] = -0.105; // below: 10.5 steps of 0.01 rad away
+        start[5] = 1.035; // above: 3.5 steps away
+        let mut f = SafetyFilter::new(lim, 1.0, 0.01, &start);
+        assert_eq!(f.recovering_joints(), (1 << 2) | (1 << 5));
+        assert!((f.last_safe_rad()[2] + 0.105).abs() < 1e-8, "the first target is where the joint is, not the limit");
+        let mut q2 = vec![f.last_safe_rad()[2]];
+        for k in 0..12 {
+            // Commands that ask for the far end of the range, and one further out (clamped into it).
+            let mut cmd = [0.5; JOINT_COUNT];
+            cmd[2] = if k == 3 { -5.0 } else { 1.0 };
+            cmd[5] = 0.0;
+            // The frozen mask (joints measured outside) does not hold a recovering joint.
+            let Filtered::Target { q_rad, .. } = f.filter_frozen(&cmd, 0.01, 1 << 2) else { panic!() };
+            q2.push(q_rad[2]);
+            assert_eq!(lim[5].contains(q_rad[5]), k >= 3, "joint 5 is back at the 4th step: {} at step {k}", q_rad[5]);
+        }
+        for w in q2.windows(2) {
+            let d = w[1] - w[0];
+            assert!((-1e-8..=0.01 + GRID_TOLERANCE_RAD).contains(&d), "joint 2 steps toward the range, at most 0.01 rad: {d}");
+        }
+        let back = q2.iter().position(|&q| lim[2].contains(q)).expect("joint 2 reaches its range");
+        assert_eq!(back, 11, "10.5 steps away: back inside at the 11th ({q2:?})");
+        assert_eq!(f.recovering_joints(), 0);
+        // Back inside, it is an ordinary joint: clamped to the range from now on.
+        let Filtered::Target { q_rad, .. } = f.filter(&[-5.0; JOINT_COUNT], 0.01) else { panic!() };
+        assert!(lim[2].contains(q_rad[2]));
     }
 }

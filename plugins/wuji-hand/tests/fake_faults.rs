@@ -10,7 +10,7 @@ use kite_wuji::backend::{BackendError, HandBackend};
 use kite_wuji::fake::{FakeConfig, FakeHand, Fault, SDO_ERR_GENERAL};
 use kite_wuji::hand::{HandConfig, HandError};
 use kite_wuji::od::{self, hand, joint, FirmwareVersion, JointId, JOINT_COUNT};
-use kite_wuji::safety::{wuji_right_urdf_limits, HoldReason, SafetyOutcome, StopReason};
+use kite_wuji::safety::{wuji_right_urdf_limits, HoldReason, SafetyOutcome, StopReason, GRID_TOLERANCE_RAD, WUJI_RIGHT_URDF_LIMITS_RAD};
 use kite_wuji::sdo::{SdoError, SdoOp};
 
 fn all_joint_values(fake: &FakeHand, o: od::JointObject) -> Vec<u64> {
@@ -140,7 +140,9 @@ fn a_silent_link_is_detected_from_the_feedback_stream() {
     let (fake, mut b) = start_with(FakeConfig::default(), cfg);
     for _ in 0..5 {
         let q = *b.last_target_rad();
-        assert!(matches!(b.command(&q), SafetyOutcome::Applied { .. }));
+        // A live link answers every command: nothing earlier is unacknowledged.
+        let out = b.command(&q);
+        assert!(matches!(out, SafetyOutcome::Applied { unacknowledged: 0, .. }), "{out:?}");
         std::thread::sleep(Duration::from_millis(2));
     }
     fake.inject(Fault::NoAnswer);
@@ -149,7 +151,11 @@ fn a_silent_link_is_detected_from_the_feedback_stream() {
     let reason = loop {
         let q = *b.last_target_rad();
         match b.command(&q) {
-            SafetyOutcome::Applied { .. } => applied += 1,
+            SafetyOutcome::Applied { unacknowledged, .. } => {
+                // The last command before the silence was answered; every later one is not.
+                assert_eq!(unacknowledged, applied, "earlier commands reported unacknowledged");
+                applied += 1;
+            }
             SafetyOutcome::Stopped(r) => break r,
             SafetyOutcome::Held(_) => {}
         }
@@ -307,6 +313,46 @@ fn a_joint_measured_outside_its_limits_is_flagged_and_not_commanded() {
     let out = b.command(&q);
     assert!(matches!(out, SafetyOutcome::Applied { frozen_joints: 0, .. }), "{out:?}");
     assert_ne!(fake.received_targets_rad().last().unwrap()[6], before[6]);
+}
+
+/// A joint found outside its limits at start (between the body's limit and the
+/// wider factory limit) is held where it is, then brought into its range at the
+/// velocity limit, one step per command, never in one jump.
+#[test]
+fn a_joint_starting_outside_its_limits_is_brought_back_at_the_rate_limit() {
+    let j = 4;
+    let (_, lo, _) = WUJI_RIGHT_URDF_LIMITS_RAD[j];
+    let mut fc = FakeConfig::default();
+    fc.factory_limits[j].lower_rad = lo - 0.3;
+    fc.initial_positions_rad[j] = lo - 0.19;
+    let cfg = fast_config(); // 100 Hz, 2 rad/s: 0.02 rad per command
+    let step = cfg.max_velocity_rad_s / cfg.rate_hz;
+    let (fake, mut b) = start_with(fc, cfg);
+    let first = fake.received_targets_rad()[0][j];
+    assert!((first - (lo - 0.19)).abs() < 1e-6, "the first target is where the joint is ({first}), not its limit {lo}");
+    let mid: Vec<f64> = b.limits().iter().map(|l| 0.5 * (l.lower_rad + l.upper_rad)).collect();
+    let mut recovering = Vec::new();
+    for _ in 0..14 {
+        std::thread::sleep(Duration::from_millis(10));
+        let _ = b.read_state().unwrap(); // measured outside: flagged, yet brought back, not frozen
+        match b.command(&mid) {
+            SafetyOutcome::Applied { recovering_joints, frozen_joints, .. } => {
+                if recovering_joints & (1 << j) != 0 {
+                    assert_eq!(frozen_joints & (1 << j), 0, "the recovering joint was frozen");
+                }
+                recovering.push(recovering_joints & (1 << j) != 0);
+            }
+            out => panic!("{out:?}"),
+        }
+    }
+    let targets: Vec<f64> = fake.received_targets_rad().iter().map(|t| t[j]).collect();
+    for w in targets.windows(2) {
+        assert!(w[1] >= w[0] - 1e-9 && w[1] - w[0] <= step + GRID_TOLERANCE_RAD, "a step of {} rad (at most {step})", w[1] - w[0]);
+    }
+    let sent_before_commands = targets.len() - recovering.len();
+    let back = targets.iter().position(|&q| b.limits()[j].contains(q)).expect("the joint reaches its range") - sent_before_commands;
+    assert_eq!(back, 9, "0.19 rad at 0.02 rad per command: inside at the 10th command ({targets:?})");
+    assert!(recovering[..9].iter().all(|&r| r) && recovering[9..].iter().all(|&r| !r), "{recovering:?}");
 }
 
 /// The velocity limit also applies from the measured position: a joint measured

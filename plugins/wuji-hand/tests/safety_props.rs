@@ -1,7 +1,9 @@
 //! Property tests of the safety layer: whatever the decoder (policy) outputs —
 //! NaN, inf, huge values, jumps, wrong lengths — no target that reaches the
 //! device (as recorded by FakeHand) leaves the limits or moves a joint by more
-//! than the per-step velocity limit.
+//! than the per-step velocity limit. A joint that starts outside its limits is
+//! the one exception: its targets go from where it is toward the range, never
+//! away, until it is inside.
 
 mod common;
 
@@ -37,17 +39,43 @@ fn factory_margins() -> impl Strategy<Value = Vec<(f64, f64)>> {
     proptest::collection::vec((-0.05f64..0.3, -0.05f64..0.3), JOINT_COUNT)
 }
 
-fn check_targets(targets: &[[f64; JOINT_COUNT]], limits: &[JointLimit; JOINT_COUNT], max_step_rad: f64) -> Result<(), TestCaseError> {
-    for (k, t) in targets.iter().enumerate() {
-        for i in 0..JOINT_COUNT {
+/// How far `q` lies outside `l`, rad (0 inside).
+fn outside_by(l: &JointLimit, q: f64) -> f64 {
+    (l.lower_rad - q).max(q - l.upper_rad).max(0.0)
+}
+
+/// Every target is finite and inside the limits, except while a joint that
+/// started outside them (`start`, the measured position) is brought back: then
+/// it lies on the start's side, never farther out than the previous target.
+/// No joint moves more than `max_step_rad` from one target to the next.
+fn check_targets(
+    targets: &[[f64; JOINT_COUNT]],
+    limits: &[JointLimit; JOINT_COUNT],
+    max_step_rad: f64,
+    start: &[f64; JOINT_COUNT],
+) -> Result<(), TestCaseError> {
+    let tol = GRID_TOLERANCE_RAD;
+    for i in 0..JOINT_COUNT {
+        let mut entered = false;
+        for (k, t) in targets.iter().enumerate() {
             prop_assert!(t[i].is_finite(), "target {k} joint {i} not finite");
-            prop_assert!(limits[i].contains(t[i]), "target {k} joint {i} = {} outside [{}, {}]", t[i], limits[i].lower_rad, limits[i].upper_rad);
-        }
-        if k > 0 {
-            for i in 0..JOINT_COUNT {
-                let d = (t[i] - targets[k - 1][i]).abs();
-                prop_assert!(d <= max_step_rad + GRID_TOLERANCE_RAD, "target {k} joint {i} jumped {d} rad > {max_step_rad}");
+            if limits[i].contains(t[i]) {
+                entered = true;
+                continue;
             }
+            let out = outside_by(&limits[i], t[i]);
+            prop_assert!(!entered, "target {k} joint {i} = {} left [{}, {}]", t[i], limits[i].lower_rad, limits[i].upper_rad);
+            prop_assert!(out <= outside_by(&limits[i], start[i]) + tol, "target {k} joint {i} = {} beyond its start {}", t[i], start[i]);
+            prop_assert!((t[i] < limits[i].lower_rad) == (start[i] < limits[i].lower_rad), "target {k} joint {i} crossed the range");
+            if k > 0 {
+                prop_assert!(out <= outside_by(&limits[i], targets[k - 1][i]) + tol, "target {k} joint {i} moved away from its range");
+            }
+        }
+    }
+    for k in 1..targets.len() {
+        for i in 0..JOINT_COUNT {
+            let d = (targets[k][i] - targets[k - 1][i]).abs();
+            prop_assert!(d <= max_step_rad + tol, "target {k} joint {i} jumped {d} rad > {max_step_rad}");
         }
     }
     Ok(())
@@ -62,7 +90,8 @@ proptest! {
         for (i, (dlo, dhi)) in margins.iter().enumerate() {
             let (_, lo, hi) = WUJI_RIGHT_URDF_LIMITS_RAD[i];
             fc.factory_limits[i] = JointLimit { lower_rad: lo + dlo, upper_rad: hi - dhi };
-            fc.initial_positions_rad[i] = lo - 0.5; // start outside: the first target must still be inside
+            // Start outside both ranges: the safety layer ramps the joint into the intersection.
+            fc.initial_positions_rad[i] = lo - 0.5;
         }
         // 1 kHz nominal and a pause of at least one period before each command, so
         // the velocity limit is exercised at its full per-step size.
@@ -78,14 +107,15 @@ proptest! {
         }
         let targets = fake.received_targets_rad();
         prop_assert!(targets.len() >= cmds.len());
-        prop_assert_eq!(fake.stats().out_of_limit_targets, 0);
         // Independent intersection of the configured limits (1e-8 covers the int32 round trip of the factory limits).
         for (i, l) in b.limits().iter().enumerate() {
             let (_, lo, hi) = WUJI_RIGHT_URDF_LIMITS_RAD[i];
             prop_assert!((l.lower_rad - lo.max(fc.factory_limits[i].lower_rad)).abs() < 1e-8);
             prop_assert!((l.upper_rad - hi.min(fc.factory_limits[i].upper_rad)).abs() < 1e-8);
         }
-        check_targets(&targets, b.limits(), cfg.max_velocity_rad_s / cfg.rate_hz)?;
+        // The farthest out the backend can have found a joint (the fake's physics may
+        // already have pushed it to its factory limit).
+        check_targets(&targets, b.limits(), cfg.max_velocity_rad_s / cfg.rate_hz, &fc.initial_positions_rad)?;
     }
 }
 
@@ -111,6 +141,7 @@ proptest! {
                 Filtered::Hold(_) => out.push(*f.last_safe_rad()),
             }
         }
-        check_targets(&out, &lim, vmax * dt)?;
+        // A NaN start is replaced by the lower limit: nothing starts outside.
+        check_targets(&out, &lim, vmax * dt, &std::array::from_fn(|i| lim[i].lower_rad))?;
     }
 }
