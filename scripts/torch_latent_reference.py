@@ -143,6 +143,9 @@ class Decoder(torch.nn.Module):
         if cfg["assignment_weight"] > 0:
             ai = cfg["assignment_inv_two_s2"]
             l = -d2 * ai + agreement if ai > 0 else logits
+            if cfg.get("assignment_facing_logit", 0.0) > 0:
+                cos = torch.bmm(normals, an.transpose(1, 2))
+                l = l + (cos - 1.0) * (0.5 * cfg["assignment_facing_logit"])
             if self.scorer is not None:
                 l = l + self.score(x, normals, tokens_body[..., :3], ap, an, rot)
             assign = torch.softmax(l, 1) * cfg["assignment_weight"]

@@ -1,11 +1,14 @@
 //! The `kite` command line: parses arguments, calls one library function per
 //! command, and renders the result.
 
+mod cli_progress;
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use cli_progress::Progress;
 use kite_core::bench;
 use kite_core::embodiment::{rotation_to_6d, BaseKind, Embodiment, FLOATING_BASE_DOF};
 use nalgebra::{Rotation3, UnitQuaternion};
@@ -1320,8 +1323,18 @@ fn fk(yaml: &PathBuf, q: Option<String>, joints: &[String], base: Option<String>
                 let (name, val) = kv.split_once('=').with_context(|| format!("--joint {kv}: expected NAME=VALUE"))?;
                 let val = parse_list(val, &format!("--joint {name}"))?;
                 let i = model.layout.slot_index(name).with_context(|| {
+                    use kite_core::embodiment::JointDrive;
                     let names: Vec<&str> = model.layout.slots[model.layout.joint_offset()..].iter().map(|s| s.name.as_str()).collect();
-                    format!("--joint: {} has no configuration slot `{name}`; expected one of: {}", model.name, names.join(", "))
+                    let why = match model.joints.iter().find(|j| j.name == name).map(|j| &j.drive) {
+                        Some(JointDrive::Mimic { leader, multiplier, offset, .. }) => format!(
+                            "`{name}` is a mimic joint: it follows `{}` ({multiplier} x {} + {offset}); set that joint instead",
+                            model.joints[*leader].name, model.joints[*leader].name
+                        ),
+                        Some(JointDrive::Locked { value }) => format!("`{name}` is locked at {value} by the body YAML"),
+                        Some(JointDrive::None) => format!("`{name}` is a fixed joint"),
+                        _ => format!("{} has no configuration slot `{name}`", model.name),
+                    };
+                    format!("--joint: {why}; expected one of: {}", names.join(", "))
                 })?;
                 let s = &model.layout.slots[i];
                 if val[0] < s.lower || val[0] > s.upper {
@@ -1709,15 +1722,8 @@ fn cli_retarget(
     Ok(())
 }
 
-fn progress_bar(total: u64, what: &str) -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new(total);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40.cyan/blue}] {pos}/{len} ({per_sec}, ETA {eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    pb.set_message(what.to_string());
-    pb
+fn progress_bar(total: u64, what: &str) -> Progress {
+    Progress::new(total, what)
 }
 
 fn cli_template(yaml: &PathBuf, out: Option<PathBuf>, points: Option<usize>, seed: Option<u64>, no_cache: bool, json: bool) -> Result<()> {
@@ -2143,7 +2149,7 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
     let out = out.unwrap_or_else(|| PathBuf::from("out/onboard").join(&body.model.name));
     let library = kite_core::plugin::emit::generic_library()?;
     let opts = OnboardOptions { yaml: yaml.clone(), recipe: r, recipe_dir: dir, out, latent_root, library };
-    let bar = std::sync::Mutex::new(None::<indicatif::ProgressBar>);
+    let bar = std::sync::Mutex::new(None::<Progress>);
     let report = onboard(&opts, &|e| {
         let mut b = bar.lock().unwrap();
         match e {

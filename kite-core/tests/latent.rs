@@ -509,14 +509,17 @@ impl burn::module::ModuleMapper for Jitter {
 /// forward computes: on the default recipe's architecture (sorted-contact
 /// anchors, 128 geometry tokens, the 1 cm assignment) for Wuji, Allegro and the
 /// stick, and on the tiny recipe's (pointer anchors, the assignment sharing the
-/// correspondence's width) for the gripper and Barrett, every weight jittered.
+/// correspondence's width) for the gripper and Barrett, and with the facing
+/// cost of the assignment for the Allegro, every weight jittered.
 #[test]
 fn single_example_decoder_matches_burns_forward() {
     use burn::module::Module;
     use kite_core::latent::kernel::DecoderKernel;
     use rand::SeedableRng;
     let default = Recipe::load(&root().join("recipes/default.yaml")).unwrap().0;
-    for (recipe, names) in [(default, &["wuji", "allegro", "robotiq_stick"][..]), (tiny(), &["robotiq_2f85", "barrett"][..])] {
+    let mut facing = default.clone();
+    facing.model.anchor_assignment_facing_logit = 8.0;
+    for (recipe, names) in [(default, &["wuji", "allegro", "robotiq_stick"][..]), (tiny(), &["robotiq_2f85", "barrett"][..]), (facing, &["allegro"][..])] {
         let f = fam(names);
         let d = data(&f, &recipe);
         let dev = train::device(recipe.device).unwrap();
@@ -540,10 +543,64 @@ fn single_example_decoder_matches_burns_forward() {
                 }
             }
             let name = &bd.body.model.name;
+            if recipe.model.anchor_assignment_facing_logit > 0.0 {
+                // The facing cost must change what is decoded, or its comparison is empty.
+                let mut plain = model.clone();
+                let mut cfg = recipe.model.clone();
+                cfg.anchor_assignment_facing_logit = 0.0;
+                plain.decoder = cfg.init_seeded(&shapes, 5, &dev).map(&mut Jitter(rand_chacha::ChaCha8Rng::seed_from_u64(9), 0.3)).decoder;
+                let without = DecoderKernel::new(&plain.decoder, &plain.heads[body]).unwrap();
+                let moved = examples.iter().zip(&zs).map(|(e, z)| {
+                    let inputs = bd.decoder_inputs(&[&e.q_init]);
+                    kernel.forward(z, &inputs).iter().zip(without.forward(z, &inputs)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max)
+                });
+                let moved = moved.fold(0.0f32, f32::max);
+                assert!(moved > 1e-3, "{name}: the facing cost does not change the decoded residual (max {moved})");
+            }
             assert!(largest > 0.05, "{name}: the jittered decoder's residuals are all near zero ({largest}); the comparison would be empty");
             assert!(worst <= 2e-4 * (1.0 + largest), "{name}: the single-example decoder differs from burn's forward by {worst} (largest residual {largest})");
             eprintln!("{name}: max |kernel - burn| {worst:.2e}, largest residual {largest:.3}");
         }
+    }
+}
+
+/// The facing cost of the assignment is a decoding setting: two recipes that
+/// differ only there train the same weights, and the checkpoint keeps the setting.
+#[test]
+fn training_does_not_apply_the_facing_cost_and_the_checkpoint_keeps_it() {
+    let mut r = tiny_sorted();
+    r.model.anchor_assignment_weight = 1.0;
+    r.model.anchor_assignment_sigma_m = 0.01;
+    r.train.steps = 20;
+    r.train.batch_per_body = 8;
+    r.train.checkpoint_every = 20;
+    let f = fam(&["barrett"]);
+    let d = data(&f, &r);
+    // Every tensor's name and bytes (the file's header may list them in any order).
+    let weights = |facing: f64| -> (Vec<(String, Vec<u8>)>, f64) {
+        let mut r = r.clone();
+        r.model.anchor_assignment_facing_logit = facing;
+        let dir = tempfile::tempdir().unwrap();
+        train::train(&d, &r, dir.path(), Start::Fresh, &|_| {}).unwrap();
+        let ck = Checkpoint::dir(dir.path());
+        let info = Checkpoint::read_info(&ck).unwrap();
+        let bytes = std::fs::read(ck.join("model.safetensors")).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let mut t: Vec<(String, Vec<u8>)> = st.tensors().into_iter().map(|(n, v)| (n, v.data().to_vec())).collect();
+        t.sort();
+        (t, info.model.anchor_assignment_facing_logit)
+    };
+    let (plain, f0) = weights(0.0);
+    let (facing, f8) = weights(8.0);
+    assert_eq!((f0, f8), (0.0, 8.0), "the checkpoint records the recipe's facing cost");
+    assert!(plain == facing, "the facing cost changed the trained weights");
+    // Out of range, or without the assignment it shapes: refused, naming the field.
+    for (facing, weight) in [(-1.0, 1.0), (1e6, 1.0), (4.0, 0.0)] {
+        let mut m = r.model.clone();
+        m.anchor_assignment_facing_logit = facing;
+        m.anchor_assignment_weight = weight;
+        let e = m.validate().expect_err("accepted");
+        assert!(e.contains("anchor_assignment_facing_logit"), "{e}");
     }
 }
 

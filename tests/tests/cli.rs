@@ -86,6 +86,10 @@ fn fk_full_vector_and_bad_lengths() {
     let o = kite(&["fk", "embodiments/wuji.yaml", "--joint", "nope=1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no configuration slot `nope`"), "{}", stderr(&o));
+    // A mimic joint is named as such, with the joint it follows.
+    let o = kite(&["fk", "embodiments/robotiq_2f85.yaml", "--joint", "left_inner_knuckle_joint=0.3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`left_inner_knuckle_joint` is a mimic joint: it follows `finger_joint`"), "{}", stderr(&o));
     let o = kite(&["fk", "embodiments/robotiq_2f85.yaml", "--q", "0,0,0,0,0,0,0,0,0,0.4"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("degenerate"), "{}", stderr(&o));

@@ -90,10 +90,8 @@ impl Embodiment {
             hasher.update((bytes.len() as u64).to_le_bytes());
             hasher.update(&bytes);
         }
-        let content_hash = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        for w in &loaded.warnings {
-            tracing::warn!("{w}");
-        }
+        let content_hash: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        warn_once(&content_hash, &loaded.warnings);
         Ok(Embodiment {
             path: path.to_path_buf(),
             spec: loaded.spec,
@@ -103,6 +101,21 @@ impl Embodiment {
             content_hash,
             source_files: loaded.files,
         })
+    }
+}
+
+/// Logs a body's load warnings the first time that body (by content) is loaded
+/// in this process: a command that loads one body several times warns once.
+fn warn_once(content_hash: &str, warnings: &[String]) {
+    static SEEN: std::sync::OnceLock<std::sync::Mutex<std::collections::HashSet<String>>> = std::sync::OnceLock::new();
+    if warnings.is_empty() {
+        return;
+    }
+    let first = SEEN.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner()).insert(content_hash.to_string());
+    if first {
+        for w in warnings {
+            tracing::warn!("{w}");
+        }
     }
 }
 

@@ -700,9 +700,9 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
         }
         let r = match policy_kind {
             None => {
-                let what = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
+                let recording = format!("{} {} -> {}: source demonstrations", c.task, c.source, c.target);
                 let (labels, demos) = held_out_labels(&task_path, &c.source, plan.episodes, plan.latent, plan.slot_rule, plan.out_dir, &mut |d, t, s| {
-                    progress(i, n, &what, d, t, s)
+                    progress(i, n, &recording, d, t, s)
                 })?;
                 match rung {
                     Some(r) => {

@@ -332,6 +332,7 @@ pub struct DecoderKernel {
     cg_iterations: usize,
     assignment_weight: f32,
     assignment_inv_two_s2: f32,
+    assignment_facing_logit: f32,
     geo_in: Dense,
     geo_hidden: Dense,
     step_refine: Dense,
@@ -390,6 +391,7 @@ impl DecoderKernel {
             cg_iterations: p.cg_iterations,
             assignment_weight: p.assignment_weight,
             assignment_inv_two_s2: p.assignment_inv_two_s2,
+            assignment_facing_logit: p.assignment_facing_logit,
             geo_in: Dense::of(&p.geo_in, "geo_in")?,
             geo_hidden: Dense::of(&p.geo_hidden, "geo_hidden")?,
             step_refine: Dense::of(&p.step_refine, "step_refine")?,
@@ -414,13 +416,16 @@ impl DecoderKernel {
         // Correspondence: body tokens over the anchors and the "no contact" slot.
         let mut d2 = vec![0.0f32; t * na];
         let mut agreement = vec![0.0f32; t * na];
+        let mut facing = vec![0.0f32; t * na];
         for i in 0..t {
             let x2 = dot3(x(i), x(i));
             let n = &inp.token_normals[i * 3..i * 3 + 3];
             for a in 0..na {
                 let (p, dir) = (&anchor(a)[0..3], &anchor(a)[3..6]);
                 d2[i * na + a] = ((x2 + dot3(p, p)) - dot3(x(i), p) * 2.0).max(0.0);
-                agreement[i * na + a] = dot3(n, dir) * self.normal_gain;
+                let cos = dot3(n, dir);
+                agreement[i * na + a] = cos * self.normal_gain;
+                facing[i * na + a] = (cos - 1.0) * (0.5 * self.assignment_facing_logit);
             }
         }
         let mut w = vec![0.0f32; t * (na + 1)];
@@ -443,7 +448,7 @@ impl DecoderKernel {
                         -d2[k] * self.assignment_inv_two_s2 + agreement[k]
                     } else {
                         -d2[k] * self.inv_two_s2 + agreement[k]
-                    };
+                    } + facing[k];
                 }
                 softmax(&mut column);
                 for (i, c) in column.iter().enumerate() {

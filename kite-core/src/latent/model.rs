@@ -52,6 +52,9 @@ use crate::synth::{CONTACT_FEATURES, K_MAX, SD_TRANSLATION_M};
 /// Workspace positions are divided by this before entering the networks, metres
 /// (the synthesized base translation spans +-0.40 m, paper appendix A.1.1).
 pub const POSITION_SCALE_M: f32 = 0.25;
+/// Largest [`ModelConfig::anchor_assignment_facing_logit`]: beyond this the
+/// softmax is a hard gate already (e^-100), and larger values only lose precision.
+pub const MAX_FACING_LOGIT: f64 = 100.0;
 
 /// Architecture hyper-parameters (a recipe's `model:` section).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -100,6 +103,19 @@ pub struct ModelConfig {
     /// anchor instead of a blend of the tokens around it.
     #[serde(default)]
     pub anchor_assignment_sigma_m: f64,
+    /// Cost of facing the wrong way in that assignment, logits: a body token
+    /// whose outward normal makes the angle theta with the anchor's normal (the
+    /// outward normal the contact asks for) has its logit lowered by
+    /// `anchor_assignment_facing_logit * (1 - cos theta) / 2`, so the back of a
+    /// finger no longer realizes a contact because it is the nearest part
+    /// (0: the learnt normal agreement alone). A decoding setting, like the
+    /// refinement: training does not apply it (a synthesized pair starts 5 mm
+    /// from its answer, where the nearest tokens face their anchors), so a recipe
+    /// that differs from another only here trains the same weights. Off by
+    /// default: on the cube it lifts the self cell and costs the other hands
+    /// (docs/results/ladder.md).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub anchor_assignment_facing_logit: f64,
     /// Hidden width of a learnt term of that assignment's logits (0: distance and
     /// normal agreement alone): a small MLP scores every (body token, anchor) pair
     /// from the anchor's offset to the token and the anchor's place in the set (base
@@ -129,6 +145,10 @@ pub struct ModelConfig {
     /// Grip depth of the refinement: refined points go this far past their anchors along the anchor normal, metres.
     #[serde(default)]
     pub refine_press_m: f64,
+}
+
+fn is_zero_f64(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn is_zero(v: &usize) -> bool {
@@ -256,6 +276,8 @@ pub struct SharedDecoder {
     pub(super) assignment_weight: f32,
     /// 1 / (2 sigma^2) of the assignment in scaled position units (0: the correspondence's).
     pub(super) assignment_inv_two_s2: f32,
+    /// [`ModelConfig::anchor_assignment_facing_logit`].
+    pub(super) assignment_facing_logit: f32,
     pub(super) normal_gain: Param<Tensor<1>>,
     /// The learnt term of the assignment's logits ([`ModelConfig::assignment_scorer_hidden`]).
     pub(super) scorer: Option<AssignmentScorer>,
@@ -400,6 +422,15 @@ impl ModelConfig {
         if !(self.anchor_assignment_sigma_m >= 0.0 && self.anchor_assignment_sigma_m.is_finite()) {
             return Err(format!("model.anchor_assignment_sigma_m must be a length in metres, 0 or more, got {}", self.anchor_assignment_sigma_m));
         }
+        if !(self.anchor_assignment_facing_logit >= 0.0 && self.anchor_assignment_facing_logit <= MAX_FACING_LOGIT) {
+            return Err(format!(
+                "model.anchor_assignment_facing_logit must be a cost in logits in [0, {MAX_FACING_LOGIT}], got {}",
+                self.anchor_assignment_facing_logit
+            ));
+        }
+        if self.anchor_assignment_facing_logit > 0.0 && self.anchor_assignment_weight == 0.0 {
+            return Err("model.anchor_assignment_facing_logit shapes the per-anchor assignment, which model.anchor_assignment_weight (0) turns off".into());
+        }
         if !(self.refine_radius_m > 0.0 && self.refine_radius_m.is_finite()) {
             return Err(format!("model.refine_radius_m must be a positive length in metres, got {}", self.refine_radius_m));
         }
@@ -482,6 +513,7 @@ impl ModelConfig {
             "cg_iterations": self.kinematic_step_iterations,
             "assignment_weight": self.anchor_assignment_weight as f32,
             "assignment_inv_two_s2": self.assignment_inv_two_s2(),
+            "assignment_facing_logit": self.anchor_assignment_facing_logit as f32,
             "assignment_scorer_hidden": self.assignment_scorer_hidden,
             "attention_tokens": attention_tokens,
             "position_scale_m": POSITION_SCALE_M,
@@ -504,6 +536,7 @@ impl ModelConfig {
             cg_iterations: self.kinematic_step_iterations,
             assignment_weight: self.anchor_assignment_weight as f32,
             assignment_inv_two_s2: self.assignment_inv_two_s2(),
+            assignment_facing_logit: self.anchor_assignment_facing_logit as f32,
             null_logit: Param::from_tensor(Tensor::from_data(burn::tensor::TensorData::new(vec![-2.0f32], [1]), device)),
             scorer: (self.assignment_scorer_hidden > 0).then(|| AssignmentScorer {
                 hidden: LinearConfig::new(SCORER_FEATURES, self.assignment_scorer_hidden).init(device),
@@ -642,7 +675,14 @@ impl SharedDecoder {
         let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
         // Per-anchor assignment (kinematic step only): each anchor over the tokens.
         let assign_logp = (self.assignment_weight > 0.0).then(|| {
-            let l = if self.assignment_inv_two_s2 > 0.0 { d2.neg().mul_scalar(self.assignment_inv_two_s2) + agreement } else { logits.clone() };
+            let l = if self.assignment_inv_two_s2 > 0.0 { d2.neg().mul_scalar(self.assignment_inv_two_s2) + agreement.clone() } else { logits.clone() };
+            // Facing the wrong way costs facing * (1 - cos) / 2.
+            let l = if self.assignment_facing_logit > 0.0 {
+                let cos = inp.normals.clone().matmul(an.clone().swap_dims(1, 2));
+                l + (cos - 1.0).mul_scalar(0.5 * self.assignment_facing_logit)
+            } else {
+                l
+            };
             let l = match &self.scorer {
                 Some(s) => {
                     let body = inp.tokens_body.clone().slice([0..b, 0..t, 0..3]);

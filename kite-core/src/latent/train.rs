@@ -329,6 +329,10 @@ pub fn train(data: &[BodyData], recipe: &Recipe, out: &Path, start: Start, progr
         }
     }
 
+    // Decoding-only settings are not trained through (see ModelConfig): the checkpoint
+    // carries them, and the runtime applies them.
+    model.decoder.assignment_facing_logit = 0.0;
+
     let t0 = Instant::now();
     let steps = recipe.train.steps;
     let b = recipe.train.batch_per_body;
