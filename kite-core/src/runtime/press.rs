@@ -83,9 +83,16 @@ pub const LAND_NORMAL_COST_M: f64 = 0.03;
 pub const LAND_NORMAL_WEIGHT_M: f64 = 0.01;
 
 /// A request may be paired with a request of the previous step (the same
-/// contact, moved) only when they are this close, metres (a source's contact
-/// moves up to about 1 cm per 50 ms control step).
+/// contact, moved) only when they are this close, metres, once the motion of
+/// the whole set is taken out ([`track`]): the contacts of a source move
+/// together by up to 3.5 cm per 50 ms control step as its hand approaches (the
+/// bottle), but relative to each other by about 1 cm at most.
 pub const STICK_TRACK_M: f64 = 0.02;
+
+/// Largest common motion of the requests from one step to the next that
+/// [`track`] follows, metres (a source's hand moves up to 3.5 cm per 50 ms
+/// step; a request farther than this from every previous one is new).
+pub const STICK_MAX_SHIFT_M: f64 = 0.05;
 
 /// A new stuck request is matched on the measured configuration when a body
 /// point there is this close to it (metres), before the decoded command is
@@ -374,20 +381,47 @@ impl ContactPress<'_> {
 
 /// The body point each request inherits from the previous step's stuck requests:
 /// the one-to-one pairing of requests with previous requests (each pair within
-/// [`STICK_TRACK_M`]) that pairs the most requests, then has the least sum of
-/// squared distances. Every contact of a step moves about alike, and two
+/// [`STICK_TRACK_M`] once the set's common motion is taken out; without a radius
+/// when there are as many requests as stuck ones, since an intent keeps its
+/// slots for the whole episode) that pairs the most requests, then has the
+/// least sum of squared distances. Every contact of a step moves about alike, and two
 /// contacts of one pad can be closer together than that motion, so pairing each
 /// request with its nearest alone can give two of them one point. K <= 6.
 fn track(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest]) -> Vec<Option<usize>> {
+    // The set's common motion: no motion, or the displacement of one previous
+    // request onto one request, up to STICK_MAX_SHIFT_M (K <= 6, so at most 36 candidates); the best
+    // pairing over all of them wins, so one contact that moves against the others
+    // does not drag the rest out of reach, as a centroid shift would.
+    let mut shifts = vec![Vector3::zeros()];
+    for r in requests {
+        for (p, _) in previous {
+            let d = r.position - p;
+            if d.norm() <= STICK_MAX_SHIFT_M {
+                shifts.push(d);
+            }
+        }
+    }
+    // As many requests as stuck ones: the same contacts (an intent keeps its slots
+    // for the whole episode), so every one inherits a point, by the best pairing.
+    let radius = if requests.len() == previous.len() { f64::INFINITY } else { STICK_TRACK_M };
+    let mut best: (usize, f64, Vec<Option<usize>>) = (0, f64::INFINITY, vec![None; requests.len()]);
+    for shift in shifts {
+        let (paired, cost, pairing) = pair_within(previous, requests, shift, radius);
+        if paired > best.0 || (paired == best.0 && cost < best.1) {
+            best = (paired, cost, pairing);
+        }
+    }
+    best.2.into_iter().map(|p| p.map(|pi| previous[pi].1)).collect()
+}
+
+/// The one-to-one pairing of `requests` with `previous` moved by `shift` (each
+/// pair within `radius_m`) that pairs the most, then has the least sum of
+/// squared distances: (pairs, that sum, the previous index of each request).
+fn pair_within(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest], shift: Vector3<f64>, radius_m: f64) -> (usize, f64, Vec<Option<usize>>) {
     let candidates: Vec<Vec<(usize, f64)>> = requests
         .iter()
         .map(|r| {
-            previous
-                .iter()
-                .enumerate()
-                .map(|(pi, (p, _))| (pi, (p - r.position).norm_squared()))
-                .filter(|(_, d2)| *d2 <= STICK_TRACK_M * STICK_TRACK_M)
-                .collect()
+            previous.iter().enumerate().map(|(pi, (p, _))| (pi, (p + shift - r.position).norm_squared())).filter(|(_, d2)| *d2 <= radius_m * radius_m).collect()
         })
         .collect();
     struct Search<'c> {
@@ -417,7 +451,7 @@ fn track(previous: &[(Point3<f64>, usize)], requests: &[ContactRequest]) -> Vec<
     let mut search =
         Search { candidates: &candidates, used: vec![false; previous.len()], current: vec![None; requests.len()], best: (0, 0.0, vec![None; requests.len()]) };
     visit(&mut search, 0, 0, 0.0);
-    search.best.2.into_iter().map(|p| p.map(|pi| previous[pi].1)).collect()
+    search.best
 }
 
 /// The body point at the decoded configuration that matches `r` best within
@@ -571,6 +605,28 @@ mod tests {
         let mut more = requests.clone();
         more.push(ContactRequest { position: Point3::new(0.0, 0.0, 0.1), normal: Vector3::y(), point: None });
         assert_eq!(track(&previous, &more), vec![Some(140), Some(360), Some(835), None]);
+    }
+
+    #[test]
+    fn stuck_requests_are_followed_through_a_fast_common_motion() {
+        let req = |x: f64, y: f64, z: f64| ContactRequest { position: Point3::new(x, y, z), normal: Vector3::z(), point: None };
+        let previous = [(Point3::new(0.0, 0.0, 0.25), 936), (Point3::new(0.0, 0.06, 0.27), 291), (Point3::new(0.02, -0.065, 0.40), 639)];
+        // The whole set 3.5 cm lower, each contact a few millimetres off that motion:
+        // every request keeps its point, though each moved farther than STICK_TRACK_M.
+        let moved = [req(0.003, 0.0, 0.215), req(-0.002, 0.062, 0.236), req(0.02, -0.07, 0.366)];
+        assert!(moved.iter().zip(&previous).all(|(r, (p, _))| (r.position - p).norm() > STICK_TRACK_M));
+        assert_eq!(track(&previous, &moved), vec![Some(936), Some(291), Some(639)]);
+        // In another order, the same pairing.
+        let reordered = [moved[2], moved[0], moved[1]];
+        assert_eq!(track(&previous, &reordered), vec![Some(639), Some(936), Some(291)]);
+        // A contact that moves 5 cm against the others keeps its point while the set
+        // keeps its size (an intent's slots are the same contacts all episode) ...
+        let jumped = [req(0.0, 0.0, 0.25), req(0.0, 0.06, 0.27), req(0.07, -0.065, 0.40)];
+        assert_eq!(track(&previous, &jumped), vec![Some(936), Some(291), Some(639)]);
+        // ... but beside a new request it is new as well: only the two near ones are followed.
+        let mut grown = jumped.to_vec();
+        grown.push(req(0.3, 0.0, 0.0));
+        assert_eq!(track(&previous, &grown), vec![Some(936), Some(291), None, None]);
     }
 
     #[test]
