@@ -31,6 +31,14 @@ fn tiny_sorted() -> Recipe {
     r
 }
 
+/// [`tiny_sorted`] with the default recipe's per-anchor assignment (weight 1, 1 cm).
+fn tiny_assigned() -> Recipe {
+    let mut r = tiny_sorted();
+    r.model.anchor_assignment_weight = 1.0;
+    r.model.anchor_assignment_sigma_m = 0.01;
+    r
+}
+
 struct Fam {
     bodies: Vec<Embodiment>,
     templates: Vec<Template>,
@@ -568,9 +576,7 @@ fn single_example_decoder_matches_burns_forward() {
 /// differ only there train the same weights, and the checkpoint keeps the setting.
 #[test]
 fn training_does_not_apply_the_facing_cost_and_the_checkpoint_keeps_it() {
-    let mut r = tiny_sorted();
-    r.model.anchor_assignment_weight = 1.0;
-    r.model.anchor_assignment_sigma_m = 0.01;
+    let mut r = tiny_assigned();
     r.train.steps = 20;
     r.train.batch_per_body = 8;
     r.train.checkpoint_every = 20;
@@ -651,9 +657,7 @@ fn assignment_targets_name_the_picked_points_tokens_in_anchor_order() {
 fn assignment_supervision_teaches_the_assignment_the_picked_points() {
     use burn::tensor::{Tensor, TensorData};
     use kite_core::latent::data::AssignmentTargets;
-    let mut r = tiny_sorted();
-    r.model.anchor_assignment_weight = 1.0;
-    r.model.anchor_assignment_sigma_m = 0.01;
+    let mut r = tiny_assigned();
     r.model.assignment_scorer_hidden = 8;
     r.train.steps = 200;
     r.train.lr = 3e-3;
