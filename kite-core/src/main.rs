@@ -1820,7 +1820,8 @@ fn cli_synth(yaml: &Path, n: u64, seed: u64, out: &Path, shard_size: usize, prev
 fn print_eval(evals: &[kite_core::latent::eval::BodyEval]) {
     let iterations = evals.first().map(|e| e.iterations).unwrap_or(1);
     println!(
-        "\ncontact error: requested contact to the body's surface (the bar: decoder at most 50% of q_init); point: to the template point the synthesis picked;"
+        "\ncontact error: requested contact to the body's surface (the bar: decoder at most {:.0}% of q_init); point: to the template point the synthesis picked;",
+        100.0 * kite_core::latent::eval::DECODER_RATIO_BAR
     );
     println!(
         "facing: to the nearest body point facing the contact (outward normal within {} degrees), the decoder's and q_init's",
@@ -2185,7 +2186,8 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
         report.stages.iter().map(|s| format!("{} {:.0}%", s.stage, 100.0 * s.seconds / report.total_s)).collect::<Vec<_>>().join(", ")
     );
     print_eval(std::slice::from_ref(&report.eval));
-    println!("\nplugin: {}\nreport: {}", report.plugin.display(), opts.out.join("report.md").display());
+    println!("\nverdict: {}", report.verdict());
+    println!("plugin: {}\nreport: {}", report.plugin.display(), opts.out.join("report.md").display());
     Ok(())
 }
 

@@ -85,6 +85,25 @@ pub struct OnboardReport {
     pub plugin_checked_examples: usize,
     /// The ed25519 public key (hex) that signed the plugin: this machine's ([`crate::plugin::trust`]).
     pub plugin_signing_key: String,
+    /// Whether the decoder meets [`crate::latent::eval::DECODER_RATIO_BAR`] on the held-out pairs.
+    pub meets_decoder_bar: bool,
+}
+
+impl OnboardReport {
+    /// One sentence: whether the body's decoder meets the bar, and what to do if not.
+    pub fn verdict(&self) -> String {
+        let bar = crate::latent::eval::DECODER_RATIO_BAR;
+        let ratio = self.eval.ratio_to_q_init;
+        if self.meets_decoder_bar {
+            format!("the decoder meets the bar: its held-out contact error is {ratio:.2} of q_init's (at most {bar:.2})")
+        } else {
+            format!(
+                "the decoder MISSES the bar: its held-out contact error is {ratio:.2} of q_init's (the bar: at most {bar:.2}). \
+                 Train longer or larger: a recipe with more `train.steps` (e.g. recipes/precise.yaml), passed with --recipe; \
+                 `kite eval-decoder` on the checkpoint shows where the error is"
+            )
+        }
+    }
 }
 
 fn same_body(a: &Embodiment, b: &Embodiment) -> bool {
@@ -353,6 +372,7 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         &mut stages,
     );
 
+    let meets_decoder_bar = eval.meets_bar();
     let report = OnboardReport {
         body: body.model.name.clone(),
         content_hash: body.content_hash.clone(),
@@ -368,6 +388,7 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         plugin_max_abs_diff: max_diff,
         plugin_checked_examples: n_check,
         plugin_signing_key: signing_key,
+        meets_decoder_bar,
     };
     write_report(&opts.out, &report, &dir)?;
     Ok(report)
@@ -413,6 +434,7 @@ fn write_report(out: &Path, r: &OnboardReport, latent_dir: &Path) -> Result<()> 
         e.iterated_ratio_to_q_init,
         e.iterated.us_per_sample
     ));
+    md.push_str(&format!("**Verdict:** {}.\n\n", r.verdict()));
     md.push_str(&format!(
         "## Plugin\n\n`{}` ({:.1} MB). Loaded back through the ABI: max |q_plugin - q_in-process| = {:.1e} over {} pairs.\n\n![training curves](curves.png)\n",
         r.plugin.display(),

@@ -40,6 +40,12 @@ fn onboard_robotiq() -> Onboarded {
     }
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["body"], "robotiq_2f85");
+    // The verdict on the decoder's bar, in the JSON and in the markdown, agrees with the ratio.
+    let meets = report["eval"]["ratio_to_q_init"].as_f64().unwrap() <= 0.5;
+    assert_eq!(report["meets_decoder_bar"].as_bool(), Some(meets), "{}", report["meets_decoder_bar"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let verdict = if meets { "**Verdict:** the decoder meets the bar" } else { "**Verdict:** the decoder MISSES the bar" };
+    assert!(md.contains(verdict), "{md}");
     assert!(report["plugin_max_abs_diff"].as_f64().unwrap() <= 1e-6, "{}", report["plugin_max_abs_diff"]);
     // Onboarding again reuses every stage.
     let o = run(

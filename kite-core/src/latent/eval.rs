@@ -67,6 +67,11 @@ pub struct Figures {
 /// (100 episodes each, measured 2026-12-17). 1 is the paper's form.
 pub const DEFAULT_DECODER_ITERATIONS: usize = 8;
 
+/// The bar a body's decoder must meet on held-out pairs: one application's
+/// contact error at most this fraction of q_init's (the ratio every evaluation
+/// prints; the onboard report gives the verdict).
+pub const DECODER_RATIO_BAR: f64 = 0.5;
+
 #[derive(Debug, Clone, Serialize)]
 pub struct BodyEval {
     pub body: String,
@@ -261,5 +266,12 @@ pub fn evaluate_examples(
         decoder,
         q_init,
         ik,
+    }
+}
+
+impl BodyEval {
+    /// Whether one application of the decoder meets [`DECODER_RATIO_BAR`].
+    pub fn meets_bar(&self) -> bool {
+        self.ratio_to_q_init.is_finite() && self.ratio_to_q_init <= DECODER_RATIO_BAR
     }
 }
