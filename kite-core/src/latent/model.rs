@@ -670,19 +670,16 @@ impl SharedDecoder {
         let d2 = (x2 + p2 - xp.mul_scalar(2.0)).clamp_min(0.0);
         let inv_two_s2 = (self.log_sigma.val().mul_scalar(-2.0)).exp().mul_scalar(0.5).reshape([1, 1, 1]);
         let gain = self.normal_gain.val().reshape([1, 1, 1]);
-        let agreement = inp.normals.clone().matmul(an.clone().swap_dims(1, 2)) * gain;
+        // Cosine between every token's normal and every anchor's (also the facing cost's input).
+        let cos = inp.normals.clone().matmul(an.clone().swap_dims(1, 2));
+        let agreement = cos.clone() * gain;
         let logits = d2.clone().neg() * inv_two_s2 + agreement.clone();
         let null = self.null_logit.val().reshape([1, 1, 1]).expand([b, t, 1]);
         // Per-anchor assignment (kinematic step only): each anchor over the tokens.
         let assign_logp = (self.assignment_weight > 0.0).then(|| {
             let l = if self.assignment_inv_two_s2 > 0.0 { d2.neg().mul_scalar(self.assignment_inv_two_s2) + agreement.clone() } else { logits.clone() };
             // Facing the wrong way costs facing * (1 - cos) / 2.
-            let l = if self.assignment_facing_logit > 0.0 {
-                let cos = inp.normals.clone().matmul(an.clone().swap_dims(1, 2));
-                l + (cos - 1.0).mul_scalar(0.5 * self.assignment_facing_logit)
-            } else {
-                l
-            };
+            let l = if self.assignment_facing_logit > 0.0 { l + (cos - 1.0).mul_scalar(0.5 * self.assignment_facing_logit) } else { l };
             let l = match &self.scorer {
                 Some(s) => {
                     let body = inp.tokens_body.clone().slice([0..b, 0..t, 0..3]);

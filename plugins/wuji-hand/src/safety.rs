@@ -210,6 +210,11 @@ pub fn snap_to_device_grid(q_rad: f64, lim: JointLimit) -> f64 {
     raw_to_rad(raw, false)
 }
 
+/// `q_rad` rounded onto the device's position grid (no limits: a recovering joint's target).
+fn on_device_grid(q_rad: f64) -> f64 {
+    raw_to_rad(rad_to_raw(q_rad, false), false)
+}
+
 /// Limits plus velocity limiting plus the last safe target.
 ///
 /// A joint that starts outside its limits (the hand was moved by hand, or the
@@ -249,7 +254,7 @@ impl SafetyFilter {
             if limits[i].contains(s) {
                 last[i] = snap_to_device_grid(s, limits[i]);
             } else {
-                last[i] = raw_to_rad(rad_to_raw(s, false), false);
+                last[i] = on_device_grid(s);
                 recovering |= 1 << i;
             }
         }
@@ -343,7 +348,7 @@ impl SafetyFilter {
                     self.recovering &= !(1 << i);
                     out[i] = snap_to_device_grid(next, lim);
                 } else {
-                    out[i] = raw_to_rad(rad_to_raw(next, false), false);
+                    out[i] = on_device_grid(next);
                 }
                 continue;
             }
