@@ -312,6 +312,199 @@ fn meshes_load_in_every_format_with_scale_and_extensions_are_skipped_with_warnin
     assert!(w.contains("robot.urdf:"), "warnings name the file: {w}");
 }
 
+/// The unit cube as glTF 2.0 pieces: its binary buffer (8 f32 positions, then 36
+/// u32 indices) and the JSON that describes it, with one node that scales it by
+/// `scale` and moves it by `translation`, the buffer given by `uri` (none: GLB).
+fn gltf_cube(uri: Option<&str>, translation: [f32; 3], scale: [f32; 3]) -> (String, Vec<u8>) {
+    let v = |i: usize| [(i & 1) as f32 - 0.5, ((i >> 1) & 1) as f32 - 0.5, ((i >> 2) & 1) as f32 - 0.5];
+    let quads = [[0u32, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    let mut bin = Vec::new();
+    for i in 0..8 {
+        for c in v(i) {
+            bin.extend(c.to_le_bytes());
+        }
+    }
+    for q in quads {
+        for i in [q[0], q[1], q[2], q[0], q[2], q[3]] {
+            bin.extend(i.to_le_bytes());
+        }
+    }
+    let uri = uri.map(|u| format!(r#","uri":"{u}""#)).unwrap_or_default();
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],
+"nodes":[{{"children":[1],"translation":[{},{},{}]}},{{"mesh":0,"scale":[{},{},{}]}}],
+"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
+"buffers":[{{"byteLength":{}{uri}}}],
+"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":96}},{{"buffer":0,"byteOffset":96,"byteLength":144}}],
+"accessors":[{{"bufferView":0,"componentType":5126,"count":8,"type":"VEC3","min":[-0.5,-0.5,-0.5],"max":[0.5,0.5,0.5]}},
+{{"bufferView":1,"componentType":5125,"count":36,"type":"SCALAR"}}]}}"#,
+        translation[0],
+        translation[1],
+        translation[2],
+        scale[0],
+        scale[1],
+        scale[2],
+        bin.len()
+    );
+    (json, bin)
+}
+
+/// A GLB container (header, JSON chunk padded with spaces, BIN chunk padded with zeros).
+fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
+    let mut j = json.as_bytes().to_vec();
+    while !j.len().is_multiple_of(4) {
+        j.push(b' ');
+    }
+    let mut b = bin.to_vec();
+    while !b.len().is_multiple_of(4) {
+        b.push(0);
+    }
+    let total = 12 + 8 + j.len() + 8 + b.len();
+    let mut out = Vec::new();
+    out.extend(b"glTF");
+    out.extend(2u32.to_le_bytes());
+    out.extend((total as u32).to_le_bytes());
+    out.extend((j.len() as u32).to_le_bytes());
+    out.extend(0x4E4F_534Au32.to_le_bytes());
+    out.extend(j);
+    out.extend((b.len() as u32).to_le_bytes());
+    out.extend(0x004E_4942u32.to_le_bytes());
+    out.extend(b);
+    out
+}
+
+fn mesh_bounds(b: &Embodiment, link: &str, i: usize) -> ([f64; 3], [f64; 3], usize) {
+    let m = &b.model;
+    let l = &m.links[m.link_index(link).unwrap()];
+    let Shape::Mesh(mesh) = &l.geometry[i].shape else { panic!("{link}: expected a mesh, got {}", l.geometry[i].shape.kind_name()) };
+    let mut lo = [f64::MAX; 3];
+    let mut hi = [f64::MIN; 3];
+    for v in &mesh.vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    (lo, hi, mesh.triangles.len())
+}
+
+#[test]
+fn gltf_glb_and_obj_in_mixed_face_forms_load_as_vendors_publish_them() {
+    use base64::Engine as _;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // GLB: node translation (0.1, 0, 0) over a child scaled (0.02, 0.04, 0.06).
+    let (json, bin) = gltf_cube(None, [0.1, 0.0, 0.0], [0.02, 0.04, 0.06]);
+    std::fs::write(d.join("cube.glb"), glb(&json, &bin)).unwrap();
+    // .gltf with its buffer in a .bin beside it, and with the buffer as a data URI.
+    let (json, bin) = gltf_cube(Some("cube.bin"), [0.0, 0.0, 0.2], [0.03, 0.03, 0.03]);
+    std::fs::write(d.join("cube_ext.gltf"), json).unwrap();
+    std::fs::write(d.join("cube.bin"), &bin).unwrap();
+    let uri = format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin));
+    let (json, _) = gltf_cube(Some(&uri), [0.0; 3], [0.05, 0.05, 0.05]);
+    std::fs::write(d.join("cube_embedded.gltf"), json).unwrap();
+    // OBJ whose faces mix every form common tools write (v, v/vt, v//vn, v/vt/vn), one a quad.
+    let mut obj = String::from("# mixed face forms\n");
+    for i in 0..8 {
+        obj += &format!("v {} {} {}\n", (i & 1) as f64 - 0.5, ((i >> 1) & 1) as f64 - 0.5, ((i >> 2) & 1) as f64 - 0.5);
+    }
+    obj += "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 -1\nvn 0 0 1\nvn 0 -1 0\nvn 0 1 0\nvn -1 0 0\nvn 1 0 0\n";
+    obj += "f 1//1 3//1 4//1\nf 1//1 4//1 2//1\n"; // v//vn
+    obj += "f 5/1/2 6/2/2 8/3/2 7/4/2\n"; // v/vt/vn, a quad
+    obj += "f 1 2 6\nf 1 6 5\n"; // v
+    obj += "f 3/1 7/2 8/3\nf 3/1 8/3 4/4\n"; // v/vt
+    obj += "f -8//5 -3//5 -4//5\nf 1/1/5 5//5 7/3/5\n"; // negative indices; forms mixed in one face
+    obj += "f 2 4 8\nf 2 8 6\n";
+    std::fs::write(d.join("mixed.obj"), obj).unwrap();
+    write(
+        d,
+        "r.urdf",
+        r#"<robot name="vendor">
+  <link name="a"><collision><geometry><mesh filename="cube.glb"/></geometry></collision></link>
+  <link name="b"><collision><geometry><mesh filename="cube_ext.gltf"/></geometry></collision></link>
+  <link name="c"><collision><geometry><mesh filename="cube_embedded.gltf"/></geometry></collision></link>
+  <link name="e"><collision><geometry><mesh filename="mixed.obj" scale="0.01 0.01 0.01"/></geometry></collision></link>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="fixed"><parent link="b"/><child link="c"/></joint>
+  <joint name="j3" type="fixed"><parent link="c"/><child link="e"/></joint>
+</robot>"#,
+    );
+    let yaml = write(d, "vendor.yaml", "name: vendor\nkind: urdf\nbase: fixed\nurdf:\n  path: r.urdf\n");
+    let b = Embodiment::load(&yaml).unwrap_or_else(|e| panic!("{e}"));
+    let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    let (lo, hi, n) = mesh_bounds(&b, "a", 0);
+    assert_eq!(n, 12, "GLB triangles");
+    assert!(close(lo, [0.09, -0.02, -0.03]) && close(hi, [0.11, 0.02, 0.03]), "GLB with its node transforms: {lo:?} {hi:?}");
+    let (lo, hi, n) = mesh_bounds(&b, "b", 0);
+    assert_eq!(n, 12);
+    assert!(close(lo, [-0.015, -0.015, 0.185]) && close(hi, [0.015, 0.015, 0.215]), "glTF with an external buffer: {lo:?} {hi:?}");
+    let (lo, hi, _) = mesh_bounds(&b, "c", 0);
+    assert!(close(lo, [-0.025; 3]) && close(hi, [0.025; 3]), "glTF with a data URI: {lo:?} {hi:?}");
+    let (lo, hi, n) = mesh_bounds(&b, "e", 0);
+    assert_eq!(n, 12, "mixed-form OBJ, the quad triangulated");
+    assert!(close(lo, [-0.005; 3]) && close(hi, [0.005; 3]), "OBJ: {lo:?} {hi:?}");
+    // The closed cube keeps its volume (1 cm^3 scaled): no face lost or flipped.
+    let m = &b.model;
+    let l = &m.links[m.link_index("e").unwrap()];
+    let Shape::Mesh(mesh) = &l.geometry[0].shape else { unreachable!() };
+    let volume: f64 = mesh
+        .triangles
+        .iter()
+        .map(|t| mesh.vertices[t[0] as usize].coords.dot(&mesh.vertices[t[1] as usize].coords.cross(&mesh.vertices[t[2] as usize].coords)) / 6.0)
+        .sum();
+    assert!((volume.abs() - 1e-6).abs() < 1e-9, "OBJ cube volume {volume}");
+}
+
+#[test]
+fn a_visual_mesh_that_cannot_be_read_is_a_warning_and_urdf_geometry_chooses_the_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write_meshes(d);
+    std::fs::write(d.join("broken.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
+    write(
+        d,
+        "r.urdf",
+        r#"<robot name="r">
+  <link name="a">
+    <visual><geometry><mesh filename="palm.fbx"/></geometry></visual>
+    <visual><geometry><mesh filename="broken.obj"/></geometry></visual>
+    <visual><geometry><mesh filename="cube.obj" scale="0.05 0.05 0.05"/></geometry></visual>
+    <collision><geometry><box size="0.02 0.02 0.02"/></geometry></collision>
+  </link>
+  <link name="b"><visual><geometry><mesh filename="cube_bin.stl" scale="0.03 0.03 0.03"/></geometry></visual></link>
+  <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>"#,
+    );
+    let yaml = write(d, "r.yaml", "name: r\nkind: urdf\nbase: fixed\nurdf:\n  path: r.urdf\n");
+    let b = Embodiment::load(&yaml).unwrap_or_else(|e| panic!("a bad visual mesh must not stop the body: {e}"));
+    let m = &b.model;
+    let a = &m.links[m.link_index("a").unwrap()];
+    assert_eq!(a.geometry.iter().map(|g| g.shape.kind_name()).collect::<Vec<_>>(), ["box"], "collision geometry is the body");
+    let w = b.warnings.join("\n");
+    assert!(w.contains("palm.fbx") && w.contains("unsupported format `.fbx`"), "warnings: {w}");
+    assert!(w.contains("broken.obj") && w.contains("left out"), "warnings: {w}");
+    assert!(w.contains("r.urdf:"), "the warning names where: {w}");
+    // `geometry: visual`: the visual meshes are the body; the bad ones are then errors.
+    let yaml = write(d, "rv.yaml", "name: rv\nkind: urdf\nbase: fixed\nurdf:\n  path: r.urdf\n  geometry: visual\n");
+    let e = match Embodiment::load(&yaml) {
+        Ok(_) => panic!("a visual body with an unreadable visual mesh is refused"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("palm.fbx") && e.contains("r.urdf:"), "{e}");
+    let fixed = std::fs::read_to_string(d.join("r.urdf"))
+        .unwrap()
+        .replace("<visual><geometry><mesh filename=\"palm.fbx\"/></geometry></visual>", "")
+        .replace("<visual><geometry><mesh filename=\"broken.obj\"/></geometry></visual>", "");
+    std::fs::write(d.join("r.urdf"), fixed).unwrap();
+    let b = Embodiment::load(&yaml).unwrap_or_else(|e| panic!("{e}"));
+    let (lo, hi, _) = mesh_bounds(&b, "a", 0);
+    assert!((hi[0] - lo[0] - 0.05).abs() < 1e-9, "the visual OBJ is the body: {lo:?} {hi:?}");
+    let (lo, hi, _) = mesh_bounds(&b, "b", 0);
+    assert!((hi[0] - lo[0] - 0.03).abs() < 1e-9, "a link without collision geometry keeps its visual one: {lo:?} {hi:?}");
+    let e = Embodiment::load(write(d, "bad.yaml", "name: rv\nkind: urdf\nbase: fixed\nurdf:\n  path: r.urdf\n  geometry: both\n")).err().unwrap().to_string();
+    assert!(e.contains("bad.yaml") && e.contains("geometry") && e.contains("collision") && e.contains("visual"), "{e}");
+}
+
 #[test]
 fn continuous_joint_limits_and_overrides() {
     let dir = tempfile::tempdir().unwrap();

@@ -98,10 +98,28 @@ fn cases() -> Vec<Case> {
         GOOD_YAML,
         Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="bad.obj"/>"#)),
         "r.urdf",
-        &["r.urdf:2:", "bad.obj"],
+        &["r.urdf:2:", "bad.obj:1:", "`v` expects 3 numbers"],
     );
     corrupt.extra.push(("bad.obj", b"v 1 2\nf 1 2 9\nthis is not an obj file\n".to_vec()));
     v.push(corrupt);
+    let mut face = case(
+        "urdf: OBJ face naming a vertex that does not exist",
+        GOOD_YAML,
+        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="face.obj"/>"#)),
+        "r.urdf",
+        &["r.urdf:2:", "face.obj:4:", "vertex \"5\"", "3 are defined above"],
+    );
+    face.extra.push(("face.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 5\n".to_vec()));
+    v.push(face);
+    let mut glb = case(
+        "urdf: corrupt GLB",
+        GOOD_YAML,
+        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="hand.glb"/>"#)),
+        "r.urdf",
+        &["r.urdf:2:", "hand.glb", "cannot parse glTF"],
+    );
+    glb.extra.push(("hand.glb", b"glTF\x02\x00\x00\x00 truncated".to_vec()));
+    v.push(glb);
     let mut npz = case("mano: not an npz", "name: h\nkind: mano\nmano:\n  model: m.npz\n", None, "m.npz", &["not a readable .npz"]);
     npz.extra.push(("m.npz", b"PK\x03\x04 truncated".to_vec()));
     v.push(npz);

@@ -136,7 +136,7 @@ fn load_tree(path: &Path, meshes: &mut MeshCache, depth: usize) -> Result<Loaded
             let u = spec.urdf.as_ref().expect("validated");
             let packages: BTreeMap<String, PathBuf> = u.packages.iter().map(|(k, v)| (k.clone(), dir.join(v))).collect();
             let urdf_path = dir.join(&u.path);
-            let opts = urdf::UrdfOptions { packages: &packages, joint_limits: &u.joint_limits };
+            let opts = urdf::UrdfOptions { packages: &packages, joint_limits: &u.joint_limits, geometry: u.geometry };
             let t = urdf::load_urdf(&urdf_path, &opts, meshes).map_err(|e| {
                 if e.file == urdf_path && !urdf_path.exists() {
                     EmbodimentError::new(path, format!("field `urdf.path`: {} does not exist", urdf_path.display()))

@@ -73,6 +73,23 @@ pub struct UrdfSpec {
     /// Per-joint limit overrides `[lower, upper]` (radians or metres), e.g. to bound continuous joints.
     #[serde(default)]
     pub joint_limits: BTreeMap<String, [f64; 2]>,
+    /// Which of a link's geometries is the body (contact, template, simulation).
+    #[serde(default)]
+    pub geometry: GeometrySource,
+}
+
+/// `urdf.geometry`: which of a link's URDF geometries KITE takes as the body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GeometrySource {
+    /// `<collision>` where a link has it, else its `<visual>`. Visual meshes of a
+    /// link with collision geometry serve pictures only: one that cannot be read
+    /// is a warning and is left out.
+    #[default]
+    Collision,
+    /// `<visual>` where a link has it, else its `<collision>` (for URDFs whose
+    /// collision meshes are poor); the collision geometry of such a link is not read.
+    Visual,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -28,6 +28,19 @@ pub struct UrdfOptions<'a> {
     pub packages: &'a BTreeMap<String, PathBuf>,
     /// Per-joint `[lower, upper]` overrides.
     pub joint_limits: &'a BTreeMap<String, [f64; 2]>,
+    /// Which of a link's geometries is the body (`urdf.geometry`).
+    pub geometry: super::spec::GeometrySource,
+}
+
+/// The geometry element (`"collision"` or `"visual"`) that is the body of a link
+/// with the given children, under `source`.
+fn body_role(source: super::spec::GeometrySource, has_collision: bool, has_visual: bool) -> &'static str {
+    use super::spec::GeometrySource::*;
+    match source {
+        Collision if has_collision || !has_visual => "collision",
+        Visual if !has_visual && has_collision => "collision",
+        _ => "visual",
+    }
 }
 
 /// A URDF read into a tree, with the warnings it produced.
@@ -267,6 +280,9 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                 let name = ck.required_attr(c, "name")?;
                 positions.insert(format!("link:{name}"), ck.pos(c));
                 ck.check_children(c, LINK_CHILDREN);
+                let has_collision = c.children().any(|g| urdf_elem(&g, "collision"));
+                let has_visual = c.children().any(|g| urdf_elem(&g, "visual"));
+                let role = body_role(opts.geometry, has_collision, has_visual);
                 for g in c.children().filter(|g| urdf_elem(g, "visual") || urdf_elem(g, "collision")) {
                     ck.origin(g)?;
                     let Some(geom) = child(g, "geometry") else {
@@ -308,7 +324,13 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                         _ => {
                             let f = ck.required_attr(s, "filename")?;
                             let ext = Path::new(f).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-                            if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
+                            if !super::mesh::SUPPORTED.contains(&ext.as_str()) && g.tag_name().name() != role {
+                                let msg = format!(
+                                    "link `{name}`: <{}> mesh {f:?} left out: unsupported format `.{ext}` (the link's <{role}> geometry is its body)",
+                                    g.tag_name().name()
+                                );
+                                ck.warn(s, msg);
+                            } else if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
                                 return Err(ck.err(
                                     s,
                                     format!(
@@ -433,15 +455,41 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
             };
             Ok(Geometry { origin: pose_from_xyz_rpy(*origin.xyz, *origin.rpy), shape, role })
         };
+        let role = body_role(opts.geometry, !l.collision.is_empty(), !l.visual.is_empty());
+        // The body's geometry must load; the other role's is read where it can be
+        // (visual meshes draw the pictures) and a file that cannot is a warning.
+        let mut tolerant =
+            |origin: &urdf_rs::Pose, g: &urdf_rs::Geometry, r: GeometryRole, out: &mut Vec<Geometry>, warnings: &mut Vec<String>| -> Result<()> {
+                let element = if r == GeometryRole::Collision { "collision" } else { "visual" };
+                if element == role {
+                    out.push(convert(origin, g, r)?);
+                    return Ok(());
+                }
+                if let urdf_rs::Geometry::Mesh { filename, .. } = g {
+                    let ext = Path::new(filename).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+                    if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
+                        return Ok(()); // warned by the first pass
+                    }
+                }
+                match convert(origin, g, r) {
+                    Ok(geom) => out.push(geom),
+                    Err(e) => warnings.push(format!("{e} (left out: the link's <{role}> geometry is its body)")),
+                }
+                Ok(())
+            };
         let mut collision = Vec::new();
-        for c in &l.collision {
-            collision.push(convert(&c.origin, &c.geometry, GeometryRole::Collision)?);
-        }
         let mut visual = Vec::new();
-        for v in &l.visual {
-            visual.push(convert(&v.origin, &v.geometry, GeometryRole::Visual)?);
+        let mut link_warnings = Vec::new();
+        if role == "collision" {
+            for c in &l.collision {
+                tolerant(&c.origin, &c.geometry, GeometryRole::Collision, &mut collision, &mut link_warnings)?;
+            }
         }
-        let geometry = if collision.is_empty() { visual.clone() } else { collision };
+        for v in &l.visual {
+            tolerant(&v.origin, &v.geometry, GeometryRole::Visual, &mut visual, &mut link_warnings)?;
+        }
+        ck.warnings.extend(link_warnings);
+        let geometry = if role == "collision" { collision } else { visual.clone() };
         links.push(RawLink { name: l.name.clone(), geometry, visual });
     }
 
