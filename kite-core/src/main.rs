@@ -251,6 +251,9 @@ enum Cmd {
         task: Option<String>,
         #[arg(long)]
         source: Option<String>,
+        /// The target body: a name (`embodiments/<name>.yaml` beside the tasks) or
+        /// the path of any body YAML (`path/to/new_hand.yaml`); a body the task does
+        /// not list starts at its own `start:` pose, else at one derived from it.
         #[arg(long)]
         target: Option<String>,
         /// All nine cells of Table 1.
@@ -644,7 +647,21 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cmd: Cmd) -> Result<()> {
+/// A body named on the command line by its YAML path (anything ending in
+/// `.yaml`/`.yml` or holding a `/`) is loaded (its errors come before any work)
+/// and registered for this process; the rest of the command then names it.
+fn body_arg(arg: &str) -> Result<String> {
+    let looks_like_path = arg.ends_with(".yaml") || arg.ends_with(".yml") || arg.contains('/');
+    if !looks_like_path {
+        return Ok(arg.to_string());
+    }
+    Ok(kite_core::sim::task::register_body_file(Path::new(arg))?)
+}
+
+fn run(mut cmd: Cmd) -> Result<()> {
+    if let Cmd::Eval { target: Some(t), .. } = &mut cmd {
+        *t = body_arg(t)?;
+    }
     match cmd {
         Cmd::Inspect { yaml, json } => inspect(&yaml, json),
         Cmd::Fk { yaml, q, joint, base, link, json } => fk(&yaml, q, &joint, base, &link, json),

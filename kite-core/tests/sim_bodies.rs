@@ -206,3 +206,65 @@ fn sim_section_reaches_the_mjcf() {
     assert_eq!(m.equality.matches("<joint").count(), 5);
     assert_eq!(m.equality.matches("<weld").count(), 1);
 }
+
+/// A body the task does not list: `allegro.yaml`'s model under a new name, in a
+/// folder of its own, named by its path for this process.
+fn new_hand(dir: &Path, name: &str, start: &str) -> PathBuf {
+    let urdf = root().join("embodiments/models/allegro/allegro.urdf");
+    let yaml = format!("name: {name}\nkind: urdf\nbase: floating\nurdf:\n  path: {}\nsim:\n  joint_kp: 2.0\n  joint_kv: 0.1\n  joint_armature: 0.002\n  friction: [1.0, 0.01, 0.0001]\n  density: 1000\n  condim: 4\n  base_timeconst_s: 0.01\n{start}", urdf.display());
+    let p = dir.join(format!("{name}.yaml"));
+    std::fs::write(&p, yaml).unwrap();
+    p
+}
+
+#[test]
+fn a_body_the_task_does_not_list_starts_at_its_own_or_a_derived_pose() {
+    use kite_core::embodiment::Embodiment;
+    let dir = tempfile::tempdir().unwrap();
+    let t = task("bottle_pump");
+    // Not registered, not beside the tasks: the error says how to name it.
+    let e = t.body_path("new_hand_a").unwrap_err().to_string();
+    assert!(e.contains("no body `new_hand_a`") && e.contains("--target path/to/new_hand_a.yaml"), "{e}");
+
+    // No `start:`: above the table centre, base +z down, the lowest point 0.25 m up.
+    let derived = new_hand(dir.path(), "new_hand_a", "");
+    assert_eq!(kite_core::sim::task::register_body_file(&derived).unwrap(), "new_hand_a");
+    assert_eq!(t.body_path("new_hand_a").unwrap(), std::fs::canonicalize(&derived).unwrap());
+    let body = Embodiment::load(&derived).unwrap();
+    let (init, from) = t.initial_for(&body);
+    assert_eq!(from, body.path, "the start comes from the body");
+    assert_eq!(init.base_rpy_rad, [std::f64::consts::PI, 0.0, 0.0]);
+    assert_eq!(&init.base_xyz_m[..2], &[0.0, 0.0]);
+    let mut env = MujocoBackend::new(&t, "new_hand_a").unwrap_or_else(|e| panic!("{e}"));
+    let q0 = env.q().to_vec();
+    assert!((q0[2] - init.base_xyz_m[2]).abs() < 1e-3, "the base starts at the derived height: {} vs {}", q0[2], init.base_xyz_m[2]);
+    // The lowest link origin is above the clearance minus the geometry's extent, and
+    // well clear of the bottle (0.15 m with its pump head).
+    let poses = body.model.fk_plan::<f64>().poses(&q0);
+    let lowest = poses.iter().map(|p| p.translation.vector.z).fold(f64::INFINITY, f64::min);
+    assert!((kite_core::sim::task::DERIVED_START_CLEARANCE_M - 1e-6..0.40).contains(&lowest), "lowest link origin at {lowest} m");
+    let bottle = env.object_state().pos_m;
+    env.reset(1).unwrap();
+    assert_eq!(env.object_state().pos_m[2], bottle[2], "the hand does not touch the bottle at reset");
+
+    // A `start:` block: the base where it says, the joints set.
+    let own = new_hand(dir.path(), "new_hand_b", "start:\n  base_xyz_m: [0.02, -0.01, 0.5]\n  joints: { joint_1.0: 0.4 }\n");
+    kite_core::sim::task::register_body_file(&own).unwrap();
+    let env = MujocoBackend::new(&t, "new_hand_b").unwrap_or_else(|e| panic!("{e}"));
+    let b = Embodiment::load(&own).unwrap();
+    let q = env.q();
+    assert!((q[0] - 0.02).abs() < 1e-3 && (q[1] + 0.01).abs() < 1e-3 && (q[2] - 0.5).abs() < 1e-3, "{:?}", &q[..3]);
+    assert!((q[b.model.layout.slot_index("joint_1.0").unwrap()] - 0.4).abs() < 0.02);
+
+    // A start joint the body does not have is refused, naming the body's YAML.
+    let bad = new_hand(dir.path(), "new_hand_c", "start:\n  joints: { thumb_joint: 0.4 }\n");
+    kite_core::sim::task::register_body_file(&bad).unwrap();
+    let e = match MujocoBackend::new(&t, "new_hand_c") {
+        Ok(_) => panic!("an unknown start joint is refused"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("new_hand_c.yaml") && e.contains("start.joints") && e.contains("thumb_joint"), "{e}");
+    // The task's own entry wins over a body's start.
+    let (init, from) = t.initial_for(&Embodiment::load(root().join("embodiments/allegro.yaml")).unwrap());
+    assert_eq!((from, init.base_xyz_m), (t.path.clone(), [0.0, 0.0, 0.45]));
+}

@@ -161,6 +161,17 @@ impl Shape {
             Shape::Mesh(_) => "mesh",
         }
     }
+
+    /// The radius of a sphere about the geometry's origin that holds the whole shape, metres.
+    pub fn bounding_radius(&self) -> f64 {
+        match self {
+            Shape::Box { size } => size.norm() / 2.0,
+            Shape::Sphere { radius } => *radius,
+            Shape::Cylinder { radius, length } => (radius * radius + length * length / 4.0).sqrt(),
+            Shape::Capsule { radius, length } => radius + length / 2.0,
+            Shape::Mesh(m) => m.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max),
+        }
+    }
 }
 
 /// Whether a geometry came from `<collision>` or, as a fallback, `<visual>`.

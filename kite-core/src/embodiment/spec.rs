@@ -58,6 +58,32 @@ pub struct EmbodimentSpec {
     /// Physical-hardware settings (runtime stage).
     #[serde(default)]
     pub hardware: Option<HardwareSpec>,
+    /// The body's own task-independent initial pose, used by a task that does not
+    /// list the body (a task's `bodies.<name>` entry takes precedence).
+    #[serde(default)]
+    pub start: Option<StartSpec>,
+}
+
+/// `start`: where a body begins a simulated episode when the task does not say.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Base (root link) position in the world frame, metres. Default: above the
+    /// table centre, the body's lowest point (at its start joints) at
+    /// `sim::task::DERIVED_START_CLEARANCE_M` above the table.
+    #[serde(default)]
+    pub base_xyz_m: Option<[f64; 3]>,
+    /// Base orientation as roll, pitch, yaw, radians. Default `[pi, 0, 0]`: the
+    /// base's +z axis pointing down at the table, the shipped hands' palm-down pose.
+    #[serde(default = "default_start_rpy")]
+    pub base_rpy_rad: [f64; 3],
+    /// Joint values by joint name (radians or metres); unlisted joints take their neutral value.
+    #[serde(default)]
+    pub joints: BTreeMap<String, f64>,
+}
+
+pub fn default_start_rpy() -> [f64; 3] {
+    [std::f64::consts::PI, 0.0, 0.0]
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -357,6 +383,11 @@ impl EmbodimentSpec {
 
     fn validate(&self, file: &Path) -> Result<()> {
         let err = |field: &str, msg: String| EmbodimentError::new(file, format!("field `{field}`: {msg}"));
+        if let Some(st) = &self.start {
+            if st.base_xyz_m.iter().flatten().chain(st.base_rpy_rad.iter()).chain(st.joints.values()).any(|v| !v.is_finite()) {
+                return Err(err("start", "every value must be a finite number (metres, radians)".to_string()));
+            }
+        }
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
             return Err(err("name", format!("{:?} is not a valid body name; expected [a-z0-9_]+", self.name)));
         }

@@ -653,6 +653,36 @@ fn reusable_cell(path: &Path, plan: &EvalPlan<'_>, latent_id: &str, policy_dir: 
     (same && newer_than_policy).then_some(r)
 }
 
+/// Checks every cell's task, target body, its starting configuration in the
+/// task and (for the decoder's modes) its place in the latent checkpoint's
+/// family before any demonstration is recorded or any rollout runs.
+fn preflight(plan: &EvalPlan<'_>) -> Result<(), EvalError> {
+    // The ladder's rungs below the decoder do not run it.
+    let info = match ladder::Rung::from_mode(plan.mode) {
+        Some(_) => None,
+        None => Some(crate::latent::train::Checkpoint::read_info(plan.latent).map_err(input)?),
+    };
+    for c in &plan.cells {
+        let task = Task::load(plan.tasks_dir.join(format!("{}.yaml", c.task))).map_err(input)?;
+        let yaml = task.body_path(&c.target).map_err(input)?;
+        let body = Embodiment::load(&yaml).map_err(input)?;
+        let (init, from) = task.initial_for(&body);
+        crate::sim::env::initial_configuration(&from, &body, &init).map_err(input)?;
+        if let Some(info) = &info {
+            if !info.family.iter().any(|m| m.name == body.model.name) {
+                return Err(input(format!(
+                    "{}: body `{}` is not in this checkpoint's family ({}); onboard it first (`kite onboard {}`), or name the checkpoint that holds it with --latent",
+                    plan.latent.display(),
+                    body.model.name,
+                    info.family.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "),
+                    yaml.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Progress of a plan: (cell index, cells, what is happening, episodes done, episodes total, successes).
 pub type PlanProgress<'a> = &'a mut dyn FnMut(usize, usize, &str, usize, usize, usize);
 
@@ -678,6 +708,7 @@ pub fn run_plan(plan: &EvalPlan<'_>, progress: PlanProgress<'_>) -> Result<Vec<C
             )));
         }
     }
+    preflight(plan)?;
     let dir = plan.out_dir.join(plan.mode);
     std::fs::create_dir_all(&dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     let mut results = Vec::new();

@@ -433,7 +433,7 @@ fn rigid_candidates(body: &Embodiment, poses: &[Pose64], n: usize, rng: &mut Cha
     for (l, link) in model.links.iter().enumerate() {
         for g in &link.geometry {
             let world = poses[l] * g.origin;
-            let radius = bounding_radius(&g.shape);
+            let radius = g.shape.bounding_radius();
             if body.contact_links.contains(&l) {
                 sources.push((solids.len(), surface::area(&g.shape), g));
             }
@@ -486,17 +486,6 @@ fn rigid_candidates(body: &Embodiment, poses: &[Pose64], n: usize, rng: &mut Cha
         }
     }
     Ok(out)
-}
-
-fn bounding_radius(shape: &crate::embodiment::Shape) -> f64 {
-    use crate::embodiment::Shape;
-    match shape {
-        Shape::Box { size } => size.norm() / 2.0,
-        Shape::Sphere { radius } => *radius,
-        Shape::Cylinder { radius, length } => (radius * radius + length * length / 4.0).sqrt(),
-        Shape::Capsule { radius, length } => radius + length / 2.0,
-        Shape::Mesh(m) => m.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max),
-    }
 }
 
 /// Greedy farthest-point sampling: starts from `seeds` (in order), then adds

@@ -7,6 +7,7 @@
 //! region) by editing the spec and recompiling, then puts the body at the
 //! task's initial configuration.
 
+use std::path::Path;
 use std::sync::Arc;
 
 use mujoco_rs::prelude::*;
@@ -151,14 +152,11 @@ impl MujocoBackend {
         Self::with_body(task, body)
     }
 
-    /// As [`Self::new`] with an already loaded body (its name must have an initial configuration in the task).
+    /// As [`Self::new`] with an already loaded body, which starts where the task
+    /// says, else at its own start ([`Task::initial_for`]).
     pub fn with_body(task: &Task, body: Embodiment) -> Result<Self> {
-        let init = task
-            .spec
-            .bodies
-            .get(&body.model.name)
-            .ok_or_else(|| SimError::in_file(&task.path, format!("field `bodies`: no initial configuration for body `{}`", body.model.name)))?;
-        let initial_q = initial_configuration(task, &body, init)?;
+        let (init, from) = task.initial_for(&body);
+        let initial_q = initial_configuration(&from, &body, &init)?;
         let root = root_pose(&body, &initial_q);
         let body_mjcf = mjcf::body_mjcf(&body, &root)?;
         let xml = compose_scene(task, &body_mjcf)?;
@@ -401,7 +399,9 @@ fn root_pose(body: &Embodiment, q: &[f64]) -> crate::embodiment::model::Pose64 {
 }
 
 /// The task's initial configuration of `body` as a configuration vector.
-pub fn initial_configuration(task: &Task, body: &Embodiment, init: &super::task::InitialSpec) -> Result<Vec<f64>> {
+/// `init` as a configuration of `body`; errors name `file` (the task or the body YAML it came from).
+pub fn initial_configuration(file: &Path, body: &Embodiment, init: &super::task::InitialSpec) -> Result<Vec<f64>> {
+    let field = if body.path == file { "start".to_string() } else { format!("bodies.{}", body.model.name) };
     let m = &body.model;
     let mut q = m.neutral_configuration();
     if m.layout.base == BaseKind::Floating {
@@ -412,16 +412,13 @@ pub fn initial_configuration(task: &Task, body: &Embodiment, init: &super::task:
         let s = m.layout.slot_index(name).filter(|&s| s >= m.layout.joint_offset()).ok_or_else(|| {
             let names: Vec<&str> = m.layout.slots[m.layout.joint_offset()..].iter().map(|s| s.name.as_str()).collect();
             SimError::in_file(
-                &task.path,
-                format!("field `bodies.{}.joints`: `{name}` is not an independent joint of `{}`; expected one of {}", m.name, m.name, names.join(", ")),
+                file,
+                format!("field `{field}.joints`: `{name}` is not an independent joint of `{}`; expected one of {}", m.name, names.join(", ")),
             )
         })?;
         let slot = &m.layout.slots[s];
         if *v < slot.lower || *v > slot.upper {
-            return Err(SimError::in_file(
-                &task.path,
-                format!("field `bodies.{}.joints.{name}`: {v} is outside the joint limits [{}, {}]", m.name, slot.lower, slot.upper),
-            ));
+            return Err(SimError::in_file(file, format!("field `{field}.joints.{name}`: {v} is outside the joint limits [{}, {}]", slot.lower, slot.upper)));
         }
         q[s] = *v;
     }

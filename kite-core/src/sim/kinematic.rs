@@ -201,8 +201,8 @@ fn posture_and_press_point(
     rot: &UnitQuaternion<f64>,
 ) -> Result<(Vec<f64>, Vec<f64>, Vector3<f64>)> {
     let m = &body.model;
-    let init = task.spec.bodies.get("human").ok_or_else(|| SimError::in_file(&task.path, "field `bodies`: no initial configuration for `human`"))?;
-    let q0 = initial_configuration(task, body, init)?;
+    let (init, from) = task.initial_for(body);
+    let q0 = initial_configuration(&from, body, &init)?;
     let j0 = m.layout.joint_offset();
     let mut posture = q0.clone();
     for (name, val) in posture_map {

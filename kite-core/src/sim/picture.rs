@@ -37,8 +37,8 @@ pub fn picture(task_path: &Path, body: &str, seed: u64, out_png: &Path) -> Resul
     let cloud = if emb.model.kind == BodyKind::Mano {
         let mut s = ObjectScene::new(&task)?;
         s.reset(seed)?;
-        let init = task.spec.bodies.get(body).expect("body_path checked the entry");
-        let q = super::env::initial_configuration(&task, &emb, init)?;
+        let (init, from) = task.initial_for(&emb);
+        let q = super::env::initial_configuration(&from, &emb, &init)?;
         let poses = emb.model.fk_plan::<f64>().poses(&q);
         let skin = emb.model.skin.as_ref().expect("MANO bodies have a skin").vertices(&q, &poses);
         for v in skin.iter().step_by(SKIN_STRIDE) {

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::error::{Result, SimError};
+use crate::embodiment::Embodiment;
 
 /// Appendix B.1: cube picking succeeds when the cube is lifted at least 5 cm.
 pub const CUBE_LIFT_SUCCESS_M: f64 = 0.05;
@@ -306,17 +307,94 @@ impl Task {
         Ok(())
     }
 
-    /// The YAML path of body `name`, or a clear error when the task does not
-    /// know the body or the file is missing.
+    /// The YAML path of body `name`: a body file named for this process
+    /// ([`register_body_file`], e.g. `kite eval --target path/to/body.yaml`), else
+    /// `<bodies_dir>/<name>.yaml`; a clear error when neither exists.
     pub fn body_path(&self, name: &str) -> Result<PathBuf> {
-        if !self.spec.bodies.contains_key(name) {
-            let known: Vec<&str> = self.spec.bodies.keys().map(|s| s.as_str()).collect();
-            return Err(self.err("bodies", format!("no initial configuration for body `{name}`; this task knows {}", known.join(", "))));
+        if let Some(p) = registered_body_file(name) {
+            return Ok(p);
         }
         let p = self.bodies_dir.join(format!("{name}.yaml"));
         if !p.exists() {
-            return Err(self.err(&format!("bodies.{name}"), format!("the body YAML {} does not exist (expected `<bodies_dir>/<name>.yaml`)", p.display())));
+            let known: Vec<&str> = self.spec.bodies.keys().map(|s| s.as_str()).collect();
+            return Err(self.err(
+                &format!("bodies.{name}"),
+                format!(
+                    "no body `{name}`: {} does not exist (this task's bodies: {}); name a body YAML by its path instead, e.g. `--target path/to/{name}.yaml`",
+                    p.display(),
+                    known.join(", ")
+                ),
+            ));
         }
         Ok(p)
     }
+
+    /// Body `body`'s initial configuration in this task and the file it comes
+    /// from: the task's `bodies.<name>` entry, else the body's own `start:` block,
+    /// else one derived from the body ([`derived_start`]).
+    pub fn initial_for(&self, body: &Embodiment) -> (InitialSpec, PathBuf) {
+        if let Some(init) = self.spec.bodies.get(&body.model.name) {
+            return (init.clone(), self.path.clone());
+        }
+        let start = body.spec.start.clone();
+        let rpy = start.as_ref().map(|s| s.base_rpy_rad).unwrap_or_else(crate::embodiment::spec::default_start_rpy);
+        let joints = start.as_ref().map(|s| s.joints.clone()).unwrap_or_default();
+        let xyz = start.as_ref().and_then(|s| s.base_xyz_m).unwrap_or_else(|| derived_start(body, rpy, &joints));
+        (InitialSpec { base_xyz_m: xyz, base_rpy_rad: rpy, joints }, body.path.clone())
+    }
+}
+
+/// A derived start puts the body's lowest point this far above the table, metres:
+/// clear of every task's object (the tallest, the bottle with its pump head, is
+/// 0.15 m) by 10 cm. The shipped bodies' own starts put their lowest points at
+/// 0.22-0.31 m in `bottle_pump` and 0.12-0.26 m in the lower `cube_pick` and
+/// `keyboard_press` scenes (measured with [`derived_start`]).
+pub const DERIVED_START_CLEARANCE_M: f64 = 0.25;
+
+/// The base position of a body with no start of its own: above the table's
+/// centre, oriented by `rpy`, its lowest point (over every link's geometry, at
+/// the start joints `joints`, unknown names ignored here and refused later) at
+/// [`DERIVED_START_CLEARANCE_M`] above the table.
+pub fn derived_start(body: &Embodiment, rpy: [f64; 3], joints: &BTreeMap<String, f64>) -> [f64; 3] {
+    use crate::embodiment::{rotation_to_6d, BaseKind, Shape, FLOATING_BASE_DOF};
+    let m = &body.model;
+    let mut q = m.neutral_configuration();
+    if m.layout.base == BaseKind::Floating {
+        q[..3].fill(0.0);
+        q[3..FLOATING_BASE_DOF].copy_from_slice(&rotation_to_6d(&super::env::rotation_rpy(rpy)));
+    }
+    for (name, v) in joints {
+        if let Some(s) = m.layout.slot_index(name) {
+            q[s] = *v;
+        }
+    }
+    let poses = m.fk_plan::<f64>().poses(&q);
+    let mut lowest = f64::INFINITY;
+    for (l, link) in m.links.iter().enumerate() {
+        lowest = lowest.min(poses[l].translation.vector.z);
+        for g in &link.geometry {
+            let world = poses[l] * g.origin;
+            lowest = lowest.min(match &g.shape {
+                Shape::Mesh(mesh) => mesh.vertices.iter().map(|v| (world * v).z).fold(f64::INFINITY, f64::min),
+                shape => world.translation.vector.z - shape.bounding_radius(),
+            });
+        }
+    }
+    [0.0, 0.0, DERIVED_START_CLEARANCE_M - if lowest.is_finite() { lowest } else { 0.0 }]
+}
+
+static BODY_FILES: std::sync::Mutex<BTreeMap<String, PathBuf>> = std::sync::Mutex::new(BTreeMap::new());
+
+/// Names a body YAML by its path for this process: every task then finds the
+/// body by its name (`kite eval --target path/to/body.yaml`). Returns the name;
+/// the file must be a valid body (loaded here, so errors come before any work).
+pub fn register_body_file(path: &Path) -> std::result::Result<String, crate::embodiment::EmbodimentError> {
+    let body = Embodiment::load(path)?;
+    let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    BODY_FILES.lock().unwrap_or_else(|p| p.into_inner()).insert(body.model.name.clone(), abs);
+    Ok(body.model.name)
+}
+
+fn registered_body_file(name: &str) -> Option<PathBuf> {
+    BODY_FILES.lock().unwrap_or_else(|p| p.into_inner()).get(name).cloned()
 }
