@@ -23,6 +23,7 @@ pub mod npz;
 pub mod onboard;
 pub mod plugin;
 pub mod policy;
+pub mod registry;
 pub mod runtime;
 pub mod sim;
 pub mod synth;

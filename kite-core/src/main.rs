@@ -265,8 +265,10 @@ enum Cmd {
         /// Held-out source episodes per cell.
         #[arg(long, default_value_t = 100)]
         episodes: usize,
-        /// The latent checkpoint directory (its family must hold every target).
-        #[arg(long, default_value = "out/latent/default/checkpoint")]
+        /// The latent checkpoint directory (its family must hold every target). Left
+        /// at the default, a target onboarded into another checkpoint (`kite onboard`,
+        /// recorded in out/registry.json) is evaluated on that one.
+        #[arg(long, default_value = DEFAULT_EVAL_LATENT)]
         latent: PathBuf,
         #[arg(long, default_value = "tasks")]
         tasks: PathBuf,
@@ -658,9 +660,32 @@ fn body_arg(arg: &str) -> Result<String> {
     Ok(kite_core::sim::task::register_body_file(Path::new(arg))?)
 }
 
+/// The default latent checkpoint of `kite eval` (`--latent`).
+const DEFAULT_EVAL_LATENT: &str = "out/latent/default/checkpoint";
+
+/// Where `kite eval` finds body `name`'s decoder when `--latent` is left at its
+/// default and that checkpoint's family lacks the body: the checkpoint the body
+/// was onboarded into, from the registry of onboarded bodies.
+fn onboarded_checkpoint(name: &str, latent: &Path) -> Option<PathBuf> {
+    if latent != Path::new(DEFAULT_EVAL_LATENT) {
+        return None;
+    }
+    let in_default = kite_core::latent::train::Checkpoint::read_info(latent).map(|i| i.family.iter().any(|m| m.name == name)).unwrap_or(false);
+    if in_default {
+        return None;
+    }
+    let entry = kite_core::registry::lookup(&kite_core::registry::default_path(), name)?;
+    let ck = entry.checkpoint;
+    ck.join("checkpoint.json").exists().then_some(ck)
+}
+
 fn run(mut cmd: Cmd) -> Result<()> {
-    if let Cmd::Eval { target: Some(t), .. } = &mut cmd {
+    if let Cmd::Eval { target: Some(t), latent, .. } = &mut cmd {
         *t = body_arg(t)?;
+        if let Some(onboarded) = onboarded_checkpoint(t, latent) {
+            eprintln!("{t}: not in {}'s family; using the checkpoint it was onboarded into, {}", latent.display(), onboarded.display());
+            *latent = onboarded;
+        }
     }
     match cmd {
         Cmd::Inspect { yaml, json } => inspect(&yaml, json),
@@ -2166,7 +2191,8 @@ fn cli_onboard(yaml: &PathBuf, recipe: Option<PathBuf>, out: Option<PathBuf>, la
     let body = Embodiment::load(yaml)?;
     let out = out.unwrap_or_else(|| PathBuf::from("out/onboard").join(&body.model.name));
     let library = kite_core::plugin::emit::generic_library()?;
-    let opts = OnboardOptions { yaml: yaml.clone(), recipe: r, recipe_dir: dir, out, latent_root, library };
+    let registry = Some(kite_core::registry::beside(&latent_root));
+    let opts = OnboardOptions { yaml: yaml.clone(), recipe: r, recipe_dir: dir, out, latent_root, library, registry };
     let bar = std::sync::Mutex::new(None::<Progress>);
     let report = onboard(&opts, &|e| {
         let mut b = bar.lock().unwrap();

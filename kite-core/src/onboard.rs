@@ -51,6 +51,8 @@ pub struct OnboardOptions {
     pub latent_root: PathBuf,
     /// The generic decoder library the plugin is built from.
     pub library: PathBuf,
+    /// The registry of onboarded bodies to record this body in (`registry::beside(latent_root)` from the CLI).
+    pub registry: Option<PathBuf>,
 }
 
 /// Progress events for the CLI's bars.
@@ -391,6 +393,18 @@ pub fn onboard(opts: &OnboardOptions, progress: &(dyn Fn(Event) + Sync)) -> Resu
         meets_decoder_bar,
     };
     write_report(&opts.out, &report, &dir)?;
+    if let Some(path) = &opts.registry {
+        let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let entry = crate::registry::Entry {
+            yaml: abs(&opts.yaml),
+            content_hash: report.content_hash.clone(),
+            checkpoint: abs(&ck),
+            family: report.family.clone(),
+            plugin: abs(&report.plugin),
+            report: abs(&opts.out.join("report.json")),
+        };
+        crate::registry::record(path, &report.body, entry)?;
+    }
     Ok(report)
 }
 

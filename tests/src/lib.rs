@@ -36,6 +36,7 @@ pub fn kite_in(dir: &Path, args: &[&str]) -> Output {
         .args(args)
         .env("KITE_CACHE_DIR", dir.join("cache"))
         .env("KITE_CONFIG_DIR", dir.join("config"))
+        .env("KITE_REGISTRY", dir.join("registry.json"))
         .current_dir(root())
         .output()
         .expect("run kite")

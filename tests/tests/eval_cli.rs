@@ -9,7 +9,13 @@ use std::process::{Command, Output};
 use kite_tests::{kite_bin, root, stderr, stdout};
 
 fn run(dir: &Path, args: &[&str]) -> Output {
-    Command::new(kite_bin()).args(args).env("KITE_CACHE_DIR", dir.join("cache")).current_dir(root()).output().unwrap()
+    Command::new(kite_bin())
+        .args(args)
+        .env("KITE_CACHE_DIR", dir.join("cache"))
+        .env("KITE_REGISTRY", dir.join("registry.json"))
+        .current_dir(root())
+        .output()
+        .unwrap()
 }
 
 fn cell(out: &Path, mode: &str) -> serde_json::Value {
@@ -84,6 +90,78 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     assert!(stderr(&o).contains("--press-mm 0"), "{}", stderr(&o));
     let o = run(d, &["eval", "--mode", "oracle", "--task", "cube_pick", "--source", "robotiq_2f85", "--target", "robotiq_2f85", "--press-mm=-1"]);
     assert!(!o.status.success() && stderr(&o).contains("press depth"), "{}", stderr(&o));
+
+    // A body the tasks do not list, named by its path: checked before any work
+    // (no demonstration recorded), and refused with what to do (it is not in the
+    // checkpoint's family).
+    let hand = d.join("hands").join("vendor_hand.yaml");
+    std::fs::create_dir_all(hand.parent().unwrap()).unwrap();
+    std::fs::write(&hand, format!("name: vendor_hand\nkind: urdf\nurdf:\n  path: {}\n", root().join("embodiments/models/allegro/allegro.urdf").display()))
+        .unwrap();
+    let fresh = d.join("eval-new");
+    let o = run(
+        d,
+        &[
+            "eval",
+            "--task",
+            "cube_pick",
+            "--source",
+            "robotiq_2f85",
+            "--target",
+            hand.to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--latent",
+            ck.to_str().unwrap(),
+            "--out",
+            fresh.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stdout(&o));
+    let e = stderr(&o);
+    assert!(e.contains("body `vendor_hand` is not in this checkpoint's family") && e.contains("kite onboard") && e.contains("vendor_hand.yaml"), "{e}");
+    assert!(!fresh.join("demos").exists(), "nothing is recorded before the check");
+    // By name alone it is unknown until the registry of onboarded bodies names its YAML.
+    let o = run(
+        d,
+        &[
+            "eval",
+            "--task",
+            "cube_pick",
+            "--source",
+            "robotiq_2f85",
+            "--target",
+            "vendor_hand",
+            "--episodes",
+            "2",
+            "--latent",
+            ck.to_str().unwrap(),
+            "--out",
+            fresh.to_str().unwrap(),
+        ],
+    );
+    assert!(stderr(&o).contains("no body `vendor_hand`") && stderr(&o).contains("--target path/to/vendor_hand.yaml"), "{}", stderr(&o));
+    let entry = serde_json::json!({"format": 1, "bodies": {"vendor_hand": {"yaml": hand, "content_hash": "-", "checkpoint": ck, "family": ["robotiq_2f85", "barrett"], "plugin": d.join("none.so"), "report": d.join("none.json")}}});
+    std::fs::write(d.join("registry.json"), entry.to_string()).unwrap();
+    let o = run(
+        d,
+        &[
+            "eval",
+            "--task",
+            "cube_pick",
+            "--source",
+            "robotiq_2f85",
+            "--target",
+            "vendor_hand",
+            "--episodes",
+            "2",
+            "--latent",
+            ck.to_str().unwrap(),
+            "--out",
+            fresh.to_str().unwrap(),
+        ],
+    );
+    assert!(stderr(&o).contains("body `vendor_hand` is not in this checkpoint's family"), "the registry's YAML was found: {}", stderr(&o));
 
     // The ladder of the cell: every rung (no policy: full is skipped) in one table.
     let policies = d.join("no-policies");

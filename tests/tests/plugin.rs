@@ -47,6 +47,21 @@ fn onboard_robotiq() -> Onboarded {
     let verdict = if meets { "**Verdict:** the decoder meets the bar" } else { "**Verdict:** the decoder MISSES the bar" };
     assert!(md.contains(verdict), "{md}");
     assert!(report["plugin_max_abs_diff"].as_f64().unwrap() <= 1e-6, "{}", report["plugin_max_abs_diff"]);
+    // The registry of onboarded bodies, beside the latent root, names where everything is (absolute).
+    let registry: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("registry.json")).unwrap()).unwrap();
+    let entry = &registry["bodies"]["robotiq_2f85"];
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap().display().to_string();
+    assert_eq!(entry["yaml"].as_str(), Some(abs(&kite_tests::root().join("embodiments/robotiq_2f85.yaml")).as_str()), "{entry}");
+    assert_eq!(entry["plugin"].as_str(), Some(abs(&plugin).as_str()), "{entry}");
+    assert_eq!(entry["checkpoint"].as_str(), Some(abs(Path::new(report["latent"].as_str().unwrap())).as_str()), "{entry}");
+    assert_eq!(entry["family"], report["family"]);
+    // The checkpoint records each member's YAML, so it finds its family from anywhere
+    // (beside checkpoint.json, whose bytes and so the checkpoint's id do not depend on where the project lies).
+    let ck = Path::new(report["latent"].as_str().unwrap());
+    let kept: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ck.join("bodies.json")).unwrap()).unwrap();
+    assert_eq!(kept.as_array().unwrap().len(), report["family"].as_array().unwrap().len(), "{kept}");
+    assert!(kept.as_array().unwrap().iter().all(|m| m["yaml"].as_str().is_some_and(|p| Path::new(p).is_absolute() && Path::new(p).exists())), "{kept}");
+    assert!(!std::fs::read_to_string(ck.join("checkpoint.json")).unwrap().contains("\"yaml\""));
     // Onboarding again reuses every stage.
     let o = run(
         dir.path(),

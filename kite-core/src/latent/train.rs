@@ -37,6 +37,13 @@ pub struct FamilyMember {
     /// Values of the body's residual coding (its projectors' output).
     #[serde(default)]
     pub out_dim: usize,
+    /// The body's YAML (absolute) when the checkpoint was trained, so that the
+    /// checkpoint finds its family from any directory; `content_hash` says
+    /// whether it changed since. Kept in the checkpoint's `bodies.json`, not in
+    /// `checkpoint.json`, so that the checkpoint's id does not depend on where
+    /// the project lies; absent in checkpoints written before it was kept.
+    #[serde(skip)]
+    pub yaml: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -113,6 +120,16 @@ impl Checkpoint {
         if info.format != CHECKPOINT_FORMAT {
             return Err(LatentError::Checkpoint(format!("{}: checkpoint format {}; this KITE reads {CHECKPOINT_FORMAT}", p.display(), info.format)));
         }
+        let mut info = info;
+        // Each member's YAML, where the checkpoint kept it (a missing or unreadable
+        // bodies.json leaves them unknown: the recipe and the registry still find them).
+        if let Ok(text) = std::fs::read_to_string(dir.join(BODIES_FILE)) {
+            if let Ok(kept) = serde_json::from_str::<Vec<KeptBody>>(&text) {
+                for m in &mut info.family {
+                    m.yaml = kept.iter().find(|k| k.name == m.name && k.content_hash == m.content_hash).map(|k| k.yaml.clone());
+                }
+            }
+        }
         Ok(info)
     }
 
@@ -145,9 +162,29 @@ impl Checkpoint {
         if let Some(b) = optimizer_bytes {
             write_atomic(&dir.join("optimizer.bin"), &b).map_err(|e| LatentError::Checkpoint(format!("{}: {e}", dir.display())))?;
         }
+        let kept: Vec<KeptBody> = info
+            .family
+            .iter()
+            .filter_map(|m| m.yaml.clone().map(|yaml| KeptBody { name: m.name.clone(), content_hash: m.content_hash.clone(), yaml }))
+            .collect();
+        if !kept.is_empty() {
+            let text = serde_json::to_string_pretty(&kept).expect("body paths serialise");
+            write_atomic(&dir.join(BODIES_FILE), text.as_bytes()).map_err(|e| LatentError::Checkpoint(format!("{}: {e}", dir.display())))?;
+        }
         let text = serde_json::to_string_pretty(info).expect("checkpoint info serialises");
         write_atomic(&dir.join("checkpoint.json"), text.as_bytes()).map_err(|e| LatentError::Checkpoint(format!("{}: {e}", dir.display())))
     }
+}
+
+/// The file of a checkpoint directory that keeps each family member's YAML path.
+pub const BODIES_FILE: &str = "bodies.json";
+
+/// One entry of [`BODIES_FILE`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct KeptBody {
+    name: String,
+    content_hash: String,
+    yaml: PathBuf,
 }
 
 /// How training starts.
@@ -190,13 +227,15 @@ pub fn family_members(data: &[BodyData]) -> Vec<FamilyMember> {
             dof: d.dof(),
             tokens: d.attention_tokens,
             out_dim: d.coding.dim(),
+            yaml: std::fs::canonicalize(&d.body.path).ok(),
         })
         .collect()
 }
 
-/// The YAML of every body of a checkpoint's family, in its order: the recipe's
-/// family entry of that name (relative to `recipe_dir`), else
-/// `embodiments/<name>.yaml` (a body an extension added).
+/// The YAML of every body of a checkpoint's family, in its order: the path the
+/// checkpoint recorded when that file still exists, else the recipe's family
+/// entry of that name (relative to `recipe_dir`), else the body's entry in the
+/// registry of onboarded bodies, else `embodiments/<name>.yaml`.
 pub fn checkpoint_family_paths(info: &CheckpointInfo, recipe_dir: &Path) -> Vec<PathBuf> {
     // Each recipe entry is loaded once, for its body's name.
     let named: Vec<(String, PathBuf)> =
@@ -204,7 +243,15 @@ pub fn checkpoint_family_paths(info: &CheckpointInfo, recipe_dir: &Path) -> Vec<
     info.family
         .iter()
         .map(|m| {
-            named.iter().find(|(n, _)| *n == m.name).map(|(_, p)| p.clone()).unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)))
+            if let Some(p) = m.yaml.as_ref().filter(|p| p.exists()) {
+                return p.clone();
+            }
+            named
+                .iter()
+                .find(|(n, _)| *n == m.name)
+                .map(|(_, p)| p.clone())
+                .or_else(|| crate::registry::lookup(&crate::registry::default_path(), &m.name).map(|e| e.yaml))
+                .unwrap_or_else(|| PathBuf::from("embodiments").join(format!("{}.yaml", m.name)))
         })
         .collect()
 }

@@ -309,13 +309,17 @@ impl Task {
 
     /// The YAML path of body `name`: a body file named for this process
     /// ([`register_body_file`], e.g. `kite eval --target path/to/body.yaml`), else
-    /// `<bodies_dir>/<name>.yaml`; a clear error when neither exists.
+    /// `<bodies_dir>/<name>.yaml`, else the body's entry in the registry of
+    /// onboarded bodies ([`crate::registry`]); a clear error when none exists.
     pub fn body_path(&self, name: &str) -> Result<PathBuf> {
         if let Some(p) = registered_body_file(name) {
             return Ok(p);
         }
         let p = self.bodies_dir.join(format!("{name}.yaml"));
         if !p.exists() {
+            if let Some(e) = crate::registry::lookup(&crate::registry::default_path(), name).filter(|e| e.yaml.exists()) {
+                return Ok(e.yaml);
+            }
             let known: Vec<&str> = self.spec.bodies.keys().map(|s| s.as_str()).collect();
             return Err(self.err(
                 &format!("bodies.{name}"),
