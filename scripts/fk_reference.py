@@ -21,7 +21,7 @@ pinocchio treats every joint as independent and the coupling is this script's jo
 Rerunning gives byte-identical files (fixed seed, fixed zip timestamps).
 
 Usage: .venv/bin/python scripts/fk_reference.py [--n N] [--seed S] [--out DIR] [BODY ...]
-Needs scripts/python-env.sh (pinocchio) and, for vendor_allegro_right, scripts/vendor-assets.sh.
+Needs scripts/python-env.sh (pinocchio) and, for the vendor_* bodies, scripts/vendor-assets.sh.
 """
 import argparse
 import io
@@ -47,6 +47,9 @@ BODIES = {
     "allegro": "embodiments/models/allegro/allegro.urdf",
     "wuji": "embodiments/models/wuji/wuji.urdf",
     "vendor_allegro_right": ".deps/vendor/example-robot-data/robots/allegro_hand_description/urdf/allegro_right_hand.urdf",
+    "vendor_f5d6_right": ".deps/vendor/dexmate-urdf/robots/hands/f5d6_hand/f5d6_right.urdf",
+    "vendor_dexs_gripper": ".deps/vendor/dexmate-urdf/robots/hands/dexs_gripper/dexs_gripper.urdf",
+    "vendor_inspire_right": ".deps/vendor/fourier-robot-descriptions/assets/urdf/inspire_right_hand.urdf",
 }
 DEFAULT_N = 1000
 DEFAULT_SEED = 20240607

@@ -1,6 +1,7 @@
 //! FK agrees with an independent implementation (pinocchio 4.1.0, run by
 //! scripts/fk_reference.py, results in tests/data/fk_reference/) on 1000 random
-//! configurations of every URDF body and of the vendor's Allegro URDF:
+//! configurations of every URDF body and of four vendors' hand URDFs as published
+//! (installed from PyPI packages by scripts/vendor-assets.sh):
 //! max link-position error below 1e-6 m and rotation error below 1e-6 rad in f64.
 
 use std::path::{Path, PathBuf};
@@ -134,4 +135,52 @@ fn fk_matches_pinocchio_vendor_allegro_with_meshes() {
             }
         }
     }
+}
+
+/// A vendor's body (its YAML in tests/data/) whose URDF scripts/vendor-assets.sh installs.
+fn vendor(name: &str, urdf: &str) -> Embodiment {
+    let urdf = root().join(urdf);
+    assert!(urdf.exists(), "the vendor URDF is missing at {}: run scripts/vendor-assets.sh (the README's test command does)", urdf.display());
+    let yaml = root().join(format!("tests/data/{name}.yaml"));
+    compare(&yaml, name);
+    Embodiment::load(&yaml).unwrap()
+}
+
+fn meshes(body: &Embodiment, visual: bool) -> Vec<&kite_core::embodiment::model::TriMesh> {
+    body.model
+        .links
+        .iter()
+        .flat_map(|l| if visual { &l.visual } else { &l.geometry })
+        .filter_map(|g| if let kite_core::embodiment::Shape::Mesh(m) = &g.shape { Some(m.as_ref()) } else { None })
+        .collect()
+}
+
+#[test]
+fn fk_matches_pinocchio_vendor_f5d6_hand_with_glb_and_obj_meshes() {
+    let body = vendor("vendor_f5d6_right", ".deps/vendor/dexmate-urdf/robots/hands/f5d6_hand/f5d6_right.urdf");
+    let glb: Vec<_> = meshes(&body, true).into_iter().filter(|m| m.source.extension().is_some_and(|e| e == "glb")).collect();
+    assert_eq!(glb.len(), 12, "GLB visual meshes");
+    let obj: Vec<_> = meshes(&body, false).into_iter().filter(|m| m.source.extension().is_some_and(|e| e == "obj")).collect();
+    assert_eq!(obj.len(), 12, "OBJ collision meshes are the body");
+    for m in glb.iter().chain(&obj) {
+        assert!(m.triangles.len() > 10 && m.area() > 1e-5, "mesh {} looks empty", m.source.display());
+    }
+    let mimics = body.model.joints.iter().filter(|j| matches!(j.drive, kite_core::embodiment::JointDrive::Mimic { .. })).count();
+    assert_eq!(mimics, 5);
+}
+
+#[test]
+fn fk_matches_pinocchio_vendor_dexs_gripper() {
+    let body = vendor("vendor_dexs_gripper", ".deps/vendor/dexmate-urdf/robots/hands/dexs_gripper/dexs_gripper.urdf");
+    assert!(meshes(&body, true).iter().all(|m| m.source.extension().is_some_and(|e| e == "glb")) && !meshes(&body, true).is_empty());
+    assert!(!meshes(&body, false).is_empty());
+}
+
+#[test]
+fn fk_matches_pinocchio_vendor_inspire_hand_with_mimic_joints() {
+    let body = vendor("vendor_inspire_right", ".deps/vendor/fourier-robot-descriptions/assets/urdf/inspire_right_hand.urdf");
+    let mimics = body.model.joints.iter().filter(|j| matches!(j.drive, kite_core::embodiment::JointDrive::Mimic { .. })).count();
+    assert_eq!(mimics, 6);
+    assert!(body.warnings.iter().any(|w| w.contains("on a fixed joint, ignored")), "the zero axis of a fixed joint is a warning: {:?}", body.warnings);
+    assert!(meshes(&body, false).len() >= 10, "STL meshes by ../ paths");
 }

@@ -369,7 +369,10 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                 ck.origin(c)?;
                 if let Some(a) = child(c, "axis") {
                     if let Some(v) = ck.numbers(a, "xyz", 3)? {
-                        if Vector3::new(v[0], v[1], v[2]).norm() < 1e-12 {
+                        if Vector3::new(v[0], v[1], v[2]).norm() < 1e-12 && ty == "fixed" {
+                            // A fixed joint has no axis to speak of; vendors' files carry a zero one.
+                            ck.warn(a, format!("joint `{name}`: axis xyz=\"0 0 0\" on a fixed joint, ignored"));
+                        } else if Vector3::new(v[0], v[1], v[2]).norm() < 1e-12 {
                             return Err(ck.err(a, format!("joint `{name}`: axis xyz=\"0 0 0\" has no direction")));
                         }
                     }
