@@ -680,6 +680,11 @@ fn onboarded_checkpoint(name: &str, latent: &Path) -> Option<PathBuf> {
 }
 
 fn run(mut cmd: Cmd) -> Result<()> {
+    // Held until the command ends: the evaluation's output folder is this run's alone.
+    let _out_lock = match &cmd {
+        Cmd::Eval { out, .. } => Some(kite_core::eval::claim_output(out)?),
+        _ => None,
+    };
     if let Cmd::Eval { target: Some(t), latent, .. } = &mut cmd {
         *t = body_arg(t)?;
         if let Some(onboarded) = onboarded_checkpoint(t, latent) {

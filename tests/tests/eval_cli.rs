@@ -163,6 +163,57 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     );
     assert!(stderr(&o).contains("body `vendor_hand` is not in this checkpoint's family"), "the registry's YAML was found: {}", stderr(&o));
 
+    // The output folder is one run's: a busy one and someone else's are refused before any work.
+    let held = kite_core::io::DirLock::acquire(&out).unwrap();
+    let o = run(
+        d,
+        &[
+            "eval",
+            "--mode",
+            "replay-commanded",
+            "--task",
+            "cube_pick",
+            "--source",
+            "robotiq_2f85",
+            "--target",
+            "robotiq_2f85",
+            "--episodes",
+            "2",
+            "--latent",
+            ck.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(stderr(&o).contains("in use by process") && stderr(&o).contains(&format!("process {}", std::process::id())), "{}", stderr(&o));
+    drop(held);
+    let foreign = d.join("photos");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::write(foreign.join("holiday.jpg"), b"not an evaluation").unwrap();
+    let o = run(
+        d,
+        &[
+            "eval",
+            "--mode",
+            "replay-commanded",
+            "--task",
+            "cube_pick",
+            "--source",
+            "robotiq_2f85",
+            "--target",
+            "robotiq_2f85",
+            "--episodes",
+            "2",
+            "--latent",
+            ck.to_str().unwrap(),
+            "--out",
+            foreign.to_str().unwrap(),
+        ],
+    );
+    assert!(stderr(&o).contains("not a `kite eval` output folder") && stderr(&o).contains("holiday.jpg"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(&foreign).unwrap().count(), 1, "nothing written into it");
+    assert!(out.join(kite_core::eval::OUTPUT_MARKER).exists(), "an evaluation's folder is marked");
+
     // The ladder of the cell: every rung (no policy: full is skipped) in one table.
     let policies = d.join("no-policies");
     let mut args = vec!["eval", "--ladder", "--target", "robotiq_2f85", "--press-mm", "0", "--reuse", "--policy-root", policies.to_str().unwrap()];

@@ -61,6 +61,45 @@ fn input(m: impl std::fmt::Display) -> EvalError {
     EvalError::Input(m.to_string())
 }
 
+/// The marker file of a folder `kite eval` writes into.
+pub const OUTPUT_MARKER: &str = ".kite-eval";
+
+/// What `kite eval` writes directly under its output folder (an older folder
+/// holding any of these is taken as an evaluation's and gains the marker).
+const OUTPUT_ENTRIES: [&str; 11] =
+    ["demos", "oracle", "full", "no-latent", "replay-commanded", "replay-measured", "labelled-ik", "ladder", "sufficiency", "policy", OUTPUT_MARKER];
+
+/// Claims `dir` for one evaluation: locks it for the whole run (a second
+/// `kite eval` into it is refused, naming the first), and refuses a folder that
+/// is not an evaluation's (not empty, without [`OUTPUT_MARKER`] or any of the
+/// entries an evaluation writes), so that a mistyped `--out` never mixes tables
+/// into someone else's files. Keep the lock while writing.
+pub fn claim_output(dir: &Path) -> Result<crate::io::DirLock, EvalError> {
+    if dir.is_dir() {
+        let entries: Vec<String> = std::fs::read_dir(dir)
+            .map_err(|e| input(format!("{}: cannot read the output folder: {e}", dir.display())))?
+            .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+            .collect();
+        if !entries.is_empty() && !entries.iter().any(|e| OUTPUT_ENTRIES.contains(&e.as_str())) {
+            let mut shown: Vec<&str> = entries.iter().map(String::as_str).collect();
+            shown.sort();
+            shown.truncate(5);
+            return Err(input(format!(
+                "{}: not a `kite eval` output folder (it holds {}{}); choose an empty or new folder with --out",
+                dir.display(),
+                shown.join(", "),
+                if entries.len() > 5 { ", ..." } else { "" }
+            )));
+        }
+    }
+    let lock = crate::io::DirLock::acquire(dir).map_err(input)?;
+    let marker = dir.join(OUTPUT_MARKER);
+    if !marker.exists() {
+        crate::io::write_atomic(&marker, b"a folder kite eval writes into\n").map_err(|e| input(format!("{}: {e}", marker.display())))?;
+    }
+    Ok(lock)
+}
+
 /// One rollout's outcome and diagnostics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeResult {
