@@ -91,6 +91,30 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     let o = run(d, &["eval", "--mode", "oracle", "--task", "cube_pick", "--source", "robotiq_2f85", "--target", "robotiq_2f85", "--press-mm=-1"]);
     assert!(!o.status.success() && stderr(&o).contains("press depth"), "{}", stderr(&o));
 
+    // One cube cell of two episodes on the tiny checkpoint, into `into`.
+    let cube_cell = |mode: &str, target: &str, into: &Path| {
+        run(
+            d,
+            &[
+                "eval",
+                "--mode",
+                mode,
+                "--task",
+                "cube_pick",
+                "--source",
+                "robotiq_2f85",
+                "--target",
+                target,
+                "--episodes",
+                "2",
+                "--latent",
+                ck.to_str().unwrap(),
+                "--out",
+                into.to_str().unwrap(),
+            ],
+        )
+    };
+
     // A body the tasks do not list, named by its path: checked before any work
     // (no demonstration recorded), and refused with what to do (it is not in the
     // checkpoint's family).
@@ -99,117 +123,28 @@ fn the_ladder_replays_the_source_and_lands_its_labelled_points() {
     std::fs::write(&hand, format!("name: vendor_hand\nkind: urdf\nurdf:\n  path: {}\n", root().join("embodiments/models/allegro/allegro.urdf").display()))
         .unwrap();
     let fresh = d.join("eval-new");
-    let o = run(
-        d,
-        &[
-            "eval",
-            "--task",
-            "cube_pick",
-            "--source",
-            "robotiq_2f85",
-            "--target",
-            hand.to_str().unwrap(),
-            "--episodes",
-            "2",
-            "--latent",
-            ck.to_str().unwrap(),
-            "--out",
-            fresh.to_str().unwrap(),
-        ],
-    );
+    let o = cube_cell("oracle", hand.to_str().unwrap(), &fresh);
     assert_eq!(o.status.code(), Some(2), "{}", stdout(&o));
     let e = stderr(&o);
     assert!(e.contains("body `vendor_hand` is not in this checkpoint's family") && e.contains("kite onboard") && e.contains("vendor_hand.yaml"), "{e}");
     assert!(!fresh.join("demos").exists(), "nothing is recorded before the check");
     // By name alone it is unknown until the registry of onboarded bodies names its YAML.
-    let o = run(
-        d,
-        &[
-            "eval",
-            "--task",
-            "cube_pick",
-            "--source",
-            "robotiq_2f85",
-            "--target",
-            "vendor_hand",
-            "--episodes",
-            "2",
-            "--latent",
-            ck.to_str().unwrap(),
-            "--out",
-            fresh.to_str().unwrap(),
-        ],
-    );
+    let o = cube_cell("oracle", "vendor_hand", &fresh);
     assert!(stderr(&o).contains("no body `vendor_hand`") && stderr(&o).contains("--target path/to/vendor_hand.yaml"), "{}", stderr(&o));
     let entry = serde_json::json!({"format": 1, "bodies": {"vendor_hand": {"yaml": hand, "content_hash": "-", "checkpoint": ck, "family": ["robotiq_2f85", "barrett"], "plugin": d.join("none.so"), "report": d.join("none.json")}}});
     std::fs::write(d.join("registry.json"), entry.to_string()).unwrap();
-    let o = run(
-        d,
-        &[
-            "eval",
-            "--task",
-            "cube_pick",
-            "--source",
-            "robotiq_2f85",
-            "--target",
-            "vendor_hand",
-            "--episodes",
-            "2",
-            "--latent",
-            ck.to_str().unwrap(),
-            "--out",
-            fresh.to_str().unwrap(),
-        ],
-    );
+    let o = cube_cell("oracle", "vendor_hand", &fresh);
     assert!(stderr(&o).contains("body `vendor_hand` is not in this checkpoint's family"), "the registry's YAML was found: {}", stderr(&o));
 
     // The output folder is one run's: a busy one and someone else's are refused before any work.
     let held = kite_core::io::DirLock::acquire(&out).unwrap();
-    let o = run(
-        d,
-        &[
-            "eval",
-            "--mode",
-            "replay-commanded",
-            "--task",
-            "cube_pick",
-            "--source",
-            "robotiq_2f85",
-            "--target",
-            "robotiq_2f85",
-            "--episodes",
-            "2",
-            "--latent",
-            ck.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    );
+    let o = cube_cell("replay-commanded", "robotiq_2f85", &out);
     assert!(stderr(&o).contains("in use by process") && stderr(&o).contains(&format!("process {}", std::process::id())), "{}", stderr(&o));
     drop(held);
     let foreign = d.join("photos");
     std::fs::create_dir_all(&foreign).unwrap();
     std::fs::write(foreign.join("holiday.jpg"), b"not an evaluation").unwrap();
-    let o = run(
-        d,
-        &[
-            "eval",
-            "--mode",
-            "replay-commanded",
-            "--task",
-            "cube_pick",
-            "--source",
-            "robotiq_2f85",
-            "--target",
-            "robotiq_2f85",
-            "--episodes",
-            "2",
-            "--latent",
-            ck.to_str().unwrap(),
-            "--out",
-            foreign.to_str().unwrap(),
-        ],
-    );
+    let o = cube_cell("replay-commanded", "robotiq_2f85", &foreign);
     assert!(stderr(&o).contains("not a `kite eval` output folder") && stderr(&o).contains("holiday.jpg"), "{}", stderr(&o));
     assert_eq!(std::fs::read_dir(&foreign).unwrap().count(), 1, "nothing written into it");
     assert!(out.join(kite_core::eval::OUTPUT_MARKER).exists(), "an evaluation's folder is marked");

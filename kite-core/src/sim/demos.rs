@@ -355,7 +355,7 @@ fn decode_point_cloud(path: &Path, v: &serde_json::Value) -> Result<Vec<[f64; 3]
 /// Reads a demonstration file written by [`record`]. Errors name the file and
 /// what is missing or malformed.
 pub fn read_demos(path: &Path) -> Result<Demos> {
-    let bytes = std::fs::read(path).map_err(|e| SimError::io(path, "read the demonstrations", &e))?;
+    let bytes = std::fs::read(path).map_err(|e| SimError::io(path, "the demonstrations", &e))?;
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| demo_err(path, format!("not a readable MCAP file: {e}")))?;
     let parse = |data: &[u8], topic: &str| -> Result<serde_json::Value> {
         serde_json::from_slice(data).map_err(|e| demo_err(path, format!("a {topic} message is not JSON: {e}")))
