@@ -33,6 +33,13 @@ fn urdf_case(name: &'static str, urdf: &str, expect: &'static [&'static str]) ->
     case(name, GOOD_YAML, Some(urdf), "r.urdf", expect)
 }
 
+/// The good URDF with its link's box replaced by the mesh file `file` holding `bytes`.
+fn mesh_case(name: &'static str, file: &'static str, bytes: &[u8], expect: &'static [&'static str]) -> Case {
+    let mut c = urdf_case(name, &GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, &format!(r#"<mesh filename="{file}"/>"#)), expect);
+    c.extra.push((file, bytes.to_vec()));
+    c
+}
+
 fn cases() -> Vec<Case> {
     let with_joint = |joint: &str| {
         GOOD_URDF.replace(
@@ -93,33 +100,19 @@ fn cases() -> Vec<Case> {
         case("composite: tool on a missing link", "name: c\nkind: composite\ncomposite:\n  body: inner.yaml\n  tools:\n    - name: stick\n      link: nowhere\n      geometry:\n        - shape: { sphere: { radius: 0.01 } }\n", Some(GOOD_URDF), "body.yaml", &["composite.tools.stick.link", "`nowhere`"]),
         case("composite: shape naming two kinds", "name: c\nkind: composite\ncomposite:\n  body: inner.yaml\n  tools:\n    - name: stick\n      link: a\n      geometry:\n        - shape: { sphere: { radius: 0.01 }, box: { size: [1, 1, 1] } }\n", Some(GOOD_URDF), "body.yaml:", &["exactly one of box"]),
     ];
-    let mut corrupt = case(
+    v.push(mesh_case(
         "urdf: corrupt mesh file",
-        GOOD_YAML,
-        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="bad.obj"/>"#)),
-        "r.urdf",
+        "bad.obj",
+        b"v 1 2\nf 1 2 9\nthis is not an obj file\n",
         &["r.urdf:2:", "bad.obj:1:", "`v` expects 3 numbers"],
-    );
-    corrupt.extra.push(("bad.obj", b"v 1 2\nf 1 2 9\nthis is not an obj file\n".to_vec()));
-    v.push(corrupt);
-    let mut face = case(
+    ));
+    v.push(mesh_case(
         "urdf: OBJ face naming a vertex that does not exist",
-        GOOD_YAML,
-        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="face.obj"/>"#)),
-        "r.urdf",
+        "face.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 5\n",
         &["r.urdf:2:", "face.obj:4:", "vertex \"5\"", "3 are defined above"],
-    );
-    face.extra.push(("face.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 5\n".to_vec()));
-    v.push(face);
-    let mut glb = case(
-        "urdf: corrupt GLB",
-        GOOD_YAML,
-        Some(&GOOD_URDF.replace(r#"<box size="0.1 0.1 0.1"/>"#, r#"<mesh filename="hand.glb"/>"#)),
-        "r.urdf",
-        &["r.urdf:2:", "hand.glb", "cannot parse glTF"],
-    );
-    glb.extra.push(("hand.glb", b"glTF\x02\x00\x00\x00 truncated".to_vec()));
-    v.push(glb);
+    ));
+    v.push(mesh_case("urdf: corrupt GLB", "hand.glb", b"glTF\x02\x00\x00\x00 truncated", &["r.urdf:2:", "hand.glb", "cannot parse glTF"]));
     let mut npz = case("mano: not an npz", "name: h\nkind: mano\nmano:\n  model: m.npz\n", None, "m.npz", &["not a readable .npz"]);
     npz.extra.push(("m.npz", b"PK\x03\x04 truncated".to_vec()));
     v.push(npz);
