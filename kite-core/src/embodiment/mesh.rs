@@ -35,6 +35,22 @@ impl MeshCache {
 /// Mesh file extensions the loader reads.
 pub const SUPPORTED: [&str; 5] = ["stl", "obj", "dae", "glb", "gltf"];
 
+/// A mesh file's extension, lower case, when the loader reads it; `Err` holds
+/// the extension it does not (`""` for none).
+pub fn supported_extension(path: &Path) -> Result<String, String> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    if SUPPORTED.contains(&ext.as_str()) {
+        Ok(ext)
+    } else {
+        Err(ext)
+    }
+}
+
+/// The formats the loader reads, for messages: `.stl, .obj, ...`.
+pub fn supported_list() -> String {
+    SUPPORTED.map(|e| format!(".{e}")).join(", ")
+}
+
 /// One mesh of a file: its vertices (file units, before the URDF scale) and triangles.
 struct Part {
     vertices: Vec<[f64; 3]>,
@@ -42,10 +58,7 @@ struct Part {
 }
 
 pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriMesh, String> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
-    if !SUPPORTED.contains(&ext.as_str()) {
-        return Err(format!("{}: unsupported mesh format `.{ext}`; expected {}", path.display(), SUPPORTED.map(|e| format!(".{e}")).join(", ")));
-    }
+    let ext = supported_extension(path).map_err(|ext| format!("{}: unsupported mesh format `.{ext}`; expected {}", path.display(), supported_list()))?;
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     if bytes.is_empty() {
         return Err(format!("{}: the mesh file is empty", path.display()));

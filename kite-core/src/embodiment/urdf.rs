@@ -323,21 +323,19 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                         }
                         _ => {
                             let f = ck.required_attr(s, "filename")?;
-                            let ext = Path::new(f).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-                            if !super::mesh::SUPPORTED.contains(&ext.as_str()) && g.tag_name().name() != role {
-                                let msg = format!(
-                                    "link `{name}`: <{}> mesh {f:?} left out: unsupported format `.{ext}` (the link's <{role}> geometry is its body)",
-                                    g.tag_name().name()
-                                );
-                                ck.warn(s, msg);
-                            } else if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
-                                return Err(ck.err(
-                                    s,
-                                    format!(
-                                        "link `{name}`: unsupported mesh format `.{ext}` in {f:?}; expected {}",
-                                        super::mesh::SUPPORTED.map(|e| format!(".{e}")).join(", ")
-                                    ),
-                                ));
+                            if let Err(ext) = super::mesh::supported_extension(Path::new(f)) {
+                                if g.tag_name().name() != role {
+                                    let msg = format!(
+                                        "link `{name}`: <{}> mesh {f:?} left out: unsupported format `.{ext}` (the link's <{role}> geometry is its body)",
+                                        g.tag_name().name()
+                                    );
+                                    ck.warn(s, msg);
+                                } else {
+                                    return Err(ck.err(
+                                        s,
+                                        format!("link `{name}`: unsupported mesh format `.{ext}` in {f:?}; expected {}", super::mesh::supported_list()),
+                                    ));
+                                }
                             }
                             if let Some(sc) = ck.numbers(s, "scale", 3)? {
                                 if sc.contains(&0.0) {
@@ -369,10 +367,11 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                 ck.origin(c)?;
                 if let Some(a) = child(c, "axis") {
                     if let Some(v) = ck.numbers(a, "xyz", 3)? {
-                        if Vector3::new(v[0], v[1], v[2]).norm() < 1e-12 && ty == "fixed" {
+                        let zero = Vector3::new(v[0], v[1], v[2]).norm() < 1e-12;
+                        if zero && ty == "fixed" {
                             // A fixed joint has no axis to speak of; vendors' files carry a zero one.
                             ck.warn(a, format!("joint `{name}`: axis xyz=\"0 0 0\" on a fixed joint, ignored"));
-                        } else if Vector3::new(v[0], v[1], v[2]).norm() < 1e-12 {
+                        } else if zero {
                             return Err(ck.err(a, format!("joint `{name}`: axis xyz=\"0 0 0\" has no direction")));
                         }
                     }
@@ -469,8 +468,7 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, meshes: &mut MeshCache) -> Res
                     return Ok(());
                 }
                 if let urdf_rs::Geometry::Mesh { filename, .. } = g {
-                    let ext = Path::new(filename).extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-                    if !super::mesh::SUPPORTED.contains(&ext.as_str()) {
+                    if super::mesh::supported_extension(Path::new(filename)).is_err() {
                         return Ok(()); // warned by the first pass
                     }
                 }
